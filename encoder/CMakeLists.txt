@@ -1,0 +1,1 @@
+# ossify_encoder: MeshAnimation -> Rig (Eigen).

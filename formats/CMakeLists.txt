@@ -1,0 +1,31 @@
+# ossify_rig: the data model and the .oss rig file codec. A game links it with the runtime, so its
+# only dependency is meshoptimizer.
+add_library(ossify_rig STATIC
+  src/atomic_file.cpp
+  src/mesh_animation.cpp)
+target_include_directories(ossify_rig PUBLIC
+  $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
+  $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
+target_link_libraries(ossify_rig PUBLIC meshoptimizer::meshoptimizer)
+ossify_set_warnings(ossify_rig)
+add_library(ossify::rig ALIAS ossify_rig)
+
+# ossify_io: mesh-animation readers and writers, glTF bake and export, DCC script export.
+find_package(TinyGLTF REQUIRED)
+add_library(ossify_io STATIC
+  src/obj_mesh.cpp
+  src/obj_sequence.cpp
+  src/point_cache.cpp
+  src/gltf_bake.cpp
+  src/weld.cpp
+  src/load_animation.cpp)
+target_link_libraries(ossify_io PUBLIC ossify_rig PRIVATE TinyGLTF::TinyGLTF Threads::Threads)
+ossify_set_warnings(ossify_io)
+add_library(ossify::io ALIAS ossify_io)
+
+install(TARGETS ossify_rig ossify_io EXPORT ossifyTargets
+  ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
+  LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR})
+install(DIRECTORY include/ossify DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+set_target_properties(ossify_rig PROPERTIES EXPORT_NAME rig)
+set_target_properties(ossify_io PROPERTIES EXPORT_NAME io)

@@ -1,0 +1,49 @@
+// The encoder's input: one triangle mesh and many frames of its vertex positions.
+// Index letters: i vertex, k frame, t triangle.
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+#include <span>
+#include <string>
+#include <vector>
+
+namespace ossify {
+
+// The skeleton an input was authored with, when the input carries one (glTF skins). It is the ground
+// truth against which extracted skeletons are measured; the encoder never reads it.
+struct ReferenceSkeleton {
+  std::vector<std::string> joint_names;  // J
+  std::vector<int32_t> parents;          // J, -1 for a root; the nearest ancestor that is a joint
+  std::vector<float> joint_positions;    // J x 3, world position of each joint at bind
+  std::vector<uint16_t> vertex_joints;   // V x 4, joint indices into the arrays above
+  std::vector<float> vertex_weights;     // V x 4, normalised to sum to 1
+};
+
+struct MeshAnimation {
+  std::vector<float> rest;          // V x 3, the bind pose
+  std::vector<float> frames;        // F x V x 3, frame-major: frames[(k*V + i)*3 + c]
+  std::vector<uint32_t> triangles;  // T x 3, counter-clockwise
+  float fps = 30.0f;
+  std::string name;                 // source name, for reports and the rig's metadata
+  // True when `rest` is a separate mesh (a *-reference.obj, a glTF bind pose), false when it is a
+  // copy of frame 0. Metrics are measured over `frames` either way.
+  bool rest_is_separate = false;
+  ReferenceSkeleton reference;      // empty unless the input had a skeleton
+
+  size_t vertex_count() const { return rest.size() / 3; }
+  size_t frame_count() const { return vertex_count() == 0 ? 0 : frames.size() / rest.size(); }
+  size_t triangle_count() const { return triangles.size() / 3; }
+
+  // Positions of frame k, V x 3. k < frame_count().
+  std::span<const float> frame(size_t k) const {
+    return {frames.data() + k * rest.size(), rest.size()};
+  }
+  std::span<float> frame(size_t k) { return {frames.data() + k * rest.size(), rest.size()}; }
+};
+
+// Diagonal of the axis-aligned bounding box of V x 3 positions (0 for an empty set). This is the
+// `d` of the metric definitions in docs/DESIGN.md §4 when given the rest positions.
+double bounding_box_diagonal(std::span<const float> positions);
+
+}  // namespace ossify

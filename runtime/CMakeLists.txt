@@ -1,0 +1,1 @@
+# ossify_runtime

@@ -1,0 +1,43 @@
+// One function per CLI command; each returns the process exit code.
+#pragma once
+
+#include <cstdio>
+#include <string>
+
+#include "cli_args.h"
+#include "ossify/formats/load_animation.h"
+
+namespace ossify::cli {
+
+int run_info(int argc, char** argv);
+int run_convert(int argc, char** argv);
+
+// Options shared by every command that reads a mesh animation.
+inline const std::set<std::string> kInputOptions = {"--rest", "--fps", "--clip"};
+
+// Parses the command's arguments; on a usage error prints it and returns nullopt (exit 2).
+inline std::optional<Args> parse_or_report(const char* command, int argc, char** argv, std::set<std::string> values,
+                                           std::set<std::string> switches) {
+  switches.insert("--json");
+  switches.insert("--quiet");
+  std::string error;
+  auto a = Args::parse(argc, argv, 2, values, switches, error);
+  if (!a) std::fprintf(stderr, "ossify %s: %s\n", command, error.c_str());
+  return a;
+}
+
+inline LoadOptions load_options(const Args& a) {
+  LoadOptions o;
+  o.rest_obj = a.get("--rest");
+  o.fps = float(a.number("--fps", 30.0, 1e-3, 10000.0));
+  o.clip = a.get("--clip");
+  o.weld = a.has("--weld");
+  return o;
+}
+
+inline int fail(const char* command, const std::string& message) {
+  std::fprintf(stderr, "ossify %s: %s\n", command, message.c_str());
+  return 1;
+}
+
+}  // namespace ossify::cli
