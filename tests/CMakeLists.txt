@@ -1,1 +1,38 @@
+find_package(GTest REQUIRED)
+include(GoogleTest)
 
+# Data tests read OSSIFY_DATA_DIR (default ../shared/data beside the checkout) and the archives
+# extracted from it by the `extract_data` fixture into the build tree.
+set(OSSIFY_DEFAULT_DATA_DIR "${PROJECT_SOURCE_DIR}/../shared/data")
+set(OSSIFY_EXTRACTED_DIR "${CMAKE_BINARY_DIR}/data")
+
+# Extracts into the build tree, reading $OSSIFY_DATA_DIR at test time (default beside the checkout).
+add_test(NAME extract_data
+  COMMAND bash ${PROJECT_SOURCE_DIR}/scripts/extract_data.sh ${OSSIFY_EXTRACTED_DIR} ${OSSIFY_DEFAULT_DATA_DIR})
+set_tests_properties(extract_data PROPERTIES FIXTURES_SETUP data)
+
+function(ossify_add_test name)
+  cmake_parse_arguments(T "" "" "SOURCES;LIBS" ${ARGN})
+  add_executable(${name} ${T_SOURCES})
+  target_link_libraries(${name} PRIVATE ${T_LIBS} GTest::gtest GTest::gtest_main Threads::Threads)
+  target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+  target_compile_definitions(${name} PRIVATE
+    OSSIFY_DEFAULT_DATA_DIR="${OSSIFY_DEFAULT_DATA_DIR}"
+    OSSIFY_EXTRACTED_DIR="${OSSIFY_EXTRACTED_DIR}"
+    OSSIFY_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+    OSSIFY_CLI="$<TARGET_FILE:ossify>")
+  ossify_set_warnings(${name})
+  gtest_discover_tests(${name} PROPERTIES FIXTURES_REQUIRED data DISCOVERY_TIMEOUT 60)
+endfunction()
+
+find_package(TinyGLTF REQUIRED)
+ossify_add_test(test_formats
+  SOURCES test_obj.cpp test_point_cache.cpp test_gltf.cpp test_weld.cpp
+  LIBS ossify_io TinyGLTF::TinyGLTF)
+ossify_add_test(test_cli SOURCES test_cli.cpp LIBS ossify_io)
+add_dependencies(test_cli ossify)
+
+# The installed package works for an outside project: install into a scratch prefix, then
+# configure, build and run tests/package against it.
+add_test(NAME package_config
+  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/package/check.sh ${CMAKE_BINARY_DIR} ${CMAKE_CURRENT_BINARY_DIR}/package)

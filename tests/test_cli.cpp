@@ -1,0 +1,106 @@
+// The CLI contract (docs/DESIGN.md §3): --json prints one object, exit codes 0 / 1 / 2, errors name
+// the file, and no partial output is ever left behind.
+#include "ossify/formats/obj_mesh.h"
+#include "ossify/formats/point_cache.h"
+#include "test_support.h"
+
+using namespace ossify;
+using ossify::test::run_cli;
+using ossify::test::ScratchDir;
+using ossify::test::write_text;
+
+namespace {
+std::string q(const std::string& s) { return "'" + s + "'"; }
+
+void write_tiny_sequence(const ScratchDir& dir, const std::string& sub) {
+  std::filesystem::create_directories(dir.path / sub);
+  for (int k = 1; k <= 3; ++k)
+    write_text(dir / (sub + "/f" + std::to_string(k) + ".obj"),
+               "v 0 0 0\nv 1 0 " + std::to_string(k) + "\nv 0 1 0\nv 1 1 0\nf 1 2 3\nf 2 4 3\n");
+}
+}  // namespace
+
+TEST(Cli, UsageErrorsExitTwo) {
+  EXPECT_EQ(run_cli("").exit_code, 2);
+  EXPECT_EQ(run_cli("frobnicate").exit_code, 2);
+  auto r = run_cli("info");
+  EXPECT_EQ(r.exit_code, 2);
+  r = run_cli("info x --bogus");
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("--bogus"), std::string::npos);
+  r = run_cli("info x --fps abc");
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("--fps"), std::string::npos);
+  EXPECT_EQ(run_cli("--help").exit_code, 0);
+}
+
+TEST(Cli, InfoJsonOnASequence) {
+  ScratchDir dir;
+  write_tiny_sequence(dir, "seq");
+  auto r = run_cli("info " + q(dir / "seq") + " --json");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_NE(r.out.find("\"frames\":3"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("\"vertices\":4"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("\"triangles\":2"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("\"fps\":30"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("\"bbox_diag\":1.732050"), std::string::npos) << r.out;
+  // Exactly one JSON object on stdout.
+  EXPECT_EQ(r.out.front(), '{');
+  EXPECT_EQ(r.out.substr(r.out.size() - 2), "}\n");
+}
+
+TEST(Cli, BadInputExitsOneNamingTheFile) {
+  ScratchDir dir;
+  write_tiny_sequence(dir, "seq");
+  write_text(dir / "seq/f2.obj", "v 0 0 0\nv 1 0 nan\n");
+  auto r = run_cli("info " + q(dir / "seq") + " --json");
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_TRUE(r.out.empty()) << r.out;
+  EXPECT_NE(r.err.find("f2.obj:2"), std::string::npos) << r.err;
+  r = run_cli("info " + q(dir / "nothing.pc2"));
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.err.find("nothing.pc2"), std::string::npos);
+}
+
+TEST(Cli, ConvertRoundTripsThroughPc2AndMdd) {
+  ScratchDir dir;
+  write_tiny_sequence(dir, "seq");
+  ASSERT_EQ(run_cli("convert " + q(dir / "seq") + " -o " + q(dir / "a.pc2")).exit_code, 0);
+  auto r = run_cli("convert " + q(dir / "a.pc2") + " --rest " + q(dir / "seq/f1.obj") + " -o " + q(dir / "b.mdd") + " --json");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_NE(r.out.find("\"frames\":3"), std::string::npos);
+  r = run_cli("convert " + q(dir / "b.mdd") + " --rest " + q(dir / "seq/f1.obj") + " -o " + q(dir / "back/"));
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  auto f3 = read_obj(dir / "back/b-0003.obj");
+  ASSERT_TRUE(f3) << f3.message();
+  EXPECT_FLOAT_EQ(f3->positions[5], 3.0f);
+}
+
+TEST(Cli, FailedConvertLeavesNoOutput) {
+  ScratchDir dir;
+  write_tiny_sequence(dir, "seq");
+  write_text(dir / "seq/f3.obj", "v 0 0 0\n");  // wrong vertex count
+  size_t before = dir.file_count();
+  auto r = run_cli("convert " + q(dir / "seq") + " -o " + q(dir / "out.pc2"));
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.err.find("f3.obj"), std::string::npos) << r.err;
+  EXPECT_EQ(dir.file_count(), before);
+  // Writing into a folder that does not exist fails cleanly too, and leaves no temporary behind.
+  write_tiny_sequence(dir, "ok");
+  before = dir.file_count();
+  r = run_cli("convert " + q(dir / "ok") + " -o " + q(dir / "no/such/dir/out.pc2"));
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.err.find("out.pc2"), std::string::npos) << r.err;
+  EXPECT_EQ(dir.file_count(), before);
+  r = run_cli("convert " + q(dir / "ok") + " -o " + q(dir / "x.abc"));
+  EXPECT_EQ(r.exit_code, 2);
+}
+
+TEST(CliData, InfoHorseGallop) {
+  OSSIFY_REQUIRE_DATA(dir, "horse-gallop", true);
+  auto r = run_cli("info " + q(dir) + " --json");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_NE(r.out.find("\"frames\":48"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("\"vertices\":8431"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("\"triangles\":16843"), std::string::npos) << r.out;
+}

@@ -1,0 +1,90 @@
+// Shared helpers for the test suite: locating data, scratch folders, running the CLI.
+#pragma once
+
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <string>
+
+namespace ossify::test {
+
+namespace fs = std::filesystem;
+
+// OSSIFY_DATA_DIR, or ../shared/data beside the checkout.
+inline std::string data_dir() {
+  const char* env = std::getenv("OSSIFY_DATA_DIR");
+  return env && *env ? env : OSSIFY_DEFAULT_DATA_DIR;
+}
+// Archives are extracted here by the extract_data fixture.
+inline std::string extracted_dir() { return OSSIFY_EXTRACTED_DIR; }
+
+// Path to a file or folder under the data dir (`extracted` false) or the extraction (true); empty
+// when absent, in which case the caller skips.
+inline std::string data_path(const std::string& rel, bool extracted) {
+  fs::path p = fs::path(extracted ? extracted_dir() : data_dir()) / rel;
+  return fs::exists(p) ? p.string() : std::string();
+}
+
+#define OSSIFY_REQUIRE_DATA(var, rel, extracted)                                                        \
+  const std::string var = ::ossify::test::data_path(rel, extracted);                                     \
+  if (var.empty()) GTEST_SKIP() << "dataset " << (rel) << " not found under "                            \
+                                << ((extracted) ? ::ossify::test::extracted_dir() : ::ossify::test::data_dir()) \
+                                << " (set OSSIFY_DATA_DIR to ../shared/data)"
+
+// A fresh folder removed at scope exit.
+struct ScratchDir {
+  fs::path path;
+  ScratchDir() {
+    std::string tmpl = (fs::temp_directory_path() / "ossify-test-XXXXXX").string();
+    path = ::mkdtemp(tmpl.data());
+  }
+  ~ScratchDir() {
+    std::error_code ec;
+    fs::remove_all(path, ec);
+  }
+  std::string operator/(const std::string& name) const { return (path / name).string(); }
+  size_t file_count() const {
+    size_t n = 0;
+    for (auto it = fs::recursive_directory_iterator(path); it != fs::recursive_directory_iterator(); ++it) ++n;
+    return n;
+  }
+};
+
+inline void write_text(const std::string& path, const std::string& text) {
+  FILE* f = std::fopen(path.c_str(), "wb");
+  ASSERT_NE(f, nullptr) << path;
+  std::fwrite(text.data(), 1, text.size(), f);
+  std::fclose(f);
+}
+
+struct CommandResult {
+  int exit_code = -1;
+  std::string out, err;
+};
+
+// Runs the ossify CLI with `args` (already shell-quoted), capturing stdout and stderr.
+inline CommandResult run_cli(const std::string& args) {
+  ScratchDir io;
+  std::string cmd = std::string("'") + OSSIFY_CLI + "' " + args + " >'" + (io / "out") + "' 2>'" + (io / "err") + "' </dev/null";
+  int status = std::system(cmd.c_str());
+  CommandResult r;
+  r.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : 128;
+  auto slurp = [](const std::string& p) {
+    std::string s;
+    if (FILE* f = std::fopen(p.c_str(), "rb")) {
+      char buf[4096];
+      size_t n;
+      while ((n = std::fread(buf, 1, sizeof buf, f)) > 0) s.append(buf, n);
+      std::fclose(f);
+    }
+    return s;
+  };
+  r.out = slurp(io / "out");
+  r.err = slurp(io / "err");
+  return r;
+}
+
+}  // namespace ossify::test
