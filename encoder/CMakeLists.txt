@@ -1,1 +1,14 @@
-# ossify_encoder: MeshAnimation -> Rig (Eigen).
+# ossify_encoder: MeshAnimation -> Rig. Offline; Eigen for the maths.
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+add_library(ossify_encoder STATIC
+  src/rigid_record.cpp
+  src/face_clustering.cpp)
+target_include_directories(ossify_encoder PUBLIC
+  $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
+  $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
+target_link_libraries(ossify_encoder PUBLIC ossify_rig PRIVATE Eigen3::Eigen Threads::Threads)
+ossify_set_warnings(ossify_encoder)
+set_target_properties(ossify_encoder PROPERTIES EXPORT_NAME encoder)
+add_library(ossify::encoder ALIAS ossify_encoder)
+install(TARGETS ossify_encoder EXPORT ossifyTargets ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR})
+install(DIRECTORY include/ossify DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})

@@ -36,3 +36,6 @@ add_dependencies(test_cli ossify)
 # configure, build and run tests/package against it.
 add_test(NAME package_config
   COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/package/check.sh ${CMAKE_BINARY_DIR} ${CMAKE_CURRENT_BINARY_DIR}/package)
+
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+ossify_add_test(test_encoder SOURCES test_clustering.cpp LIBS ossify_encoder ossify_io Eigen3::Eigen)

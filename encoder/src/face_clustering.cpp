@@ -1,0 +1,390 @@
+#include "ossify/encoder/face_clustering.h"
+
+#include <algorithm>
+#include <memory>
+#include <cmath>
+#include <numeric>
+#include <queue>
+#include <unordered_map>
+
+#include "parallel.h"
+
+namespace ossify::encoder {
+
+namespace {
+
+// Centroid (vertex average) of V x 3 positions, in double.
+std::array<double, 3> centroid(std::span<const float> p) {
+  std::array<double, 3> c{0, 0, 0};
+  const size_t V = p.size() / 3;
+  for (size_t i = 0; i < V; ++i)
+    for (int d = 0; d < 3; ++d) c[size_t(d)] += p[3 * i + size_t(d)];
+  for (double& x : c) x /= double(std::max<size_t>(V, 1));
+  return c;
+}
+
+// Per-triangle, per-frame records (T x F, triangle-major), computed on frames centred at their
+// vertex centroid so that the centring inside each record does not cancel large offsets.
+std::unique_ptr<RigidRecord[]> triangle_records(const MeshAnimation& a, int threads) {
+  const size_t T = a.triangle_count(), F = a.frame_count();
+  std::unique_ptr<RigidRecord[]> rec(new RigidRecord[T * F]);  // every element is written below
+  const auto c0 = centroid(a.rest);
+  std::vector<std::array<double, 3>> ck(F);
+  for (size_t k = 0; k < F; ++k) ck[k] = centroid(a.frame(k));
+  detail::parallel_for(T, threads, [&](size_t b, size_t e) {
+    for (size_t t = b; t < e; ++t) {
+      double ra[3][3];
+      for (int m = 0; m < 3; ++m)
+        for (int d = 0; d < 3; ++d) ra[m][d] = a.rest[3 * a.triangles[3 * t + size_t(m)] + size_t(d)] - c0[size_t(d)];
+      for (size_t k = 0; k < F; ++k) {
+        const float* f = a.frame(k).data();
+        double rb[3][3];
+        for (int m = 0; m < 3; ++m)
+          for (int d = 0; d < 3; ++d) rb[m][d] = f[3 * a.triangles[3 * t + size_t(m)] + size_t(d)] - ck[k][size_t(d)];
+        rec[t * F + k] = triangle_record(ra, rb);
+      }
+    }
+  });
+  return rec;
+}
+
+// Triangle pairs that share a mesh edge, each pair once with t0 < t1, in a deterministic order.
+std::vector<std::pair<uint32_t, uint32_t>> dual_edges(const std::vector<uint32_t>& tris) {
+  const size_t T = tris.size() / 3;
+  std::vector<std::pair<uint64_t, uint32_t>> half;  // (undirected edge key, triangle)
+  half.reserve(3 * T);
+  for (size_t t = 0; t < T; ++t)
+    for (int e = 0; e < 3; ++e) {
+      uint64_t u = tris[3 * t + size_t(e)], v = tris[3 * t + size_t((e + 1) % 3)];
+      if (u == v) continue;
+      if (u > v) std::swap(u, v);
+      half.push_back({(u << 32) | v, uint32_t(t)});
+    }
+  std::sort(half.begin(), half.end());
+  std::vector<std::pair<uint32_t, uint32_t>> edges;
+  for (size_t b = 0; b < half.size();) {
+    size_t e = b;
+    while (e < half.size() && half[e].first == half[b].first) ++e;
+    for (size_t x = b; x < e; ++x)
+      for (size_t y = x + 1; y < e; ++y)
+        if (half[x].second != half[y].second)
+          edges.push_back({std::min(half[x].second, half[y].second), std::max(half[x].second, half[y].second)});
+    b = e;
+  }
+  std::sort(edges.begin(), edges.end());
+  edges.erase(std::unique(edges.begin(), edges.end()), edges.end());
+  return edges;
+}
+
+struct Candidate {
+  double cost;
+  uint32_t a, b;         // a < b
+  uint32_t va, vb;       // versions of a and b when the cost was computed
+  bool exact;            // false: `cost` is only the lower bound E(a) + E(b), not yet evaluated
+  bool operator>(const Candidate& o) const {
+    if (cost != o.cost) return cost > o.cost;
+    if (exact != o.exact) return exact;  // evaluate bounds before accepting an equal exact cost
+    if (a != o.a) return a > o.a;
+    return b > o.b;
+  }
+};
+
+void rotation_matrix(const RigidTransform& t, double R[9]) {
+  const double w = t.quat[0], x = t.quat[1], y = t.quat[2], z = t.quat[3];
+  const double v[9] = {w * w + x * x - y * y - z * z, 2 * (x * y - w * z), 2 * (x * z + w * y),
+                       2 * (x * y + w * z), w * w - x * x + y * y - z * z, 2 * (y * z - w * x),
+                       2 * (x * z - w * y), 2 * (y * z + w * x), w * w - x * x - y * y + z * z};
+  std::copy(v, v + 9, R);
+}
+
+}  // namespace
+
+double triangle_error(const MeshAnimation& a, size_t t, const std::vector<RigidTransform>& tr, size_t J, uint32_t j) {
+  const uint32_t* v = &a.triangles[3 * t];
+  const float* r[3] = {&a.rest[3 * v[0]], &a.rest[3 * v[1]], &a.rest[3 * v[2]]};
+  double e1[3], e2[3];
+  for (int c = 0; c < 3; ++c) e1[c] = double(r[1][c]) - r[0][c], e2[c] = double(r[2][c]) - r[0][c];
+  const double cx = e1[1] * e2[2] - e1[2] * e2[1], cy = e1[2] * e2[0] - e1[0] * e2[2], cz = e1[0] * e2[1] - e1[1] * e2[0];
+  const double area = 0.5 * std::sqrt(cx * cx + cy * cy + cz * cz);
+  if (!(area > 0)) return 0.0;
+  double total = 0;
+  for (size_t k = 0; k < a.frame_count(); ++k) {
+    const RigidTransform& x = tr[k * J + j];
+    double R[9];
+    rotation_matrix(x, R);
+    const float* f = a.frame(k).data();
+    // The residual is linear over the triangle: ∫|d|² = (A/12)(Σ|d_m|² + |Σ d_m|²).
+    double sum[3] = {0, 0, 0}, sq = 0;
+    for (int m = 0; m < 3; ++m)
+      for (int c = 0; c < 3; ++c) {
+        double d = R[3 * c] * r[m][0] + R[3 * c + 1] * r[m][1] + R[3 * c + 2] * r[m][2] + x.translation[size_t(c)] - f[3 * v[m] + size_t(c)];
+        sum[c] += d;
+        sq += d * d;
+      }
+    total += area / 12.0 * (sq + sum[0] * sum[0] + sum[1] * sum[1] + sum[2] * sum[2]);
+  }
+  return total;
+}
+
+std::vector<uint32_t> labels_after(const std::vector<MergeStep>& hierarchy, size_t steps, size_t triangle_count) {
+  std::vector<uint32_t> root(triangle_count);
+  std::iota(root.begin(), root.end(), 0u);
+  auto find = [&](uint32_t x) {
+    while (root[x] != x) x = root[x] = root[root[x]];
+    return x;
+  };
+  for (size_t s = 0; s < std::min(steps, hierarchy.size()); ++s) root[find(hierarchy[s].b)] = find(hierarchy[s].a);
+  std::vector<uint32_t> labels(triangle_count);
+  std::unordered_map<uint32_t, uint32_t> remap;
+  for (size_t t = 0; t < triangle_count; ++t) {
+    auto [it, fresh] = remap.try_emplace(find(uint32_t(t)), uint32_t(remap.size()));
+    labels[t] = it->second;
+  }
+  return labels;
+}
+
+std::vector<RigidTransform> fit_cluster_transforms(const MeshAnimation& a, const std::vector<uint32_t>& labels,
+                                                   size_t J, int threads) {
+  const size_t T = a.triangle_count(), F = a.frame_count();
+  const auto c0 = centroid(a.rest);
+  std::vector<RigidTransform> out(F * J);
+  detail::parallel_for(F, threads, [&](size_t kb, size_t ke) {
+    std::vector<RigidRecord> acc(J);
+    for (size_t k = kb; k < ke; ++k) {
+      std::fill(acc.begin(), acc.end(), RigidRecord{});
+      const auto ck = centroid(a.frame(k));
+      const float* f = a.frame(k).data();
+      for (size_t t = 0; t < T; ++t) {
+        double ra[3][3], rb[3][3];
+        for (int m = 0; m < 3; ++m)
+          for (int d = 0; d < 3; ++d) {
+            size_t v = 3 * a.triangles[3 * t + size_t(m)] + size_t(d);
+            ra[m][d] = a.rest[v] - c0[size_t(d)];
+            rb[m][d] = f[v] - ck[size_t(d)];
+          }
+        acc[labels[t]] += triangle_record(ra, rb);
+      }
+      for (size_t j = 0; j < J; ++j) {
+        RigidTransform tr = rigid_transform(acc[j]);
+        // Undo the centring: pk = R (p0' + c0) + T' + ck  =>  T = T' + ck - R c0.
+        const double w = tr.quat[0], x = tr.quat[1], y = tr.quat[2], z = tr.quat[3];
+        const double R[9] = {w * w + x * x - y * y - z * z, 2 * (x * y - w * z), 2 * (x * z + w * y),
+                             2 * (x * y + w * z), w * w - x * x + y * y - z * z, 2 * (y * z - w * x),
+                             2 * (x * z - w * y), 2 * (y * z + w * x), w * w - x * x - y * y + z * z};
+        for (int d = 0; d < 3; ++d)
+          tr.translation[size_t(d)] += ck[size_t(d)] - (R[3 * d] * c0[0] + R[3 * d + 1] * c0[1] + R[3 * d + 2] * c0[2]);
+        out[k * J + j] = tr;
+      }
+    }
+  }, 1);
+  return out;
+}
+
+Result<ClusteringResult> cluster_faces(const MeshAnimation& a, const ClusteringOptions& options,
+                                       const ProgressFn& progress) {
+  const size_t T = a.triangle_count(), F = a.frame_count();
+  if (T == 0) return Error{a.name + ": no triangles to cluster"};
+  if (F == 0) return Error{a.name + ": no frames to cluster"};
+  if (options.target_clusters < 1) return Error{"clustering: the bone count must be at least 1"};
+  const size_t target = std::min<size_t>(size_t(options.target_clusters), T);
+
+  std::unique_ptr<RigidRecord[]> rec = triangle_records(a, options.threads);
+  auto cluster_rec = [&](uint32_t c) { return &rec[size_t(c) * F]; };
+  std::vector<double> error(T, 0.0);
+  auto merged_cost = [&](uint32_t x, uint32_t y) {
+    const RigidRecord* rx = cluster_rec(x);
+    const RigidRecord* ry = cluster_rec(y);
+    double e = 0;
+    for (size_t k = 0; k < F; ++k) {
+      RigidRecord m = rx[k];
+      m += ry[k];
+      e += rigid_error(m);
+    }
+    return e;
+  };
+  auto cost_of = [&](uint32_t x, uint32_t y, double merged) {
+    return options.cost == MergeCost::kMergedError ? merged : merged - error[x] - error[y];
+  };
+  // Single triangles are rigid by themselves: their error is 0 (up to round-off).
+  detail::parallel_for(T, options.threads, [&](size_t b, size_t e) {
+    for (size_t t = b; t < e; ++t) {
+      double s = 0;
+      for (size_t k = 0; k < F; ++k) s += rigid_error(rec[t * F + k]);
+      error[t] = s;
+    }
+  });
+
+  std::vector<std::vector<uint32_t>> nbr(T);
+  const auto edges = dual_edges(a.triangles);
+  for (auto [x, y] : edges) nbr[x].push_back(y), nbr[y].push_back(x);
+  std::vector<double> edge_cost(edges.size());
+  detail::parallel_for(edges.size(), options.threads, [&](size_t b, size_t e) {
+    for (size_t n = b; n < e; ++n) edge_cost[n] = merged_cost(edges[n].first, edges[n].second);
+  });
+
+  std::vector<uint32_t> version(T, 0);
+  std::vector<char> alive(T, 1);
+  std::priority_queue<Candidate, std::vector<Candidate>, std::greater<Candidate>> heap;
+  for (size_t n = 0; n < edges.size(); ++n) {
+    auto [x, y] = edges[n];
+    heap.push({cost_of(x, y, edge_cost[n]), x, y, 0, 0, true});
+  }
+
+  ClusteringResult result;
+  size_t clusters = T;
+  const size_t merges_needed = T - target;
+  std::vector<uint32_t> merged_nbrs;
+
+  // When components run out of adjacent merges, each cluster gets its nearest other clusters (by
+  // rest centroid) as candidates: the documented last-resort rule for disconnected meshes.
+  auto add_nearest_candidates = [&]() {
+    std::vector<uint32_t> live;
+    for (uint32_t c = 0; c < T; ++c) if (alive[c]) live.push_back(c);
+    std::vector<std::array<double, 3>> cen(live.size());
+    for (size_t n = 0; n < live.size(); ++n) {
+      const RigidRecord& r = cluster_rec(live[n])[0];
+      for (int d = 0; d < 3; ++d) cen[n][size_t(d)] = r.area > 0 ? r.p0[d] / r.area : 0.0;
+    }
+    const size_t K = std::min<size_t>(4, live.size() - 1);
+    for (size_t n = 0; n < live.size(); ++n) {
+      std::vector<std::pair<double, uint32_t>> d;
+      d.reserve(live.size());
+      for (size_t m = 0; m < live.size(); ++m) {
+        if (m == n) continue;
+        double s = 0;
+        for (int c = 0; c < 3; ++c) s += (cen[n][size_t(c)] - cen[m][size_t(c)]) * (cen[n][size_t(c)] - cen[m][size_t(c)]);
+        d.push_back({s, live[m]});
+      }
+      std::partial_sort(d.begin(), d.begin() + long(K), d.end());
+      for (size_t m = 0; m < K; ++m) {
+        uint32_t x = live[n], y = d[m].second;
+        if (std::find(nbr[x].begin(), nbr[x].end(), y) != nbr[x].end()) continue;
+        nbr[x].push_back(y);
+        nbr[y].push_back(x);
+        uint32_t lo = std::min(x, y), hi = std::max(x, y);
+        heap.push({cost_of(lo, hi, merged_cost(lo, hi)), lo, hi, version[lo], version[hi], true});
+      }
+    }
+  };
+
+  bool non_adjacent_phase = false;
+  while (clusters > target) {
+    if (heap.empty()) {
+      add_nearest_candidates();
+      non_adjacent_phase = true;
+      if (heap.empty()) break;
+      continue;
+    }
+    Candidate c = heap.top();
+    heap.pop();
+    if (!alive[c.a] || !alive[c.b] || version[c.a] != c.va || version[c.b] != c.vb) continue;
+    if (!c.exact) {
+      // Lazy evaluation: the bound reached the top, so now the exact cost is worth computing.
+      c.cost = cost_of(c.a, c.b, merged_cost(c.a, c.b));
+      c.exact = true;
+      heap.push(c);
+      continue;
+    }
+    if (options.max_merge_cost >= 0 && c.cost > options.max_merge_cost) break;
+    // Merge b into a.
+    RigidRecord* ra = cluster_rec(c.a);
+    const RigidRecord* rb = cluster_rec(c.b);
+    for (size_t k = 0; k < F; ++k) ra[k] += rb[k];
+    error[c.a] = options.cost == MergeCost::kMergedError ? c.cost : c.cost + error[c.a] + error[c.b];
+    alive[c.b] = 0;
+    ++version[c.a];
+    --clusters;
+    result.hierarchy.push_back({c.a, c.b, c.cost});
+    if (non_adjacent_phase) ++result.non_adjacent_merges;
+
+    merged_nbrs.clear();
+    for (uint32_t n : nbr[c.a]) if (n != c.b && alive[n]) merged_nbrs.push_back(n);
+    for (uint32_t n : nbr[c.b]) if (n != c.a && alive[n]) merged_nbrs.push_back(n);
+    std::sort(merged_nbrs.begin(), merged_nbrs.end());
+    merged_nbrs.erase(std::unique(merged_nbrs.begin(), merged_nbrs.end()), merged_nbrs.end());
+    nbr[c.a] = merged_nbrs;
+    std::vector<uint32_t>().swap(nbr[c.b]);
+    for (uint32_t n : merged_nbrs) {
+      auto& l = nbr[n];
+      l.erase(std::remove_if(l.begin(), l.end(), [&](uint32_t x) { return x == c.b || !alive[x]; }), l.end());
+      if (std::find(l.begin(), l.end(), c.a) == l.end()) l.push_back(c.a);
+      uint32_t lo = std::min(c.a, n), hi = std::max(c.a, n);
+      // E(A ∪ B) >= E(A) + E(B): the best single fit of the union is no better than separate fits.
+      // Most candidates go stale before they reach the top, so push the bound and evaluate lazily.
+      const double bound = options.cost == MergeCost::kMergedError ? error[lo] + error[hi] : 0.0;
+      heap.push({bound, lo, hi, version[lo], version[hi], false});
+    }
+    if (progress && (result.hierarchy.size() % 256 == 0 || clusters == target)) {
+      if (!progress("clustering", double(result.hierarchy.size()) / double(merges_needed)))
+        return Error{a.name + ": clustering cancelled"};
+    }
+  }
+
+  result.labels = labels_after(result.hierarchy, result.hierarchy.size(), T);
+  const size_t J = size_t(*std::max_element(result.labels.begin(), result.labels.end())) + 1;
+  result.transforms = fit_cluster_transforms(a, result.labels, J, options.threads);
+
+  // Lloyd sweeps: Jacobi-style (every move decided from the same transforms), so the result does
+  // not depend on the thread count.
+  std::vector<double> tri_err(T);
+  auto total_error = [&] {
+    detail::parallel_for(T, options.threads, [&](size_t b, size_t e) {
+      for (size_t t = b; t < e; ++t) tri_err[t] = triangle_error(a, t, result.transforms, J, result.labels[t]);
+    });
+    double s = 0;
+    for (double x : tri_err) s += x;
+    return s;
+  };
+  result.error_before_lloyd = total_error();
+  double current = result.error_before_lloyd;
+  // Triangle adjacency (CSR) from the dual edges.
+  std::vector<uint32_t> adj_begin(T + 1, 0), adj;
+  for (auto [x, y] : edges) ++adj_begin[x + 1], ++adj_begin[y + 1];
+  for (size_t t = 0; t < T; ++t) adj_begin[t + 1] += adj_begin[t];
+  adj.resize(adj_begin[T]);
+  {
+    std::vector<uint32_t> fill(adj_begin.begin(), adj_begin.end() - 1);
+    for (auto [x, y] : edges) adj[fill[x]++] = y, adj[fill[y]++] = x;
+  }
+  for (int sweep = 0; sweep < options.lloyd_sweeps; ++sweep) {
+    std::vector<uint32_t> next = result.labels;
+    detail::parallel_for(T, options.threads, [&](size_t b, size_t e) {
+      for (size_t t = b; t < e; ++t) {
+        double best = tri_err[t];
+        for (uint32_t n = adj_begin[t]; n < adj_begin[t + 1]; ++n) {
+          uint32_t c = result.labels[adj[n]];
+          if (c == next[t]) continue;
+          double err = triangle_error(a, t, result.transforms, J, c);
+          // A clear margin avoids flip-flopping between equally good clusters.
+          if (err < best * (1 - 1e-9)) best = err, next[t] = c;
+        }
+      }
+    });
+    // Never empty a cluster: it would silently drop a bone.
+    std::vector<size_t> count(J, 0);
+    for (uint32_t l : next) ++count[l];
+    for (size_t t = 0; t < T; ++t)
+      if (count[result.labels[t]] == 0) next[t] = result.labels[t], ++count[next[t]];
+    size_t moved = 0;
+    for (size_t t = 0; t < T; ++t) moved += next[t] != result.labels[t];
+    if (moved == 0) break;
+    std::vector<uint32_t> previous = result.labels;
+    std::vector<RigidTransform> previous_transforms = result.transforms;
+    result.labels = next;
+    result.transforms = fit_cluster_transforms(a, result.labels, J, options.threads);
+    double err = total_error();
+    if (!(err < current)) {  // keep the error non-increasing
+      result.labels = previous;
+      result.transforms = previous_transforms;
+      total_error();
+      break;
+    }
+    current = err;
+    result.lloyd_moves += int(moved);
+  }
+  result.errors.assign(J, 0.0);
+  for (size_t t = 0; t < T; ++t) result.errors[result.labels[t]] += tri_err[t];
+  return result;
+}
+
+}  // namespace ossify::encoder
