@@ -2,7 +2,11 @@
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 add_library(ossify_encoder STATIC
   src/rigid_record.cpp
-  src/face_clustering.cpp)
+  src/face_clustering.cpp
+  src/skin_weights.cpp
+  src/refinement.cpp
+  src/skeleton.cpp
+  src/encode.cpp)
 target_include_directories(ossify_encoder PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
   $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)

@@ -2,7 +2,9 @@
 # only dependency is meshoptimizer.
 add_library(ossify_rig STATIC
   src/atomic_file.cpp
-  src/mesh_animation.cpp)
+  src/mesh_animation.cpp
+  src/metrics.cpp
+  src/weld.cpp)
 target_include_directories(ossify_rig PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
   $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
@@ -17,7 +19,6 @@ add_library(ossify_io STATIC
   src/obj_sequence.cpp
   src/point_cache.cpp
   src/gltf_bake.cpp
-  src/weld.cpp
   src/load_animation.cpp)
 target_link_libraries(ossify_io PUBLIC ossify_rig PRIVATE TinyGLTF::TinyGLTF Threads::Threads)
 ossify_set_warnings(ossify_io)

@@ -34,8 +34,14 @@ add_dependencies(test_cli ossify)
 
 # The installed package works for an outside project: install into a scratch prefix, then
 # configure, build and run tests/package against it.
+# A sanitized build installs sanitized static libraries, so the outside project links the runtime too.
+set(OSSIFY_OUTSIDE_FLAGS "")
+if(OSSIFY_SANITIZE)
+  set(OSSIFY_OUTSIDE_FLAGS "-fsanitize=address,undefined")
+endif()
 add_test(NAME package_config
-  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/package/check.sh ${CMAKE_BINARY_DIR} ${CMAKE_CURRENT_BINARY_DIR}/package)
+  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/package/check.sh ${CMAKE_BINARY_DIR} ${CMAKE_CURRENT_BINARY_DIR}/package
+          "${OSSIFY_OUTSIDE_FLAGS}")
 
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
-ossify_add_test(test_encoder SOURCES test_clustering.cpp LIBS ossify_encoder ossify_io Eigen3::Eigen)
+ossify_add_test(test_encoder SOURCES test_clustering.cpp test_skinning.cpp LIBS ossify_encoder ossify_io Eigen3::Eigen)

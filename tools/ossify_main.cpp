@@ -14,6 +14,8 @@ const char* kUsage =
     "usage: ossify COMMAND [options]\n"
     "  info    INPUT [--rest REST.obj] [--fps F] [--clip NAME|INDEX] [--weld] [--json]\n"
     "  convert INPUT [--rest REST.obj] [--fps F] [--clip ...] [--weld] -o (X.pc2 | X.mdd | DIR/) [--json]\n"
+    "  encode  INPUT [--rest REST.obj] [--bones N | --tolerance E] [--max-influences 1..4] [--refine ITERS]\n"
+    "          [--threads N] [--fps F] [--clip ...] [--weld] [--no-locality] [--stop-after clustering] [--json]\n"
     "INPUT: a folder of .obj frames, a .pc2 or .mdd (with --rest), a .gltf/.glb, or an .oss rig (info).\n";
 
 }  // namespace
@@ -27,6 +29,7 @@ int main(int argc, char** argv) {
   try {
     if (command == "info") return ossify::cli::run_info(argc, argv);
     if (command == "convert") return ossify::cli::run_convert(argc, argv);
+    if (command == "encode") return ossify::cli::run_encode(argc, argv);
   } catch (const ossify::cli::UsageError& e) {
     std::fprintf(stderr, "ossify %s: %s\n", command.c_str(), e.message.c_str());
     return 2;

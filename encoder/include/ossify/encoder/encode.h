@@ -1,0 +1,53 @@
+// The whole encoder: MeshAnimation -> Rig (clustering, skin weights, refinement, skeleton).
+#pragma once
+
+#include <optional>
+#include <vector>
+
+#include "ossify/encoder/face_clustering.h"
+#include "ossify/encoder/refinement.h"
+#include "ossify/encoder/skeleton.h"
+#include "ossify/formats/metrics.h"
+#include "ossify/formats/rig.h"
+
+namespace ossify::encoder {
+
+// With neither `bones` nor `tolerance` set, the encoder searches for the smallest bone count whose
+// refined rig reaches kDefaultTolerance erms, up to kMaxSearchBones.
+inline constexpr double kDefaultTolerance = 1.5;
+inline constexpr int kMaxSearchBones = 64;
+
+struct EncodeOptions {
+  int bones = 0;              // > 0: exactly this many bones (capped at the triangle count)
+  double tolerance = -1;      // > 0: smallest bone count whose rig meets this erms
+  int max_bones = kMaxSearchBones;
+  int max_influences = 4;
+  int refine_iterations = 40; // 0: the paper's pipeline alone
+  bool enforce_locality = true;
+  bool stop_after_clustering = false;  // rig has bones and one rigid bone per triangle's vertices
+  int threads = 0;
+  ClusteringOptions clustering;  // target_clusters and threads are set from the fields above
+  SkeletonOptions skeleton;
+};
+
+struct EncodeTimings {
+  double clustering = 0, skinning = 0, refine = 0, skeleton = 0, total = 0;
+};
+
+struct EncodeResult {
+  Rig rig;
+  ErrorMetrics metrics;            // of the rig as built (float tracks), over every input frame
+  double paper_erms = 0;           // erms before refinement (the paper's pipeline)
+  double erms_before_locality = 0; // erms after refinement without the locality pass
+  EncodeTimings time;
+  RefineReport refine;
+  int lloyd_moves = 0;
+  int joined_components = 0;
+  std::vector<std::pair<int, double>> tolerance_search;  // (bones, erms) tried by --tolerance
+};
+
+// Encodes `animation`. Deterministic for a given input and options, at any thread count.
+// Errors name the animation: no triangles or frames, bad options, cancelled through `progress`.
+Result<EncodeResult> encode(const MeshAnimation& animation, const EncodeOptions& options, const ProgressFn& progress = {});
+
+}  // namespace ossify::encoder

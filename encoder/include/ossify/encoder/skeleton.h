@@ -1,0 +1,42 @@
+// Stage 3 of the encoder: a hierarchical skeleton from bones and weights (Schaefer & Yuksel §5–7):
+// connectivity by a maximum spanning tree, joints by regularised least squares, the root nearest
+// the centre of mass, bones in topological order. Index letters: i vertex, j bone, k frame.
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+#include "ossify/encoder/rigid_record.h"
+#include "ossify/encoder/skin_weights.h"
+#include "ossify/formats/mesh_animation.h"
+
+namespace ossify::encoder {
+
+struct SkeletonOptions {
+  // λ = joint_regularization · λ_max(Σ_k D_kᵀ D_k): small against the well-determined directions,
+  // so the prior ĉ only fixes the ill-conditioned ones (a hinge axis, joints that barely move).
+  double joint_regularization = 1e-3;
+};
+
+struct Skeleton {
+  std::vector<int32_t> parents;  // J, in the input bone numbering; -1 for the root
+  std::vector<double> joints;    // J x 3, rest joint position (where bone j meets its parent)
+  uint32_t root = 0;
+  std::vector<uint32_t> order;   // J: bones in topological (breadth-first from the root) order
+  int joined_components = 0;     // edges added between bones that share no vertex (nearest rule)
+  int regularized_joints = 0;    // times λ was raised to bring a joint inside its bones' box
+};
+
+// Bone centroids are the weight-averaged rest positions of the vertices carrying each bone. Bones
+// that share no vertex are joined at the nearest pair of centroids. A joint that falls outside the
+// bounding box of its two bones' vertices gets λ raised tenfold until it is inside (else ĉ). The root is the bone whose
+// centroid is nearest the area-weighted centroid of the rest surface.
+Skeleton build_skeleton(const MeshAnimation& animation, const SkinWeights& skin, size_t bone_count,
+                        const std::vector<RigidTransform>& transforms, const SkeletonOptions& options = {});
+
+// The joint between bones a and b: argmin_q Σ_k ‖(R_ak q + t_ak) − (R_bk q + t_bk)‖² + λ‖q − ĉ‖².
+// Exposed for tests.
+std::array<double, 3> solve_joint(const std::vector<RigidTransform>& transforms, size_t bone_count, uint32_t a, uint32_t b,
+                                  const std::array<double, 3>& prior, double regularization);
+
+}  // namespace ossify::encoder

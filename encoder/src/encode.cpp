@@ -1,0 +1,223 @@
+#include "ossify/encoder/encode.h"
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+
+#include "ossify/formats/rig_pose.h"
+#include "ossify/formats/weld.h"
+#include "transform_math.h"
+
+namespace ossify::encoder {
+
+namespace {
+
+double seconds_since(std::chrono::steady_clock::time_point t) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
+}
+
+double erms_of(const MeshAnimation& a, double squared_error, double diag) {
+  const double n = 3.0 * double(a.frame_count()) * double(a.vertex_count());
+  return diag > 0 && n > 0 ? 1000.0 * std::sqrt(squared_error) / (std::sqrt(n) * diag) : 0.0;
+}
+
+struct Fit {
+  std::vector<uint32_t> labels;
+  std::vector<RigidTransform> transforms;
+  SkinWeights skin;
+  RefineReport refine;
+  double paper_sq = 0;
+};
+
+Result<Fit> fit_bones(const MeshAnimation& a, std::vector<uint32_t> labels, size_t J, std::vector<RigidTransform> transforms,
+                      const EncodeOptions& o, EncodeTimings& time, const ProgressFn& progress) {
+  Fit f;
+  f.labels = std::move(labels);
+  f.transforms = std::move(transforms);
+  SkinningOptions so;
+  so.max_influences = o.max_influences;
+  so.enforce_locality = o.enforce_locality;
+  so.threads = o.threads;
+  auto t = std::chrono::steady_clock::now();
+  f.skin = solve_skin_weights(a, f.labels, J, f.transforms, so);
+  time.skinning += seconds_since(t);
+  f.paper_sq = skinning_squared_error(a, f.skin, f.transforms, J, o.threads);
+  t = std::chrono::steady_clock::now();
+  RefineOptions ro;
+  ro.max_iterations = o.refine_iterations;
+  ro.skinning = so;
+  auto rep = refine_rig(a, f.labels, J, f.transforms, f.skin, ro, progress);
+  if (!rep) return rep.error();
+  f.refine = std::move(*rep);
+  time.refine += seconds_since(t);
+  return f;
+}
+
+}  // namespace
+
+Result<EncodeResult> encode(const MeshAnimation& input, const EncodeOptions& o, const ProgressFn& progress) {
+  const auto start = std::chrono::steady_clock::now();
+  if (input.triangle_count() == 0) return Error{input.name + ": no triangles to encode"};
+  if (input.frame_count() == 0) return Error{input.name + ": no frames to encode"};
+  // Seams and unindexed meshes split vertices that move together, which cuts the face adjacency
+  // the clustering and the locality rule rely on. Fit on the welded mesh; the rig keeps the input's
+  // vertices, each with the weights of its welded vertex.
+  WeldResult weld = weld_coincident_vertices(input);
+  const bool welded = weld.animation.vertex_count() < input.vertex_count();
+  const MeshAnimation& a = welded ? weld.animation : input;
+  if (o.max_influences < 1 || o.max_influences > 4) return Error{"--max-influences must be 1..4"};
+  if (o.refine_iterations < 0) return Error{"--refine must be >= 0"};
+  const double diag = bounding_box_diagonal(input.rest);
+  const size_t T = a.triangle_count();
+  EncodeResult out;
+
+  // Clustering: straight to the bone count, or down to one bone for the tolerance search, whose
+  // merge hierarchy then yields every candidate count without clustering again.
+  const bool search = o.bones <= 0;
+  const double tolerance = o.tolerance > 0 ? o.tolerance : kDefaultTolerance;
+  const int max_bones = std::max(1, std::min<int>(o.max_bones, int(T)));
+  ClusteringOptions co = o.clustering;
+  co.threads = o.threads;
+  co.target_clusters = search ? 1 : std::min<int>(o.bones, int(T));
+  if (search) co.lloyd_sweeps = 0;
+  auto t = std::chrono::steady_clock::now();
+  auto clusters = cluster_faces(a, co, progress);
+  if (!clusters) return clusters.error();
+  out.time.clustering = seconds_since(t);
+  out.lloyd_moves = clusters->lloyd_moves;
+
+  Fit fit;
+  size_t J = 0;
+  if (!search) {
+    J = clusters->errors.size();
+    if (o.stop_after_clustering) {
+      fit.labels = clusters->labels;
+      fit.transforms = clusters->transforms;
+    } else {
+      auto f = fit_bones(a, clusters->labels, J, clusters->transforms, o, out.time, progress);
+      if (!f) return f.error();
+      fit = std::move(*f);
+    }
+  } else {
+    // Binary search for the smallest count meeting the tolerance (the error falls, nearly
+    // monotonically, as bones are added).
+    auto try_count = [&](int n) -> Result<Fit> {
+      std::vector<uint32_t> labels = labels_after(clusters->hierarchy, T - size_t(n), T);
+      auto tt = std::chrono::steady_clock::now();
+      auto tr = fit_cluster_transforms(a, labels, size_t(n), o.threads);
+      out.time.clustering += seconds_since(tt);
+      return fit_bones(a, labels, size_t(n), tr, o, out.time, progress);
+    };
+    int lo = 1, hi = max_bones;
+    std::optional<Fit> best;
+    int best_n = 0;
+    while (lo <= hi) {
+      int mid = lo + (hi - lo) / 2;
+      auto f = try_count(mid);
+      if (!f) return f.error();
+      double e = erms_of(a, f->refine.squared_error.back(), diag);
+      out.tolerance_search.push_back({mid, e});
+      if (e <= tolerance) {
+        best = std::move(*f), best_n = mid;
+        hi = mid - 1;
+      } else {
+        lo = mid + 1;
+        if (mid == max_bones) best = std::move(*f), best_n = mid;  // unreachable: the most bones allowed
+      }
+    }
+    fit = std::move(*best);
+    J = size_t(best_n);
+  }
+  if (o.stop_after_clustering) {
+    // One rigid bone per vertex: the bone of its first triangle.
+    fit.skin.bones.assign(4 * a.vertex_count(), 0);
+    fit.skin.weights.assign(4 * a.vertex_count(), 0.0);
+    for (size_t tr = 0; tr < T; ++tr)
+      for (int m = 0; m < 3; ++m) {
+        size_t v = a.triangles[3 * tr + size_t(m)];
+        if (fit.skin.weights[4 * v] == 0) fit.skin.bones[4 * v] = uint16_t(fit.labels[tr]), fit.skin.weights[4 * v] = 1;
+      }
+    for (size_t v = 0; v < a.vertex_count(); ++v)
+      if (fit.skin.weights[4 * v] == 0) fit.skin.weights[4 * v] = 1;
+    fit.paper_sq = skinning_squared_error(a, fit.skin, fit.transforms, J, o.threads);
+    fit.refine.squared_error = {fit.paper_sq};
+  }
+  out.paper_erms = erms_of(a, fit.paper_sq, diag);
+  out.erms_before_locality = erms_of(a, fit.refine.error_before_locality > 0 ? fit.refine.error_before_locality : fit.refine.squared_error.back(), diag);
+  out.refine = fit.refine;
+
+  // Skeleton, then the rig in topological order.
+  t = std::chrono::steady_clock::now();
+  Skeleton sk = build_skeleton(a, fit.skin, J, fit.transforms, o.skeleton);
+  out.time.skeleton = seconds_since(t);
+  out.joined_components = sk.joined_components;
+  std::vector<uint32_t> new_index(J);
+  for (size_t n = 0; n < J; ++n) new_index[sk.order[n]] = uint32_t(n);
+  Rig& rig = out.rig;
+  if (welded) {
+    fit.skin.bones = unweld(fit.skin.bones, weld.original_to_welded, 4);
+    fit.skin.weights = unweld(fit.skin.weights, weld.original_to_welded, 4);
+  }
+  const size_t V = input.vertex_count(), F = input.frame_count();
+  rig.rest_positions = input.rest;
+  rig.triangles = input.triangles;
+  rig.fps = a.fps;
+  rig.source_name = a.name;
+  rig.skin_bones.resize(4 * V);
+  rig.skin_weights.resize(4 * V);
+  for (size_t i = 0; i < 4 * V; ++i) {
+    rig.skin_weights[i] = float(fit.skin.weights[i]);
+    rig.skin_bones[i] = fit.skin.weights[i] > 0 ? uint16_t(new_index[fit.skin.bones[i]]) : 0;
+  }
+  // Float weights re-summed to 1 per vertex.
+  for (size_t i = 0; i < V; ++i) {
+    float s = 0;
+    for (int k = 0; k < 4; ++k) s += rig.skin_weights[4 * i + size_t(k)];
+    for (int k = 0; k < 4; ++k) rig.skin_weights[4 * i + size_t(k)] /= s;
+  }
+  rig.parents.resize(J);
+  rig.joints.resize(3 * J);
+  rig.bone_names.resize(J);
+  for (size_t n = 0; n < J; ++n) {
+    uint32_t j = sk.order[n];
+    rig.parents[n] = sk.parents[j] < 0 ? -1 : int32_t(new_index[uint32_t(sk.parents[j])]);
+    for (int c = 0; c < 3; ++c) rig.joints[3 * n + size_t(c)] = float(sk.joints[3 * j + size_t(c)]);
+    char name[32];
+    std::snprintf(name, sizeof name, "bone_%02zu", n);
+    rig.bone_names[n] = name;
+  }
+  rig.rotations.resize(4 * F * J);
+  rig.translations.resize(3 * F * J);
+  for (size_t k = 0; k < F; ++k)
+    for (size_t n = 0; n < J; ++n) {
+      const RigidTransform& x = fit.transforms[k * J + sk.order[n]];
+      const size_t o4 = 4 * (k * J + n), o3 = 3 * (k * J + n);
+      rig.rotations[o4] = float(x.quat[1]), rig.rotations[o4 + 1] = float(x.quat[2]);
+      rig.rotations[o4 + 2] = float(x.quat[3]), rig.rotations[o4 + 3] = float(x.quat[0]);
+      for (int c = 0; c < 3; ++c) rig.translations[o3 + size_t(c)] = float(x.translation[size_t(c)]);
+    }
+
+  // Metrics of the rig exactly as built.
+  ErrorAccumulator acc(V, diag);
+  std::vector<float> recon(3 * V);
+  for (size_t k = 0; k < F; ++k) {
+    std::fill(recon.begin(), recon.end(), 0.0f);
+    for (size_t i = 0; i < V; ++i)
+      for (int s = 0; s < 4; ++s) {
+        const float w = rig.skin_weights[4 * i + size_t(s)];
+        if (w == 0) continue;
+        const size_t j = rig.skin_bones[4 * i + size_t(s)];
+        const float* q = &rig.rotations[4 * (k * J + j)];
+        QuatT<float> qq{q[0], q[1], q[2], q[3]};
+        float y[3];
+        quat_rotate(qq, &rig.rest_positions[3 * i], y);
+        for (int c = 0; c < 3; ++c) recon[3 * i + size_t(c)] += w * (y[c] + rig.translations[3 * (k * J + j) + size_t(c)]);
+      }
+    acc.add_frame(input.frame(k), recon);
+  }
+  out.metrics = acc.result();
+  out.time.total = seconds_since(start);
+  return out;
+}
+
+}  // namespace ossify::encoder
