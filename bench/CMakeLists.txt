@@ -1,1 +1,7 @@
-# benchmarks
+# Benchmarks: Google Benchmark for hot loops; dataset tables are scripts beside this file.
+find_package(benchmark REQUIRED)
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+add_executable(bench_encoder bench_encoder.cpp)
+target_link_libraries(bench_encoder PRIVATE ossify_encoder ossify_io benchmark::benchmark Eigen3::Eigen)
+target_compile_definitions(bench_encoder PRIVATE OSSIFY_DEFAULT_DATA_DIR="${PROJECT_SOURCE_DIR}/../shared/data")
+ossify_set_warnings(bench_encoder)

@@ -6,7 +6,7 @@ root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 dir="$("$root/scripts/build.sh")"
 ossify="$dir/tools/ossify"
 sample="$root/samples/data/CesiumMan.glb"
-out="$root/out/demo"
-mkdir -p "$out"
-echo "== ossify info $sample" >&2
+echo "== ossify info $sample --fps 30" >&2
 "$ossify" info "$sample" --fps 30
+echo "== ossify encode $sample --fps 30 --bones 19" >&2
+"$ossify" encode "$sample" --fps 30 --bones 19
