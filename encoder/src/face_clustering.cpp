@@ -8,6 +8,7 @@
 #include <unordered_map>
 
 #include "parallel.h"
+#include "transform_math.h"
 
 namespace ossify::encoder {
 
@@ -89,13 +90,6 @@ struct Candidate {
   }
 };
 
-void rotation_matrix(const RigidTransform& t, double R[9]) {
-  const double w = t.quat[0], x = t.quat[1], y = t.quat[2], z = t.quat[3];
-  const double v[9] = {w * w + x * x - y * y - z * z, 2 * (x * y - w * z), 2 * (x * z + w * y),
-                       2 * (x * y + w * z), w * w - x * x + y * y - z * z, 2 * (y * z - w * x),
-                       2 * (x * z - w * y), 2 * (y * z + w * x), w * w - x * x - y * y + z * z};
-  std::copy(v, v + 9, R);
-}
 
 }  // namespace
 
@@ -111,7 +105,7 @@ double triangle_error(const MeshAnimation& a, size_t t, const std::vector<RigidT
   for (size_t k = 0; k < a.frame_count(); ++k) {
     const RigidTransform& x = tr[k * J + j];
     double R[9];
-    rotation_matrix(x, R);
+    detail::rotation_matrix(x, R);
     const float* f = a.frame(k).data();
     // The residual is linear over the triangle: ∫|d|² = (A/12)(Σ|d_m|² + |Σ d_m|²).
     double sum[3] = {0, 0, 0}, sq = 0;
@@ -167,10 +161,8 @@ std::vector<RigidTransform> fit_cluster_transforms(const MeshAnimation& a, const
       for (size_t j = 0; j < J; ++j) {
         RigidTransform tr = rigid_transform(acc[j]);
         // Undo the centring: pk = R (p0' + c0) + T' + ck  =>  T = T' + ck - R c0.
-        const double w = tr.quat[0], x = tr.quat[1], y = tr.quat[2], z = tr.quat[3];
-        const double R[9] = {w * w + x * x - y * y - z * z, 2 * (x * y - w * z), 2 * (x * z + w * y),
-                             2 * (x * y + w * z), w * w - x * x + y * y - z * z, 2 * (y * z - w * x),
-                             2 * (x * z - w * y), 2 * (y * z + w * x), w * w - x * x - y * y + z * z};
+        double R[9];
+        detail::rotation_matrix(tr, R);
         for (int d = 0; d < 3; ++d)
           tr.translation[size_t(d)] += ck[size_t(d)] - (R[3 * d] * c0[0] + R[3 * d + 1] * c0[1] + R[3 * d + 2] * c0[2]);
         out[k * J + j] = tr;

@@ -4,6 +4,8 @@
 #include <algorithm>
 #include <cmath>
 
+#include "transform_math.h"
+
 namespace ossify::encoder {
 
 RigidRecord triangle_record(const double a[3][3], const double b[3][3]) {
@@ -122,10 +124,8 @@ RigidTransform rigid_transform(const RigidRecord& r) {
     if (q(0) < 0) q = -q;  // one canonical hemisphere
   }
   t.quat = {q(0), q(1), q(2), q(3)};
-  const double w = q(0), x = q(1), y = q(2), z = q(3);
-  const double R[9] = {w * w + x * x - y * y - z * z, 2 * (x * y - w * z), 2 * (x * z + w * y),
-                       2 * (x * y + w * z), w * w - x * x + y * y - z * z, 2 * (y * z - w * x),
-                       2 * (x * z - w * y), 2 * (y * z + w * x), w * w - x * x - y * y + z * z};
+  double R[9];
+  detail::rotation_matrix(t, R);
   const double inv = 1.0 / r.area;
   for (int c = 0; c < 3; ++c)
     t.translation[size_t(c)] = r.pk[c] * inv - (R[3 * c] * r.p0[0] + R[3 * c + 1] * r.p0[1] + R[3 * c + 2] * r.p0[2]) * inv;
