@@ -55,8 +55,9 @@ void cluster_dataset(benchmark::State& state, const char* folder, int bones) {
     auto r = encoder::cluster_faces(*a, {.target_clusters = bones});
     benchmark::DoNotOptimize(r);
   }
-  state.counters["us_per_tri_pose"] = benchmark::Counter(
-      double(a->triangle_count() * a->frame_count()) * 1e-6, benchmark::Counter::kIsIterationInvariantRate | benchmark::Counter::kInvert);
+  // Triangle·poses clustered per second of wall time; the paper's rate is about 7e4 (14 µs each).
+  state.counters["tri_poses_per_s"] =
+      benchmark::Counter(double(a->triangle_count() * a->frame_count()), benchmark::Counter::kIsIterationInvariantRate);
 }
 void BM_ClusterHorseGallop29(benchmark::State& s) { cluster_dataset(s, "horse-gallop", 29); }
 void BM_ClusterCat24(benchmark::State& s) { cluster_dataset(s, "cat-poses", 24); }
