@@ -212,8 +212,7 @@ TEST(Clustering, DeterministicAcrossRunsAndThreads) {
   EXPECT_GT(one->lloyd_moves, 0);
   EXPECT_EQ(one->labels, two->labels);
   EXPECT_EQ(two->labels, again->labels);
-  EXPECT_LE(one->lloyd_moves > 0 ? std::accumulate(one->errors.begin(), one->errors.end(), 0.0) : 0.0,
-            one->error_before_lloyd);
+  EXPECT_LE(std::accumulate(one->errors.begin(), one->errors.end(), 0.0), one->error_before_lloyd);
   // Without the sweeps, the hierarchy replays to the same labels, and gives any coarser count.
   auto plain = cluster_faces(a, {.target_clusters = 5, .lloyd_sweeps = 0});
   ASSERT_TRUE(plain);
@@ -224,9 +223,7 @@ TEST(Clustering, DeterministicAcrossRunsAndThreads) {
 
 TEST(ClusteringData, CheburashkaClustersFollowTrueBones) {
   OSSIFY_REQUIRE_DATA(dir, "cheburashka-gt", true);
-  LoadOptions lo;
-  lo.rest_obj = dir + "/cheburashka.obj";
-  auto a = load_mesh_animation(dir + "/poses", lo);
+  auto a = test::load_cheburashka(dir);
   ASSERT_TRUE(a) << a.message();
   // True weights: libigl ASCII DMAT, header "cols rows", column-major.
   FILE* f = std::fopen((dir + "/cheburashka.DMAT").c_str(), "r");

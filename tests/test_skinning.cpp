@@ -163,9 +163,7 @@ TEST(RigPose, LocalToGlobalReproducesGlobalTransforms) {
 
 TEST(SkinningData, CheburashkaAtElevenBones) {
   OSSIFY_REQUIRE_DATA(dir, "cheburashka-gt", true);
-  LoadOptions lo;
-  lo.rest_obj = dir + "/cheburashka.obj";
-  auto a = load_mesh_animation(dir + "/poses", lo);
+  auto a = test::load_cheburashka(dir);
   ASSERT_TRUE(a) << a.message();
   EncodeOptions o;
   o.bones = 11;

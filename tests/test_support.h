@@ -9,6 +9,8 @@
 #include <filesystem>
 #include <string>
 
+#include "ossify/formats/load_animation.h"
+
 namespace ossify::test {
 
 namespace fs = std::filesystem;
@@ -33,6 +35,13 @@ inline std::string data_path(const std::string& rel, bool extracted) {
   if (var.empty()) GTEST_SKIP() << "dataset " << (rel) << " not found under "                            \
                                 << ((extracted) ? ::ossify::test::extracted_dir() : ::ossify::test::data_dir()) \
                                 << " (set OSSIFY_DATA_DIR to ../shared/data)"
+
+// The cheburashka ground-truth poses with their rest mesh, from the extracted folder `dir`.
+inline Result<MeshAnimation> load_cheburashka(const std::string& dir) {
+  LoadOptions lo;
+  lo.rest_obj = dir + "/cheburashka.obj";
+  return load_mesh_animation(dir + "/poses", lo);
+}
 
 // A fresh folder removed at scope exit.
 struct ScratchDir {

@@ -122,7 +122,8 @@ Result<EncodeResult> encode(const MeshAnimation& input, const EncodeOptions& o, 
         hi = mid - 1;
       } else {
         lo = mid + 1;
-        if (mid == max_bones) best = std::move(*f), best_n = mid;  // unreachable: the most bones allowed
+        // The tolerance is out of reach: keep the largest count allowed.
+        if (mid == max_bones) best = std::move(*f), best_n = mid;
       }
     }
     fit = std::move(*best);
