@@ -2,8 +2,11 @@
 # only dependency is meshoptimizer.
 add_library(ossify_rig STATIC
   src/atomic_file.cpp
+  src/crc32.cpp
   src/mesh_animation.cpp
   src/metrics.cpp
+  src/rig_file.cpp
+  src/rig_reconstruction.cpp
   src/weld.cpp)
 target_include_directories(ossify_rig PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>

@@ -4,14 +4,18 @@
 #include "commands.h"
 #include "json_writer.h"
 #include "ossify/encoder/encode.h"
+#include "ossify/formats/atomic_file.h"
+#include "ossify/formats/rig_file.h"
+#include "ossify/formats/rig_reconstruction.h"
 #include "progress_bar.h"
 
 namespace ossify::cli {
 
 int run_encode(int argc, char** argv) {
   std::set<std::string> values = kInputOptions;
-  values.insert({"--bones", "--tolerance", "--max-influences", "--refine", "--threads", "--stop-after"});
-  auto args = parse_or_report("encode", argc, argv, values, {"--weld", "--no-locality"});
+  values.insert({"--bones", "--tolerance", "--max-influences", "--refine", "--threads", "--stop-after", "-o",
+                 "--position-tolerance", "--rotation-bits", "--translation-tolerance", "--weight-bits"});
+  auto args = parse_or_report("encode", argc, argv, values, {"--weld", "--no-locality", "--lossless"});
   if (!args) return 2;
   if (args->positional().size() != 1) {
     std::fprintf(stderr, "ossify encode: expected one INPUT\n");
@@ -35,6 +39,13 @@ int run_encode(int argc, char** argv) {
     return 2;
   }
   eo.stop_after_clustering = stop == "clustering";
+  const std::string output = args->get("-o");
+  RigQuantization quant;
+  quant.lossless = args->has("--lossless");
+  quant.position_tolerance = args->number("--position-tolerance", quant.position_tolerance, 1e-9, 1.0);
+  quant.translation_tolerance = args->number("--translation-tolerance", quant.translation_tolerance, 1e-9, 1.0);
+  quant.rotation_bits = int(args->integer("--rotation-bits", quant.rotation_bits, 4, 16));
+  quant.weight_bits = int(args->integer("--weight-bits", quant.weight_bits, 1, 16));
   ProgressBar bar(args->has("--quiet"));
   auto progress = [&](std::string_view s, double f) { return bar.update(s, f); };
   auto t0 = std::chrono::steady_clock::now();
@@ -45,7 +56,23 @@ int run_encode(int argc, char** argv) {
   bar.finish();
   if (!result) return fail("encode", input + ": " + result.message());
   const Rig& rig = result->rig;
-  const ErrorMetrics& m = result->metrics;
+  // The figures a user gets are those of the stored file: encode, reload, measure.
+  ErrorMetrics m = result->metrics;
+  SizeMetrics size;
+  double write_s = 0;
+  if (!output.empty()) {
+    auto tw = std::chrono::steady_clock::now();
+    auto bytes = encode_rig_file(rig, quant);
+    if (!bytes) return fail("encode", output + ": " + bytes.message());
+    if (Status st = write_file_atomic(output, *bytes); !st) return fail("encode", st.message());
+    write_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - tw).count();
+    auto stored = load_rig(*bytes);
+    if (!stored) return fail("encode", output + ": the written file does not load back: " + stored.message());
+    auto fm = rig_error(*stored, *anim);
+    if (!fm) return fail("encode", output + ": " + fm.message());
+    m = *fm;
+    size = size_metrics(bytes->size(), anim->frame_count(), anim->vertex_count(), anim->triangle_count());
+  }
   const int threads = eo.threads > 0 ? eo.threads : int(std::max(1u, std::thread::hardware_concurrency()));
   if (args->has("--json")) {
     JsonWriter j;
@@ -55,10 +82,16 @@ int run_encode(int argc, char** argv) {
         .field("frames", anim->frame_count())
         .field("vertices", anim->vertex_count())
         .field("triangles", anim->triangle_count())
+        .field("output", output)
+        .field("file_bytes", size.file_bytes)
+        .field("raw_bytes", size.raw_bytes)
+        .field("ratio", size.ratio)
+        .field("bpvf", size.bpvf)
         .field("rms", m.rms)
         .field("erms", m.erms)
         .field("kg", m.kg)
         .field("max_err", m.max_err)
+        .field("erms_float", result->metrics.erms)
         .field("erms_paper", result->paper_erms)
         .field("erms_before_locality", result->erms_before_locality)
         .field("refine_iterations", result->refine.iterations)
@@ -72,7 +105,8 @@ int run_encode(int argc, char** argv) {
         .field("skinning", result->time.skinning)
         .field("refine", result->time.refine)
         .field("skeleton", result->time.skeleton)
-        .field("total", load_s + result->time.total)
+        .field("write", write_s)
+        .field("total", load_s + result->time.total + write_s)
         .end_object();
     j.field("threads", threads);
     if (!result->tolerance_search.empty()) {
@@ -85,6 +119,9 @@ int run_encode(int argc, char** argv) {
   } else {
     std::printf("%s: %zu bones, erms %.4f (paper pipeline %.4f), kg %.4f, rms %.6g, max_err %.6g\n", input.c_str(),
                 rig.bone_count(), m.erms, result->paper_erms, m.kg, m.rms, m.max_err);
+    if (!output.empty())
+      std::printf("  wrote %s: %zu bytes, ratio %.1f:1, %.3f bits per vertex per frame (float rig erms %.4f)\n",
+                  output.c_str(), size.file_bytes, size.ratio, size.bpvf, result->metrics.erms);
     std::printf("  time: load %.3f s, clustering %.3f s, skinning %.3f s, refine %.3f s (%d iterations), skeleton %.4f s\n",
                 load_s, result->time.clustering, result->time.skinning, result->time.refine, result->refine.iterations,
                 result->time.skeleton);

@@ -1,11 +1,89 @@
+#include <algorithm>
+#include <cctype>
 #include <chrono>
+#include <cstring>
 
 #include "commands.h"
 #include "json_writer.h"
+#include "ossify/formats/atomic_file.h"
 #include "ossify/formats/mesh_animation.h"
+#include "ossify/formats/rig_file.h"
 #include "progress_bar.h"
 
 namespace ossify::cli {
+namespace {
+
+bool ends_with(const std::string& s, const char* suffix) {
+  const size_t n = std::strlen(suffix);
+  return s.size() >= n && std::equal(s.end() - long(n), s.end(), suffix, [](char a, char b) { return std::tolower(a) == b; });
+}
+
+int info_rig(const std::string& path, bool json) {
+  auto file = read_file(path);
+  if (!file) return fail("info", file.message());
+  const std::span<const uint8_t> bytes(reinterpret_cast<const uint8_t*>(file->data()), file->size());
+  auto info = inspect_rig_file(bytes);
+  if (!info) return fail("info", path + ": " + info.message());
+  auto t0 = std::chrono::steady_clock::now();
+  auto rig = load_rig(bytes);
+  const double load_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  if (!rig) return fail("info", path + ": " + rig.message());
+  int root = -1;
+  for (size_t j = 0; j < rig->bone_count() && root < 0; ++j)
+    if (rig->parents[j] < 0) root = int(j);
+  const double diag = bounding_box_diagonal(rig->rest_positions);
+  if (json) {
+    JsonWriter j;
+    j.begin_object()
+        .field("input", path)
+        .field("format", "oss")
+        .field("version", size_t(info->version))
+        .field("file_bytes", info->file_bytes)
+        .field("frames", info->frames)
+        .field("vertices", info->vertices)
+        .field("triangles", info->triangles)
+        .field("fps", double(info->fps))
+        .field("bbox_diag", diag)
+        .field("bones", info->bones)
+        .field("root", root);
+    j.key("parents").begin_array();
+    for (int32_t p : rig->parents) j.value(int(p));
+    j.end_array();
+    j.key("sections").begin_object();
+    for (auto& s : info->sections) j.field(s.tag.c_str(), size_t(s.bytes));
+    j.end_object();
+    j.key("quantization").begin_object().field("lossless", info->lossless);
+    if (!info->lossless)
+      j.field("position_bits", info->position_bits)
+          .field("position_step", double(info->position_step))
+          .field("rotation_bits", info->rotation_bits)
+          .field("translation_step", double(info->translation_step))
+          .field("weight_bits", info->weight_bits)
+          .field("track_layout", info->tracks_frame_major ? "frame-major" : "track-major");
+    j.end_object();
+    j.field("source_name", info->source_name)
+        .field("encoder_settings", info->encoder_settings)
+        .field("load_s", load_s)
+        .field("load_mb_s", load_s > 0 ? double(info->file_bytes) / load_s / 1e6 : 0.0)
+        .end_object();
+    std::printf("%s\n", j.str().c_str());
+  } else {
+    std::printf("%s: Ossify rig v%u, %zu bytes: %zu bones (root %d), %zu frames at %g fps, %zu vertices, %zu triangles\n",
+                path.c_str(), info->version, info->file_bytes, info->bones, root, info->frames, double(info->fps),
+                info->vertices, info->triangles);
+    for (auto& s : info->sections) std::printf("  %s %10u bytes\n", s.tag.c_str(), s.bytes);
+    if (info->lossless)
+      std::printf("  lossless (float32)\n");
+    else
+      std::printf("  quantization: positions %d bits (step %g), rotations %d bits, translation step %g, weights %d bits\n",
+                  info->position_bits, double(info->position_step), info->rotation_bits, double(info->translation_step),
+                  info->weight_bits);
+    if (!info->encoder_settings.empty()) std::printf("  %s\n", info->encoder_settings.c_str());
+  }
+  return 0;
+}
+
+}  // namespace
 
 int run_info(int argc, char** argv) {
   std::set<std::string> values = kInputOptions;
@@ -16,6 +94,7 @@ int run_info(int argc, char** argv) {
     return 2;
   }
   const std::string input = args->positional()[0];
+  if (ends_with(input, ".oss")) return info_rig(input, args->has("--json"));
   LoadOptions options = load_options(*args);
   ProgressBar bar(args->has("--quiet"));
   auto t0 = std::chrono::steady_clock::now();

@@ -5,6 +5,7 @@
 #include <cstdio>
 
 #include "ossify/formats/rig_pose.h"
+#include "ossify/formats/rig_reconstruction.h"
 #include "ossify/formats/weld.h"
 #include "transform_math.h"
 
@@ -164,6 +165,12 @@ Result<EncodeResult> encode(const MeshAnimation& input, const EncodeOptions& o, 
   rig.triangles = input.triangles;
   rig.fps = a.fps;
   rig.source_name = a.name;
+  {
+    char settings[160];
+    std::snprintf(settings, sizeof settings, "ossify encode bones=%zu max_influences=%d refine=%d locality=%s", J,
+                  o.max_influences, o.refine_iterations, o.enforce_locality ? "on" : "off");
+    rig.encoder_settings = settings;
+  }
   rig.skin_bones.resize(4 * V);
   rig.skin_weights.resize(4 * V);
   for (size_t i = 0; i < 4 * V; ++i) {
@@ -199,24 +206,9 @@ Result<EncodeResult> encode(const MeshAnimation& input, const EncodeOptions& o, 
     }
 
   // Metrics of the rig exactly as built.
-  ErrorAccumulator acc(V, diag);
-  std::vector<float> recon(3 * V);
-  for (size_t k = 0; k < F; ++k) {
-    std::fill(recon.begin(), recon.end(), 0.0f);
-    for (size_t i = 0; i < V; ++i)
-      for (int s = 0; s < 4; ++s) {
-        const float w = rig.skin_weights[4 * i + size_t(s)];
-        if (w == 0) continue;
-        const size_t j = rig.skin_bones[4 * i + size_t(s)];
-        const float* q = &rig.rotations[4 * (k * J + j)];
-        QuatT<float> qq{q[0], q[1], q[2], q[3]};
-        float y[3];
-        quat_rotate(qq, &rig.rest_positions[3 * i], y);
-        for (int c = 0; c < 3; ++c) recon[3 * i + size_t(c)] += w * (y[c] + rig.translations[3 * (k * J + j) + size_t(c)]);
-      }
-    acc.add_frame(input.frame(k), recon);
-  }
-  out.metrics = acc.result();
+  auto metrics = rig_error(rig, input);
+  if (!metrics) return metrics.error();
+  out.metrics = *metrics;
   out.time.total = seconds_since(start);
   return out;
 }

@@ -32,7 +32,8 @@ struct Rig {
   std::vector<float> translations;    // F x J x 3, frame-major
 
   float fps = 30.0f;
-  std::string source_name;
+  std::string source_name;       // the input the rig was encoded from (its file or folder name)
+  std::string encoder_settings;  // free text, for example "bones=30 refine=40 max_influences=4"
 
   size_t vertex_count() const { return rest_positions.size() / 3; }
   size_t triangle_count() const { return triangles.size() / 3; }

@@ -1,0 +1,91 @@
+// The .oss rig file (docs/DESIGN.md §6, the byte layout in docs/rig_file.md).
+//
+// A little-endian container: a 24-byte header (magic "OSSR", format version, section count, a
+// CRC-32 over header and section table, the file size), a table of sections (tag, offset, size,
+// CRC-32), then the sections back to back. Everything is validated before any of it is used:
+// truncated data, trailing data, an unknown version, a wrong checksum or an inconsistent section is
+// rejected with a reason, as an Error value.
+//
+// Sections: META (counts, fps, quantization, names), VPOS (rest positions), TRIS (triangles), SKIN
+// (up to 4 bone indices and unorm16 weights per vertex), SKEL (parents, joints, names), TRAK (one
+// track per bone, local to its parent). Quantized streams go through meshoptimizer's vertex codec
+// v0 and the triangles through its index codec.
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "ossify/formats/result.h"
+#include "ossify/formats/rig.h"
+
+namespace ossify {
+
+// The format version this library writes. Loaders accept every version in
+// [kRigFileOldestVersion, kRigFileVersion]; any change to the bytes bumps kRigFileVersion.
+inline constexpr uint32_t kRigFileVersion = 1;
+inline constexpr uint32_t kRigFileOldestVersion = 1;
+
+// How a rig is quantized on its way into the file. Tolerances are relative to d, the diagonal of the
+// rest mesh's bounding box, and bound the error of each stored coordinate.
+struct RigQuantization {
+  // float32 everywhere and global tracks stored as they are: load_rig returns the rig bit for bit.
+  bool lossless = false;
+  // Rest positions: fixed point over the bounding box with step 2·tolerance·d, at most 16 bits.
+  double position_tolerance = 2e-4;
+  // Local rotations through meshopt_encodeFilterQuat: bits per component, 4..16.
+  int rotation_bits = 12;
+  // Local translations: fixed point with step 2·tolerance·d.
+  double translation_tolerance = 2e-4;
+  // Skin weights: each vertex's weights are rounded to multiples of 1/(2^bits − 1), 1..16 bits,
+  // then stored as unorm16 that sum exactly to 65535.
+  int weight_bits = 8;
+};
+
+// What a file states about itself; filled by inspect_rig_file without decoding the payload.
+struct RigFileInfo {
+  struct Section {
+    std::string tag;  // four characters, for example "TRAK"
+    uint32_t bytes = 0;
+  };
+  uint32_t version = 0;
+  size_t file_bytes = 0;
+  std::vector<Section> sections;  // in file order
+  size_t vertices = 0, triangles = 0, bones = 0, frames = 0;
+  float fps = 0;
+  std::string source_name, encoder_settings;
+  // Quantization as stored. For a lossless file only `lossless` is meaningful.
+  bool lossless = false;
+  int position_bits = 0;     // bits per rest-position coordinate
+  float position_step = 0;   // scene units; the error bound per coordinate is step / 2
+  int rotation_bits = 0;
+  float translation_step = 0;
+  int weight_bits = 0;
+  bool tracks_frame_major = false;  // the track layout the writer measured to be smaller
+};
+
+// Checks that `rig` can be stored: consistent sizes, at least one vertex, triangle, bone and frame,
+// triangle indices < V, bone indices < J, topological parents, finite values, unit quaternions
+// within 1e-3. The error says what is wrong.
+Status validate_rig(const Rig& rig);
+
+// Serialises `rig`. Deterministic: the same rig and settings give the same bytes. Fails when
+// validate_rig fails or a setting is out of range.
+Result<std::vector<uint8_t>> encode_rig_file(const Rig& rig, const RigQuantization& quantization = {});
+
+// Validates the header, section table, checksums and META of `bytes` and describes the file.
+Result<RigFileInfo> inspect_rig_file(std::span<const uint8_t> bytes);
+
+// Validates and decodes a whole file. Global tracks are rebuilt from the stored local tracks. Any
+// byte sequence gives either a Rig that passes validate_rig or an Error; it never crashes.
+Result<Rig> load_rig(std::span<const uint8_t> bytes);
+
+// encode_rig_file, then an atomic write (temporary file and rename). Errors name `path`.
+Status write_rig_file(const std::string& path, const Rig& rig, const RigQuantization& quantization = {});
+
+// Reads and loads `path`; errors name it.
+Result<Rig> read_rig_file(const std::string& path);
+
+}  // namespace ossify

@@ -1,0 +1,24 @@
+// The rig's reconstruction of its input, straight from the stored quaternions: the scalar
+// reference that the encoder's metrics, `ossify eval --cpu` and the tests share.
+// Index letters: i vertex, j bone, k frame.
+#pragma once
+
+#include <cstddef>
+#include <span>
+
+#include "ossify/formats/mesh_animation.h"
+#include "ossify/formats/metrics.h"
+#include "ossify/formats/result.h"
+#include "ossify/formats/rig.h"
+
+namespace ossify {
+
+// Linear-blend skinning of frame k: out_i = Σ_s w_is (R_jk rest_i + t_jk). `out` holds V x 3
+// floats; k < rig.frame_count(). Accumulates in float, in slot order.
+void reconstruct_frame(const Rig& rig, size_t k, std::span<float> out);
+
+// The metrics of DESIGN.md §4 of `rig` against every frame of `animation`, with d the diagonal of
+// the rig's rest mesh. Fails, naming both counts, when the vertex or frame counts differ.
+Result<ErrorMetrics> rig_error(const Rig& rig, const MeshAnimation& animation);
+
+}  // namespace ossify

@@ -1,0 +1,836 @@
+#include "ossify/formats/rig_file.h"
+
+#include <meshoptimizer.h>
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <cstring>
+#include <limits>
+#include <numeric>
+
+#include "ossify/formats/atomic_file.h"
+#include "ossify/formats/crc32.h"
+#include "ossify/formats/mesh_animation.h"
+#include "ossify/formats/rig_pose.h"
+
+namespace ossify {
+namespace {
+
+constexpr char kMagic[4] = {'O', 'S', 'S', 'R'};
+constexpr size_t kHeaderBytes = 24;
+constexpr size_t kTableEntryBytes = 16;
+constexpr uint32_t kFlagLossless = 1u << 0;
+constexpr uint32_t kFlagFrameMajor = 1u << 1;
+constexpr uint32_t kKnownFlags = kFlagLossless | kFlagFrameMajor;
+
+// Section tags in file order. Every v1 file has each exactly once.
+constexpr std::array<std::array<char, 4>, 6> kTags = {{{'M', 'E', 'T', 'A'},
+                                                       {'V', 'P', 'O', 'S'},
+                                                       {'T', 'R', 'I', 'S'},
+                                                       {'S', 'K', 'I', 'N'},
+                                                       {'S', 'K', 'E', 'L'},
+                                                       {'T', 'R', 'A', 'K'}}};
+enum SectionIndex { kMeta, kVpos, kTris, kSkin, kSkel, kTrak, kSectionCount };
+
+uint32_t tag_value(const std::array<char, 4>& t) {
+  return uint32_t(uint8_t(t[0])) | uint32_t(uint8_t(t[1])) << 8 | uint32_t(uint8_t(t[2])) << 16 |
+         uint32_t(uint8_t(t[3])) << 24;
+}
+std::string tag_text(uint32_t v) {
+  std::string s;
+  for (int i = 0; i < 4; ++i) {
+    const char c = char((v >> (8 * i)) & 0xff);
+    s += (c >= 0x20 && c < 0x7f) ? c : '?';
+  }
+  return s;
+}
+
+// ---- little-endian byte writer and a bounds-checked reader ----
+
+class Writer {
+ public:
+  std::vector<uint8_t> bytes;
+  void u8(uint8_t v) { bytes.push_back(v); }
+  void u32(uint32_t v) {
+    for (int i = 0; i < 4; ++i) bytes.push_back(uint8_t(v >> (8 * i)));
+  }
+  void u64(uint64_t v) {
+    for (int i = 0; i < 8; ++i) bytes.push_back(uint8_t(v >> (8 * i)));
+  }
+  void i32(int32_t v) { u32(uint32_t(v)); }
+  void f32(float v) { u32(std::bit_cast<uint32_t>(v)); }
+  void str(const std::string& s) {
+    u32(uint32_t(s.size()));
+    raw(s.data(), s.size());
+  }
+  void raw(const void* p, size_t n) {
+    const auto* b = static_cast<const uint8_t*>(p);
+    bytes.insert(bytes.end(), b, b + n);
+  }
+};
+
+class Reader {
+ public:
+  Reader(std::span<const uint8_t> b, const char* section) : b_(b), section_(section) {}
+  bool failed() const { return !error_.empty(); }
+  const std::string& error() const { return error_; }
+  bool at_end() const { return pos_ == b_.size(); }
+  void fail(const std::string& what) {
+    if (error_.empty()) error_ = std::string("section ") + section_ + ": " + what;
+  }
+  std::span<const uint8_t> take(size_t n, const char* what) {
+    if (failed()) return {};
+    if (n > b_.size() - pos_) {
+      fail(std::string("truncated ") + what);
+      return {};
+    }
+    auto s = b_.subspan(pos_, n);
+    pos_ += n;
+    return s;
+  }
+  uint8_t u8(const char* what) {
+    auto s = take(1, what);
+    return s.empty() ? 0 : s[0];
+  }
+  uint32_t u32(const char* what) {
+    auto s = take(4, what);
+    if (s.empty()) return 0;
+    return uint32_t(s[0]) | uint32_t(s[1]) << 8 | uint32_t(s[2]) << 16 | uint32_t(s[3]) << 24;
+  }
+  int32_t i32(const char* what) { return int32_t(u32(what)); }
+  float f32(const char* what) { return std::bit_cast<float>(u32(what)); }
+  std::string str(const char* what) {
+    const uint32_t n = u32(what);
+    auto s = take(n, what);
+    return std::string(s.begin(), s.end());
+  }
+
+ private:
+  std::span<const uint8_t> b_;
+  size_t pos_ = 0;
+  const char* section_;
+  std::string error_;
+};
+
+// ---- meshoptimizer streams, each prefixed by its encoded size ----
+
+void put_vertex_stream(Writer& w, const void* data, size_t count, size_t element_size) {
+  meshopt_encodeVertexVersion(0);  // the only version meshoptimizer 0.18 writes and every decoder reads
+  std::vector<uint8_t> buf(meshopt_encodeVertexBufferBound(count, element_size));
+  const size_t n = meshopt_encodeVertexBuffer(buf.data(), buf.size(), data, count, element_size);
+  w.u32(uint32_t(n));
+  w.raw(buf.data(), n);
+}
+
+size_t vertex_stream_size(const void* data, size_t count, size_t element_size) {
+  Writer w;
+  put_vertex_stream(w, data, count, element_size);
+  return w.bytes.size();
+}
+
+// The vertex codec spends at least 2 bits per 16 bytes of output, so a stream can never decode to
+// more than 64 times its size (plus a block's slack); anything claiming more is corrupt, and is
+// refused before any allocation.
+bool plausible_expansion(size_t encoded, size_t count, size_t element_size) {
+  return count <= (size_t(1) << 40) / element_size && count * element_size <= 64 * encoded + 65536;
+}
+
+template <class T>
+bool get_vertex_stream(Reader& r, std::vector<T>& out, size_t count, size_t element_size, const char* what) {
+  const uint32_t n = r.u32(what);
+  auto s = r.take(n, what);
+  if (r.failed()) return false;
+  if (!plausible_expansion(n, count, element_size)) {
+    r.fail(std::string(what) + ": " + std::to_string(n) + " bytes cannot hold " + std::to_string(count) + " elements");
+    return false;
+  }
+  out.assign(count * element_size / sizeof(T), T{});
+  if (meshopt_decodeVertexBuffer(out.data(), count, element_size, s.data(), s.size()) != 0) {
+    r.fail(std::string(what) + ": the vertex codec rejected the data");
+    return false;
+  }
+  return true;
+}
+
+// ---- quantization helpers ----
+
+struct PositionGrid {
+  float origin[3] = {0, 0, 0};
+  float step = 1;
+  int bits = 1;
+};
+
+PositionGrid position_grid(std::span<const float> positions, double tolerance) {
+  PositionGrid g;
+  float lo[3] = {std::numeric_limits<float>::max(), std::numeric_limits<float>::max(), std::numeric_limits<float>::max()};
+  float hi[3] = {-lo[0], -lo[1], -lo[2]};
+  for (size_t i = 0; i + 2 < positions.size(); i += 3)
+    for (int c = 0; c < 3; ++c) lo[c] = std::min(lo[c], positions[i + size_t(c)]), hi[c] = std::max(hi[c], positions[i + size_t(c)]);
+  double extent = 0;
+  for (int c = 0; c < 3; ++c) g.origin[c] = lo[c], extent = std::max(extent, double(hi[c]) - lo[c]);
+  const double diag = bounding_box_diagonal(positions);
+  double step = 2 * tolerance * diag;
+  if (!(step > 0)) step = extent > 0 ? extent / 65535 : 1.0;
+  int bits = 1;
+  while (bits < 16 && extent / step > double((1u << bits) - 1)) ++bits;
+  if (extent / step > double((1u << bits) - 1)) step = extent / 65535;
+  g.step = float(step);
+  // Float rounding of the step must not push the top of the box past the grid.
+  while (double(g.step) * ((1u << bits) - 1) < extent) g.step = std::nextafter(g.step, std::numeric_limits<float>::max());
+  g.bits = bits;
+  return g;
+}
+
+float dequantize_position(const PositionGrid& g, int c, uint16_t q) { return g.origin[c] + float(q) * g.step; }
+
+// unorm16 of a weight stored as q / (2^bits − 1), rounded to nearest.
+uint32_t weight_unorm16(uint32_t q, uint32_t max_q) { return uint32_t((uint64_t(q) * 65535 * 2 + max_q) / (2 * uint64_t(max_q))); }
+
+// Insertion sort of the first n (<= 4) entries; std::sort trips GCC 12's -Warray-bounds here.
+template <class T>
+void sort_small(std::array<T, 4>& a, int n) {
+  for (int i = 1; i < n; ++i)
+    for (int k = i; k > 0 && a[size_t(k)] < a[size_t(k - 1)]; --k) std::swap(a[size_t(k)], a[size_t(k - 1)]);
+}
+
+float decode_quat_component(int16_t v) { return float(v) / 32767.0f; }
+
+void normalize4(float* q) {
+  const float n = std::sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]);
+  if (n > 0)
+    for (int c = 0; c < 4; ++c) q[c] /= n;
+  else
+    q[0] = q[1] = q[2] = 0, q[3] = 1;
+}
+
+bool finite_all(std::span<const float> v) {
+  return std::all_of(v.begin(), v.end(), [](float x) { return std::isfinite(x); });
+}
+
+struct Meta {
+  uint32_t flags = 0;
+  uint32_t V = 0, T = 0, J = 0, F = 0;
+  float fps = 0;
+  PositionGrid grid;
+  int rotation_bits = 0, weight_bits = 0;
+  float translation_step = 0;
+  std::string source_name, encoder_settings;
+};
+
+struct Parsed {
+  uint32_t version = 0;
+  std::array<std::span<const uint8_t>, kSectionCount> sections;
+  Meta meta;
+};
+
+Status parse_meta(std::span<const uint8_t> bytes, Meta& m) {
+  Reader r(bytes, "META");
+  m.flags = r.u32("flags");
+  m.V = r.u32("vertex count");
+  m.T = r.u32("triangle count");
+  m.J = r.u32("bone count");
+  m.F = r.u32("frame count");
+  m.fps = r.f32("fps");
+  for (int c = 0; c < 3; ++c) m.grid.origin[c] = r.f32("position origin");
+  m.grid.step = r.f32("position step");
+  m.grid.bits = r.u8("position bits");
+  m.rotation_bits = r.u8("rotation bits");
+  m.weight_bits = r.u8("weight bits");
+  const uint8_t reserved = r.u8("reserved byte");
+  m.translation_step = r.f32("translation step");
+  m.source_name = r.str("source name");
+  m.encoder_settings = r.str("encoder settings");
+  if (r.failed()) return Error{r.error()};
+  if (!r.at_end()) return Error{"section META: unexpected bytes after the encoder settings"};
+  if (m.flags & ~kKnownFlags) return Error{"section META: unknown flags " + std::to_string(m.flags)};
+  if (reserved != 0) return Error{"section META: reserved byte is not zero"};
+  if (m.V == 0 || m.T == 0 || m.J == 0 || m.F == 0)
+    return Error{"section META: a rig needs at least one vertex, triangle, bone and frame"};
+  if (m.J > 65535) return Error{"section META: more than 65535 bones"};
+  if (!(std::isfinite(m.fps) && m.fps > 0)) return Error{"section META: fps is not a positive number"};
+  if (!(m.flags & kFlagLossless)) {
+    if (m.grid.bits < 1 || m.grid.bits > 16) return Error{"section META: position bits outside 1..16"};
+    if (!(std::isfinite(m.grid.step) && m.grid.step > 0) || !finite_all(m.grid.origin))
+      return Error{"section META: bad position grid"};
+    if (m.rotation_bits < 4 || m.rotation_bits > 16) return Error{"section META: rotation bits outside 4..16"};
+    if (m.weight_bits < 1 || m.weight_bits > 16) return Error{"section META: weight bits outside 1..16"};
+    if (!(std::isfinite(m.translation_step) && m.translation_step > 0))
+      return Error{"section META: translation step is not a positive number"};
+  }
+  return {};
+}
+
+Result<Parsed> parse_container(std::span<const uint8_t> b) {
+  Parsed p;
+  auto u32_at = [&](size_t o) {
+    return uint32_t(b[o]) | uint32_t(b[o + 1]) << 8 | uint32_t(b[o + 2]) << 16 | uint32_t(b[o + 3]) << 24;
+  };
+  if (b.size() < kHeaderBytes)
+    return Error{"truncated: " + std::to_string(b.size()) + " bytes, shorter than the 24-byte header"};
+  if (std::memcmp(b.data(), kMagic, 4) != 0) return Error{"not an Ossify rig file (the magic tag is not OSSR)"};
+  p.version = u32_at(4);
+  if (p.version < kRigFileOldestVersion || p.version > kRigFileVersion)
+    return Error{"unsupported format version " + std::to_string(p.version) + " (this build reads " +
+                 std::to_string(kRigFileOldestVersion) + ".." + std::to_string(kRigFileVersion) + ")"};
+  const uint64_t file_size = uint64_t(u32_at(8)) | uint64_t(u32_at(12)) << 32;
+  if (file_size > b.size())
+    return Error{"truncated: the header says " + std::to_string(file_size) + " bytes, the file has " +
+                 std::to_string(b.size())};
+  if (file_size < b.size())
+    return Error{"trailing data: the header says " + std::to_string(file_size) + " bytes, the file has " +
+                 std::to_string(b.size())};
+  const uint32_t count = u32_at(16);
+  if (count != kSectionCount)
+    return Error{"bad section count " + std::to_string(count) + " (version 1 has " + std::to_string(int(kSectionCount)) + ")"};
+  const size_t table_end = kHeaderBytes + kTableEntryBytes * count;
+  if (table_end > b.size()) return Error{"truncated section table"};
+  uint32_t crc = crc32(b.subspan(0, 20));
+  crc = crc32(b.subspan(kHeaderBytes, table_end - kHeaderBytes), crc);
+  if (crc != u32_at(20)) return Error{"header checksum mismatch (the header or section table is corrupt)"};
+  size_t expected_offset = table_end;
+  for (uint32_t s = 0; s < count; ++s) {
+    const size_t e = kHeaderBytes + kTableEntryBytes * s;
+    const uint32_t tag = u32_at(e), offset = u32_at(e + 4), size = u32_at(e + 8), sum = u32_at(e + 12);
+    if (tag != tag_value(kTags[s]))
+      return Error{"section " + std::to_string(s) + " is '" + tag_text(tag) + "', expected '" +
+                   tag_text(tag_value(kTags[s])) + "'"};
+    if (offset != expected_offset) return Error{"section " + tag_text(tag) + " is not where the table says"};
+    if (size > b.size() - offset) return Error{"section " + tag_text(tag) + " runs past the end of the file"};
+    auto bytes = b.subspan(offset, size);
+    if (crc32(bytes) != sum) return Error{"section " + tag_text(tag) + " checksum mismatch (the section is corrupt)"};
+    p.sections[s] = bytes;
+    expected_offset = size_t(offset) + size;
+  }
+  if (expected_offset != b.size()) return Error{"trailing data after the last section"};
+  if (Status st = parse_meta(p.sections[kMeta], p.meta); !st) return Error{st.message()};
+  return p;
+}
+
+// ---- section encoders ----
+
+std::vector<uint8_t> encode_positions(const Rig& rig, const RigQuantization& q, const PositionGrid& g) {
+  Writer w;
+  const size_t V = rig.vertex_count();
+  if (q.lossless) {
+    put_vertex_stream(w, rig.rest_positions.data(), V, 12);
+    return w.bytes;
+  }
+  std::vector<uint16_t> qp(4 * V, 0);
+  const double maxq = double((1u << g.bits) - 1);
+  for (size_t i = 0; i < V; ++i)
+    for (int c = 0; c < 3; ++c) {
+      const double v = std::round((double(rig.rest_positions[3 * i + size_t(c)]) - g.origin[c]) / g.step);
+      qp[4 * i + size_t(c)] = uint16_t(std::clamp(v, 0.0, maxq));
+    }
+  put_vertex_stream(w, qp.data(), V, 8);
+  return w.bytes;
+}
+
+std::vector<uint8_t> encode_triangles(const Rig& rig, const RigQuantization& q) {
+  Writer w;
+  const size_t T = rig.triangle_count(), V = rig.vertex_count();
+  if (q.lossless) {
+    w.u8(0);  // raw, in order
+    put_vertex_stream(w, rig.triangles.data(), T, 12);
+    return w.bytes;
+  }
+  // Triangle order carries no meaning, so reorder it for the vertex cache, which the index codec
+  // rewards; vertex numbering stays as the input's, so every per-vertex stream keeps its order.
+  std::vector<uint32_t> tris(rig.triangles.size());
+  meshopt_optimizeVertexCache(tris.data(), rig.triangles.data(), tris.size(), V);
+  meshopt_encodeIndexVersion(1);
+  std::vector<uint8_t> buf(meshopt_encodeIndexBufferBound(tris.size(), V));
+  const size_t n = meshopt_encodeIndexBuffer(buf.data(), buf.size(), tris.data(), tris.size());
+  w.u8(1);  // index codec
+  w.u32(uint32_t(n));
+  w.raw(buf.data(), n);
+  return w.bytes;
+}
+
+std::vector<uint8_t> encode_skin(const Rig& rig, const RigQuantization& q) {
+  Writer w;
+  const size_t V = rig.vertex_count(), J = rig.bone_count();
+  if (q.lossless) {
+    w.u8(2);
+    put_vertex_stream(w, rig.skin_bones.data(), V, 8);
+    put_vertex_stream(w, rig.skin_weights.data(), V, 16);
+    return w.bytes;
+  }
+  const int width = J <= 255 ? 1 : 2;
+  const uint32_t sentinel = width == 1 ? 0xffu : 0xffffu;
+  const uint32_t max_q = (1u << q.weight_bits) - 1;
+  std::vector<uint8_t> bones8(width == 1 ? 4 * V : 0, uint8_t(sentinel));
+  std::vector<uint16_t> bones16(width == 2 ? 4 * V : 0, uint16_t(sentinel));
+  std::vector<uint16_t> weights(4 * V, 0);
+  for (size_t i = 0; i < V; ++i) {
+    // Influences sorted by bone index, so that neighbours with the same bones store the same bytes.
+    std::array<std::pair<uint32_t, double>, 4> inf{};
+    int n = 0;
+    for (int s = 0; s < 4; ++s) {
+      const float wt = rig.skin_weights[4 * i + size_t(s)];
+      if (!(wt > 0)) continue;
+      const uint32_t b = rig.skin_bones[4 * i + size_t(s)];
+      auto it = std::find_if(inf.begin(), inf.begin() + n, [&](auto& e) { return e.first == b; });
+      if (it != inf.begin() + n)
+        it->second += wt;
+      else
+        inf[size_t(n++)] = {b, wt};
+    }
+    sort_small(inf, n);
+    // Largest-remainder rounding to integers that sum to max_q; influences that round to 0 go.
+    double sum = 0;
+    for (int s = 0; s < n; ++s) sum += inf[size_t(s)].second;
+    std::array<uint32_t, 4> qs{};
+    std::array<std::pair<double, int>, 4> frac{};
+    uint32_t total = 0;
+    for (int s = 0; s < n; ++s) {
+      const double x = inf[size_t(s)].second / sum * max_q;
+      qs[size_t(s)] = uint32_t(std::floor(x));
+      total += qs[size_t(s)];
+      frac[size_t(s)] = {-(x - std::floor(x)), s};
+    }
+    sort_small(frac, n);
+    for (int s = 0; total < max_q; ++s, ++total) ++qs[size_t(frac[size_t(s % n)].second)];
+    int m = 0;
+    for (int s = 0; s < n; ++s)
+      if (qs[size_t(s)] > 0) inf[size_t(m)] = inf[size_t(s)], qs[size_t(m)] = qs[size_t(s)], ++m;
+    for (int s = 0; s < m; ++s) {
+      if (width == 1)
+        bones8[4 * i + size_t(s)] = uint8_t(inf[size_t(s)].first);
+      else
+        bones16[4 * i + size_t(s)] = uint16_t(inf[size_t(s)].first);
+      if (s + 1 < m) weights[4 * i + size_t(s)] = uint16_t(qs[size_t(s)]);  // the last one is implied
+    }
+  }
+  w.u8(uint8_t(width));
+  if (width == 1)
+    put_vertex_stream(w, bones8.data(), V, 4);
+  else
+    put_vertex_stream(w, bones16.data(), V, 8);
+  put_vertex_stream(w, weights.data(), V, 8);
+  return w.bytes;
+}
+
+std::vector<uint8_t> encode_skeleton(const Rig& rig) {
+  Writer w;
+  w.u32(uint32_t(rig.bone_count()));
+  for (int32_t p : rig.parents) w.i32(p);
+  for (float v : rig.joints) w.f32(v);
+  for (size_t j = 0; j < rig.bone_count(); ++j) w.str(j < rig.bone_names.size() ? rig.bone_names[j] : std::string());
+  return w.bytes;
+}
+
+// Quantized local tracks, with error compensation: each bone's local transform is taken relative
+// to its parent's *decoded* global transform, so quantization error does not accumulate down the
+// chain. `frame_major` picks the element order e = k·J + j (else j·F + k).
+struct QuantizedTracks {
+  std::vector<int16_t> rotations;     // F x J x 4, from meshopt_encodeFilterQuat
+  std::vector<int32_t> translations;  // F x J x 3 (x, y, z, 0 padding is not needed: 12 bytes)
+};
+
+QuantizedTracks quantize_tracks(const Rig& rig, const RigQuantization& q, float translation_step) {
+  const size_t J = rig.bone_count(), F = rig.frame_count();
+  QuantizedTracks out;
+  out.rotations.resize(4 * F * J);
+  out.translations.resize(3 * F * J);
+  std::vector<float> g_rot(4 * J), g_trans(3 * J), l_rot(4 * J), l_trans(3 * J), d_rot(4 * J), d_trans(3 * J);
+  std::span<const int32_t> parents(rig.parents);
+  std::span<const float> joints(rig.joints);
+  for (size_t k = 0; k < F; ++k) {
+    for (size_t j = 0; j < J; ++j) {
+      // Original global of j; decoded global of its parent (already computed, parents[j] < j).
+      std::copy_n(&rig.rotations[4 * (k * J + j)], 4, &d_rot[4 * j]);
+      std::copy_n(&rig.translations[3 * (k * J + j)], 3, &d_trans[3 * j]);
+      global_to_local_bone<float>(j, parents, joints, d_rot, d_trans, l_rot, l_trans);
+      int16_t* qr = &out.rotations[4 * (k * J + j)];
+      normalize4(&l_rot[4 * j]);
+      meshopt_encodeFilterQuat(qr, 1, 8, q.rotation_bits, &l_rot[4 * j]);
+      int16_t dec[4] = {qr[0], qr[1], qr[2], qr[3]};
+      meshopt_decodeFilterQuat(dec, 1, 8);
+      for (int c = 0; c < 4; ++c) l_rot[4 * j + size_t(c)] = decode_quat_component(dec[c]);
+      normalize4(&l_rot[4 * j]);
+      for (int c = 0; c < 3; ++c) {
+        const double v = std::round(double(l_trans[3 * j + size_t(c)]) / translation_step);
+        const int32_t qi = int32_t(std::clamp(v, -2147483647.0, 2147483647.0));
+        out.translations[3 * (k * J + j) + size_t(c)] = qi;
+        l_trans[3 * j + size_t(c)] = float(qi) * translation_step;
+      }
+      local_to_global_bone<float>(j, parents, joints, l_rot, l_trans, d_rot, d_trans);
+    }
+  }
+  return out;
+}
+
+template <class T>
+std::vector<T> reorder(const std::vector<T>& frame_major, size_t F, size_t J, size_t width, bool to_frame_major) {
+  if (to_frame_major) return frame_major;
+  std::vector<T> out(frame_major.size());
+  for (size_t k = 0; k < F; ++k)
+    for (size_t j = 0; j < J; ++j) std::copy_n(&frame_major[width * (k * J + j)], width, &out[width * (j * F + k)]);
+  return out;
+}
+
+std::vector<uint8_t> encode_tracks(const Rig& rig, const RigQuantization& q, float translation_step, bool& frame_major) {
+  const size_t J = rig.bone_count(), F = rig.frame_count();
+  Writer w;
+  if (q.lossless) {
+    frame_major = true;  // global tracks exactly as in the rig
+    put_vertex_stream(w, rig.rotations.data(), F * J, 16);
+    put_vertex_stream(w, rig.translations.data(), F * J, 12);
+    return w.bytes;
+  }
+  const QuantizedTracks t = quantize_tracks(rig, q, translation_step);
+  // Both layouts, keep the smaller: track-major keeps a bone's frames adjacent (smooth motion,
+  // small deltas); frame-major keeps sibling bones adjacent. Which wins depends on the clip.
+  size_t best = std::numeric_limits<size_t>::max();
+  for (bool fm : {false, true}) {
+    const auto r = reorder(t.rotations, F, J, 4, fm);
+    const auto tr = reorder(t.translations, F, J, 3, fm);
+    const size_t n = vertex_stream_size(r.data(), F * J, 8) + vertex_stream_size(tr.data(), F * J, 12);
+    if (n < best) best = n, frame_major = fm;
+  }
+  const auto r = reorder(t.rotations, F, J, 4, frame_major);
+  const auto tr = reorder(t.translations, F, J, 3, frame_major);
+  put_vertex_stream(w, r.data(), F * J, 8);
+  put_vertex_stream(w, tr.data(), F * J, 12);
+  return w.bytes;
+}
+
+// ---- section decoders ----
+
+Status decode_positions(std::span<const uint8_t> bytes, const Meta& m, Rig& rig) {
+  Reader r(bytes, "VPOS");
+  if (m.flags & kFlagLossless) {
+    if (!get_vertex_stream(r, rig.rest_positions, m.V, 12, "rest positions")) return Error{r.error()};
+  } else {
+    std::vector<uint16_t> qp;
+    if (!get_vertex_stream(r, qp, m.V, 8, "rest positions")) return Error{r.error()};
+    rig.rest_positions.resize(3 * size_t(m.V));
+    const uint32_t maxq = (1u << m.grid.bits) - 1;
+    for (size_t i = 0; i < m.V; ++i)
+      for (int c = 0; c < 3; ++c) {
+        const uint16_t v = qp[4 * i + size_t(c)];
+        if (v > maxq) return Error{"section VPOS: a coordinate exceeds the stated " + std::to_string(m.grid.bits) + " bits"};
+        rig.rest_positions[3 * i + size_t(c)] = dequantize_position(m.grid, c, v);
+      }
+  }
+  if (!r.at_end()) return Error{"section VPOS: unexpected bytes after the positions"};
+  if (!finite_all(rig.rest_positions)) return Error{"section VPOS: a position is not finite"};
+  return {};
+}
+
+Status decode_triangles(std::span<const uint8_t> bytes, const Meta& m, Rig& rig) {
+  Reader r(bytes, "TRIS");
+  const uint8_t mode = r.u8("mode");
+  if (r.failed()) return Error{r.error()};
+  if (mode == 0) {
+    if (!get_vertex_stream(r, rig.triangles, m.T, 12, "triangles")) return Error{r.error()};
+  } else if (mode == 1) {
+    const uint32_t n = r.u32("index stream size");
+    auto s = r.take(n, "index stream");
+    if (r.failed()) return Error{r.error()};
+    if (m.T > s.size())  // the index codec spends at least one byte per triangle
+      return Error{"section TRIS: " + std::to_string(n) + " bytes cannot hold " + std::to_string(m.T) + " triangles"};
+    rig.triangles.assign(3 * size_t(m.T), 0);
+    if (meshopt_decodeIndexBuffer(rig.triangles.data(), rig.triangles.size(), 4, s.data(), s.size()) != 0)
+      return Error{"section TRIS: the index codec rejected the data"};
+  } else {
+    return Error{"section TRIS: unknown mode " + std::to_string(mode)};
+  }
+  if (!r.at_end()) return Error{"section TRIS: unexpected bytes after the triangles"};
+  for (uint32_t v : rig.triangles)
+    if (v >= m.V) return Error{"section TRIS: vertex index " + std::to_string(v) + " is out of range"};
+  return {};
+}
+
+Status decode_skin(std::span<const uint8_t> bytes, const Meta& m, Rig& rig) {
+  Reader r(bytes, "SKIN");
+  const uint8_t width = r.u8("index width");
+  if (r.failed()) return Error{r.error()};
+  const size_t V = m.V;
+  if (m.flags & kFlagLossless) {
+    if (width != 2) return Error{"section SKIN: a lossless file stores 16-bit bone indices"};
+    if (!get_vertex_stream(r, rig.skin_bones, V, 8, "bone indices") ||
+        !get_vertex_stream(r, rig.skin_weights, V, 16, "weights"))
+      return Error{r.error()};
+    if (!r.at_end()) return Error{"section SKIN: unexpected bytes after the weights"};
+    return {};
+  }
+  if (width != 1 && width != 2) return Error{"section SKIN: index width " + std::to_string(width) + " is neither 1 nor 2"};
+  if (width == 1 && m.J > 255) return Error{"section SKIN: 8-bit indices cannot name " + std::to_string(m.J) + " bones"};
+  std::vector<uint8_t> b8;
+  std::vector<uint16_t> b16, q;
+  const bool ok = width == 1 ? get_vertex_stream(r, b8, V, 4, "bone indices") : get_vertex_stream(r, b16, V, 8, "bone indices");
+  if (!ok || !get_vertex_stream(r, q, V, 8, "weights")) return Error{r.error()};
+  if (!r.at_end()) return Error{"section SKIN: unexpected bytes after the weights"};
+  const uint32_t sentinel = width == 1 ? 0xffu : 0xffffu, max_q = (1u << m.weight_bits) - 1;
+  rig.skin_bones.assign(4 * V, 0);
+  rig.skin_weights.assign(4 * V, 0.0f);
+  for (size_t i = 0; i < V; ++i) {
+    int n = 0;
+    for (int s = 0; s < 4; ++s) {
+      const uint32_t b = width == 1 ? b8[4 * i + size_t(s)] : b16[4 * i + size_t(s)];
+      if (b == sentinel) continue;
+      if (n != s) return Error{"section SKIN: vertex " + std::to_string(i) + " has a gap among its influences"};
+      if (b >= m.J) return Error{"section SKIN: vertex " + std::to_string(i) + " names bone " + std::to_string(b) + " of " + std::to_string(m.J)};
+      rig.skin_bones[4 * i + size_t(s)] = uint16_t(b);
+      ++n;
+    }
+    if (n == 0) return Error{"section SKIN: vertex " + std::to_string(i) + " has no influence"};
+    uint32_t sum = 0;
+    for (int s = 0; s < 4; ++s) {
+      const uint32_t qs = q[4 * i + size_t(s)];
+      if (s + 1 >= n) {
+        if (qs != 0) return Error{"section SKIN: vertex " + std::to_string(i) + " stores a weight in an unused slot"};
+        continue;
+      }
+      if (qs > max_q) return Error{"section SKIN: vertex " + std::to_string(i) + " has a weight above 1"};
+      const uint32_t u = weight_unorm16(qs, max_q);
+      sum += u;
+      rig.skin_weights[4 * i + size_t(s)] = float(u) / 65535.0f;
+    }
+    if (sum > 65535) return Error{"section SKIN: vertex " + std::to_string(i) + " has weights summing above 1"};
+    rig.skin_weights[4 * i + size_t(n - 1)] = float(65535 - sum) / 65535.0f;
+  }
+  return {};
+}
+
+Status decode_skeleton(std::span<const uint8_t> bytes, const Meta& m, Rig& rig) {
+  Reader r(bytes, "SKEL");
+  const uint32_t J = r.u32("bone count");
+  if (r.failed()) return Error{r.error()};
+  if (J != m.J) return Error{"section SKEL: " + std::to_string(J) + " bones, META says " + std::to_string(m.J)};
+  if (bytes.size() < 4 + size_t(J) * 20) return Error{"section SKEL: truncated"};
+  rig.parents.resize(J);
+  rig.joints.resize(3 * size_t(J));
+  rig.bone_names.resize(J);
+  for (uint32_t j = 0; j < J; ++j) {
+    rig.parents[j] = r.i32("parents");
+    if (rig.parents[j] < -1 || rig.parents[j] >= int32_t(j))
+      return Error{"section SKEL: bone " + std::to_string(j) + " has parent " + std::to_string(rig.parents[j]) +
+                   " (parents must come first)"};
+  }
+  for (float& v : rig.joints) v = r.f32("joints");
+  for (auto& name : rig.bone_names) name = r.str("bone names");
+  if (r.failed()) return Error{r.error()};
+  if (!r.at_end()) return Error{"section SKEL: unexpected bytes after the names"};
+  if (!finite_all(rig.joints)) return Error{"section SKEL: a joint position is not finite"};
+  return {};
+}
+
+Status decode_tracks(std::span<const uint8_t> bytes, const Meta& m, Rig& rig) {
+  Reader r(bytes, "TRAK");
+  const size_t J = m.J, F = m.F;
+  if (F > std::numeric_limits<size_t>::max() / 64 / std::max<size_t>(J, 1)) return Error{"section TRAK: too many frames"};
+  const size_t N = F * J;
+  if (m.flags & kFlagLossless) {
+    if (!get_vertex_stream(r, rig.rotations, N, 16, "rotations") || !get_vertex_stream(r, rig.translations, N, 12, "translations"))
+      return Error{r.error()};
+    if (!r.at_end()) return Error{"section TRAK: unexpected bytes after the translations"};
+  } else {
+    std::vector<int16_t> qr;
+    std::vector<int32_t> qt;
+    if (!get_vertex_stream(r, qr, N, 8, "rotations") || !get_vertex_stream(r, qt, N, 12, "translations"))
+      return Error{r.error()};
+    if (!r.at_end()) return Error{"section TRAK: unexpected bytes after the translations"};
+    meshopt_decodeFilterQuat(qr.data(), N, 8);
+    const bool fm = m.flags & kFlagFrameMajor;
+    rig.rotations.resize(4 * N);
+    rig.translations.resize(3 * N);
+    std::vector<float> l_rot(4 * J), l_trans(3 * J);
+    std::span<const int32_t> parents(rig.parents);
+    std::span<const float> joints(rig.joints);
+    for (size_t k = 0; k < F; ++k) {
+      std::span<float> g_rot(&rig.rotations[4 * k * J], 4 * J), g_trans(&rig.translations[3 * k * J], 3 * J);
+      for (size_t j = 0; j < J; ++j) {
+        const size_t e = fm ? k * J + j : j * F + k;
+        for (int c = 0; c < 4; ++c) l_rot[4 * j + size_t(c)] = decode_quat_component(qr[4 * e + size_t(c)]);
+        normalize4(&l_rot[4 * j]);
+        for (int c = 0; c < 3; ++c) l_trans[3 * j + size_t(c)] = float(qt[3 * e + size_t(c)]) * m.translation_step;
+        local_to_global_bone<float>(j, parents, joints, l_rot, l_trans, g_rot, g_trans);
+      }
+    }
+  }
+  if (!finite_all(rig.rotations) || !finite_all(rig.translations)) return Error{"section TRAK: a transform is not finite"};
+  for (size_t n = 0; n < N; ++n) {
+    const float* q = &rig.rotations[4 * n];
+    const float len2 = q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3];
+    if (std::fabs(len2 - 1.0f) > 2e-3f) return Error{"section TRAK: a rotation is not a unit quaternion"};
+  }
+  return {};
+}
+
+}  // namespace
+
+Status validate_rig(const Rig& rig) {
+  const size_t V = rig.vertex_count(), T = rig.triangle_count(), J = rig.bone_count();
+  if (rig.rest_positions.size() != 3 * V) return Error{"the rest positions are not whole xyz triples"};
+  if (rig.triangles.size() != 3 * T) return Error{"the triangle list is not a whole number of triangles"};
+  if (V == 0) return Error{"the rig has no vertices"};
+  if (T == 0) return Error{"the rig has no triangles"};
+  if (J == 0) return Error{"the rig has no bones"};
+  if (J > 65535) return Error{"the rig has more than 65535 bones"};
+  if (V > 0xffffffffu || T > 0xffffffffu) return Error{"the rig is too large for the file format"};
+  if (rig.skin_bones.size() != 4 * V || rig.skin_weights.size() != 4 * V) return Error{"the skin does not have 4 slots per vertex"};
+  if (rig.joints.size() != 3 * J) return Error{"the joints do not match the bone count"};
+  if (!rig.bone_names.empty() && rig.bone_names.size() != J) return Error{"the bone names do not match the bone count"};
+  const size_t F = rig.frame_count();
+  if (F == 0 || rig.rotations.size() != 4 * F * J || rig.translations.size() != 3 * F * J)
+    return Error{"the tracks do not hold whole frames of every bone"};
+  if (!(std::isfinite(rig.fps) && rig.fps > 0)) return Error{"fps is not a positive number"};
+  for (size_t j = 0; j < J; ++j)
+    if (rig.parents[j] < -1 || rig.parents[j] >= int32_t(j))
+      return Error{"bone " + std::to_string(j) + " has parent " + std::to_string(rig.parents[j]) + " (parents must come first)"};
+  for (uint32_t v : rig.triangles)
+    if (v >= V) return Error{"triangle vertex " + std::to_string(v) + " is out of range"};
+  for (size_t i = 0; i < V; ++i) {
+    double sum = 0;
+    for (int s = 0; s < 4; ++s) {
+      const float w = rig.skin_weights[4 * i + size_t(s)];
+      if (!(w >= 0) || !std::isfinite(w)) return Error{"vertex " + std::to_string(i) + " has a negative or non-finite weight"};
+      if (w > 0 && rig.skin_bones[4 * i + size_t(s)] >= J) return Error{"vertex " + std::to_string(i) + " names a missing bone"};
+      sum += w;
+    }
+    if (std::fabs(sum - 1.0) > 1e-3) return Error{"the weights of vertex " + std::to_string(i) + " do not sum to 1"};
+  }
+  if (!finite_all(rig.rest_positions) || !finite_all(rig.joints) || !finite_all(rig.rotations) || !finite_all(rig.translations))
+    return Error{"the rig holds a non-finite number"};
+  for (size_t n = 0; n < F * J; ++n) {
+    const float* q = &rig.rotations[4 * n];
+    if (std::fabs(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3] - 1.0f) > 2e-3f)
+      return Error{"a track rotation is not a unit quaternion"};
+  }
+  return {};
+}
+
+Result<std::vector<uint8_t>> encode_rig_file(const Rig& rig, const RigQuantization& q) {
+  if (Status st = validate_rig(rig); !st) return Error{st.message()};
+  if (!q.lossless) {
+    if (!(q.position_tolerance > 0) || !(q.translation_tolerance > 0)) return Error{"quantization tolerances must be positive"};
+    if (q.rotation_bits < 4 || q.rotation_bits > 16) return Error{"rotation bits must be in 4..16"};
+    if (q.weight_bits < 1 || q.weight_bits > 16) return Error{"weight bits must be in 1..16"};
+  }
+  const double diag = bounding_box_diagonal(rig.rest_positions);
+  const PositionGrid grid = q.lossless ? PositionGrid{} : position_grid(rig.rest_positions, q.position_tolerance);
+  float translation_step = 0;
+  if (!q.lossless) {
+    double step = 2 * q.translation_tolerance * diag;
+    double max_abs = 0;
+    std::vector<float> l_rot(4 * rig.bone_count()), l_trans(3 * rig.bone_count());
+    for (size_t k = 0; k < rig.frame_count(); ++k) {
+      const size_t J = rig.bone_count();
+      global_to_local<float>(rig.parents, rig.joints, std::span(&rig.rotations[4 * k * J], 4 * J),
+                             std::span(&rig.translations[3 * k * J], 3 * J), l_rot, l_trans);
+      for (float v : l_trans) max_abs = std::max(max_abs, double(std::fabs(v)));
+    }
+    // Leave headroom for the compensation, which shifts local translations slightly.
+    step = std::max(step, 2 * max_abs / 2147483647.0);
+    if (!(step > 0)) step = 1.0;
+    translation_step = float(step);
+  }
+  bool frame_major = true;
+  std::array<std::vector<uint8_t>, kSectionCount> sections;
+  sections[kVpos] = encode_positions(rig, q, grid);
+  sections[kTris] = encode_triangles(rig, q);
+  sections[kSkin] = encode_skin(rig, q);
+  sections[kSkel] = encode_skeleton(rig);
+  sections[kTrak] = encode_tracks(rig, q, translation_step, frame_major);
+  {
+    Writer w;
+    w.u32((q.lossless ? kFlagLossless : 0) | (frame_major && !q.lossless ? kFlagFrameMajor : 0));
+    w.u32(uint32_t(rig.vertex_count()));
+    w.u32(uint32_t(rig.triangle_count()));
+    w.u32(uint32_t(rig.bone_count()));
+    w.u32(uint32_t(rig.frame_count()));
+    w.f32(rig.fps);
+    for (float o : grid.origin) w.f32(q.lossless ? 0.0f : o);
+    w.f32(q.lossless ? 0.0f : grid.step);
+    w.u8(uint8_t(q.lossless ? 0 : grid.bits));
+    w.u8(uint8_t(q.lossless ? 0 : q.rotation_bits));
+    w.u8(uint8_t(q.lossless ? 0 : q.weight_bits));
+    w.u8(0);
+    w.f32(translation_step);
+    w.str(rig.source_name);
+    w.str(rig.encoder_settings);
+    sections[kMeta] = std::move(w.bytes);
+  }
+  size_t total = kHeaderBytes + kTableEntryBytes * kSectionCount;
+  for (auto& s : sections) total += s.size();
+  if (total > 0xffffffffu) return Error{"the rig file would exceed 4 GiB"};
+  Writer w;
+  w.raw(kMagic, 4);
+  w.u32(kRigFileVersion);
+  w.u64(total);
+  w.u32(kSectionCount);
+  w.u32(0);  // header checksum, patched below
+  size_t offset = kHeaderBytes + kTableEntryBytes * kSectionCount;
+  for (size_t s = 0; s < kSectionCount; ++s) {
+    w.u32(tag_value(kTags[s]));
+    w.u32(uint32_t(offset));
+    w.u32(uint32_t(sections[s].size()));
+    w.u32(crc32(sections[s]));
+    offset += sections[s].size();
+  }
+  uint32_t crc = crc32(std::span(w.bytes).subspan(0, 20));
+  crc = crc32(std::span(w.bytes).subspan(kHeaderBytes), crc);
+  for (int i = 0; i < 4; ++i) w.bytes[20 + size_t(i)] = uint8_t(crc >> (8 * i));
+  for (auto& s : sections) w.raw(s.data(), s.size());
+  return std::move(w.bytes);
+}
+
+Result<RigFileInfo> inspect_rig_file(std::span<const uint8_t> bytes) {
+  auto parsed = parse_container(bytes);
+  if (!parsed) return parsed.error();
+  const Meta& m = parsed->meta;
+  RigFileInfo info;
+  info.version = parsed->version;
+  info.file_bytes = bytes.size();
+  for (size_t s = 0; s < kSectionCount; ++s)
+    info.sections.push_back({tag_text(tag_value(kTags[s])), uint32_t(parsed->sections[s].size())});
+  info.vertices = m.V, info.triangles = m.T, info.bones = m.J, info.frames = m.F;
+  info.fps = m.fps;
+  info.source_name = m.source_name, info.encoder_settings = m.encoder_settings;
+  info.lossless = m.flags & kFlagLossless;
+  if (!info.lossless) {
+    info.position_bits = m.grid.bits, info.position_step = m.grid.step;
+    info.rotation_bits = m.rotation_bits, info.translation_step = m.translation_step;
+    info.weight_bits = m.weight_bits;
+    info.tracks_frame_major = m.flags & kFlagFrameMajor;
+  }
+  return info;
+}
+
+Result<Rig> load_rig(std::span<const uint8_t> bytes) {
+  auto parsed = parse_container(bytes);
+  if (!parsed) return parsed.error();
+  const Meta& m = parsed->meta;
+  Rig rig;
+  rig.fps = m.fps;
+  rig.source_name = m.source_name;
+  rig.encoder_settings = m.encoder_settings;
+  // The skeleton first: the tracks need parents and joints to rebuild the global form.
+  using Decoder = Status (*)(std::span<const uint8_t>, const Meta&, Rig&);
+  const std::pair<Decoder, SectionIndex> steps[] = {
+      {decode_skeleton, kSkel}, {decode_positions, kVpos}, {decode_triangles, kTris}, {decode_skin, kSkin}, {decode_tracks, kTrak}};
+  for (auto [decode, s] : steps)
+    if (Status st = decode(parsed->sections[s], m, rig); !st) return Error{st.message()};
+  if (Status st = validate_rig(rig); !st) return Error{"decoded rig is invalid: " + st.message()};
+  return rig;
+}
+
+Status write_rig_file(const std::string& path, const Rig& rig, const RigQuantization& quantization) {
+  auto bytes = encode_rig_file(rig, quantization);
+  if (!bytes) return Error{path + ": " + bytes.message()};
+  return write_file_atomic(path, *bytes);
+}
+
+Result<Rig> read_rig_file(const std::string& path) {
+  auto text = read_file(path);
+  if (!text) return text.error();
+  auto rig = load_rig(std::span(reinterpret_cast<const uint8_t*>(text->data()), text->size()));
+  if (!rig) return Error{path + ": " + rig.message()};
+  return rig;
+}
+
+}  // namespace ossify

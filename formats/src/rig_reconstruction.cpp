@@ -1,0 +1,43 @@
+#include "ossify/formats/rig_reconstruction.h"
+
+#include <algorithm>
+#include <string>
+#include <vector>
+
+#include "ossify/formats/rig_pose.h"
+
+namespace ossify {
+
+void reconstruct_frame(const Rig& rig, size_t k, std::span<float> out) {
+  const size_t V = rig.vertex_count(), J = rig.bone_count();
+  std::fill(out.begin(), out.end(), 0.0f);
+  for (size_t i = 0; i < V; ++i)
+    for (size_t s = 0; s < 4; ++s) {
+      const float w = rig.skin_weights[4 * i + s];
+      if (w == 0) continue;
+      const size_t j = rig.skin_bones[4 * i + s];
+      const float* q = &rig.rotations[4 * (k * J + j)];
+      const float* t = &rig.translations[3 * (k * J + j)];
+      float y[3];
+      quat_rotate(QuatT<float>{q[0], q[1], q[2], q[3]}, &rig.rest_positions[3 * i], y);
+      for (size_t c = 0; c < 3; ++c) out[3 * i + c] += w * (y[c] + t[c]);
+    }
+}
+
+Result<ErrorMetrics> rig_error(const Rig& rig, const MeshAnimation& animation) {
+  if (rig.vertex_count() != animation.vertex_count())
+    return Error{"the rig has " + std::to_string(rig.vertex_count()) + " vertices, the animation " +
+                 std::to_string(animation.vertex_count())};
+  if (rig.frame_count() != animation.frame_count())
+    return Error{"the rig has " + std::to_string(rig.frame_count()) + " frames, the animation " +
+                 std::to_string(animation.frame_count())};
+  ErrorAccumulator acc(rig.vertex_count(), bounding_box_diagonal(rig.rest_positions));
+  std::vector<float> recon(rig.rest_positions.size());
+  for (size_t k = 0; k < rig.frame_count(); ++k) {
+    reconstruct_frame(rig, k, recon);
+    acc.add_frame(animation.frame(k), recon);
+  }
+  return acc.result();
+}
+
+}  // namespace ossify

@@ -1,0 +1,63 @@
+// Small, deterministic rigs for the rig-file tests, built by hand so that their bytes do not
+// depend on the encoder.
+#pragma once
+
+#include <cmath>
+
+#include "ossify/formats/rig.h"
+#include "ossify/formats/rig_pose.h"
+
+namespace ossify::test {
+
+// A bent strip of 2·n vertices around a chain of `bones` bones, animated over `frames` frames by
+// rotating each bone about its joint. Weights blend the two bones nearest each vertex.
+inline Rig chain_rig(int n = 12, int bones = 4, int frames = 6) {
+  Rig rig;
+  const float len = 1.0f / float(n - 1);
+  for (int i = 0; i < n; ++i)
+    for (int side = 0; side < 2; ++side) {
+      rig.rest_positions.insert(rig.rest_positions.end(), {float(i) * len, side ? 0.05f : -0.05f, 0.01f * float(i % 3)});
+    }
+  for (int i = 0; i + 1 < n; ++i) {
+    const uint32_t a = uint32_t(2 * i), b = a + 1, c = a + 2, d = a + 3;
+    rig.triangles.insert(rig.triangles.end(), {a, c, b, b, c, d});
+  }
+  for (int j = 0; j < bones; ++j) {
+    rig.parents.push_back(j - 1);
+    rig.joints.insert(rig.joints.end(), {float(j) / float(bones), 0.0f, 0.0f});
+    rig.bone_names.push_back("bone_" + std::to_string(j));
+  }
+  const size_t V = rig.vertex_count();
+  rig.skin_bones.assign(4 * V, 0);
+  rig.skin_weights.assign(4 * V, 0.0f);
+  for (size_t v = 0; v < V; ++v) {
+    const float x = rig.rest_positions[3 * v] * float(bones) - 0.5f;
+    const int j0 = std::clamp(int(std::floor(x)), 0, bones - 1), j1 = std::min(j0 + 1, bones - 1);
+    const float t = std::clamp(x - float(j0), 0.0f, 1.0f);
+    rig.skin_bones[4 * v] = uint16_t(j0);
+    rig.skin_bones[4 * v + 1] = uint16_t(j1);
+    rig.skin_weights[4 * v] = j0 == j1 ? 1.0f : 1.0f - t;
+    rig.skin_weights[4 * v + 1] = j0 == j1 ? 0.0f : t;
+  }
+  // Local rotations about z, composed down the chain into the global tracks.
+  std::vector<float> l_rot(4 * size_t(bones)), l_trans(3 * size_t(bones)), g_rot(4 * size_t(bones)), g_trans(3 * size_t(bones));
+  for (int k = 0; k < frames; ++k) {
+    for (int j = 0; j < bones; ++j) {
+      const float angle = 0.3f * std::sin(0.7f * float(k) + float(j));
+      l_rot[4 * size_t(j)] = 0, l_rot[4 * size_t(j) + 1] = 0;
+      l_rot[4 * size_t(j) + 2] = std::sin(angle / 2), l_rot[4 * size_t(j) + 3] = std::cos(angle / 2);
+      for (int c = 0; c < 3; ++c)
+        l_trans[3 * size_t(j) + size_t(c)] =
+            j == 0 ? (c == 1 ? 0.02f * float(k) : 0.0f) : rig.joints[3 * size_t(j) + size_t(c)] - rig.joints[3 * size_t(j - 1) + size_t(c)];
+    }
+    local_to_global<float>(rig.parents, rig.joints, l_rot, l_trans, g_rot, g_trans);
+    rig.rotations.insert(rig.rotations.end(), g_rot.begin(), g_rot.end());
+    rig.translations.insert(rig.translations.end(), g_trans.begin(), g_trans.end());
+  }
+  rig.fps = 24.0f;
+  rig.source_name = "chain";
+  rig.encoder_settings = "hand-built test rig";
+  return rig;
+}
+
+}  // namespace ossify::test

@@ -1,0 +1,283 @@
+// The .oss rig file: round trips, the stated quantization bounds, the frozen v1 bytes, and
+// rejection of truncated and corrupted files.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <string>
+
+#include "golden_rig_v1.h"
+#include "ossify/formats/atomic_file.h"
+#include "ossify/formats/crc32.h"
+#include "ossify/formats/rig_file.h"
+#include "ossify/formats/rig_reconstruction.h"
+#include "rig_fixture.h"
+#include "test_support.h"
+
+namespace ossify {
+namespace {
+
+std::span<const uint8_t> as_bytes(const char* s) { return {reinterpret_cast<const uint8_t*>(s), std::strlen(s)}; }
+
+TEST(Crc32, MatchesTheZlibCheckValue) {
+  EXPECT_EQ(crc32(as_bytes("123456789")), 0xCBF43926u);
+  EXPECT_EQ(crc32({}), 0u);
+  // In pieces, across the 8-byte fast path.
+  const char* text = "The quick brown fox jumps over the lazy dog";
+  const auto all = as_bytes(text);
+  EXPECT_EQ(crc32(all), 0x414FA339u);
+  EXPECT_EQ(crc32(all.subspan(13), crc32(all.subspan(0, 13))), 0x414FA339u);
+}
+
+TEST(RigFile, LosslessRoundTripIsExact) {
+  const Rig rig = test::chain_rig();
+  RigQuantization q;
+  q.lossless = true;
+  auto bytes = encode_rig_file(rig, q);
+  ASSERT_TRUE(bytes) << bytes.message();
+  auto back = load_rig(*bytes);
+  ASSERT_TRUE(back) << back.message();
+  EXPECT_EQ(back->rest_positions, rig.rest_positions);
+  EXPECT_EQ(back->triangles, rig.triangles);
+  EXPECT_EQ(back->skin_bones, rig.skin_bones);
+  EXPECT_EQ(back->skin_weights, rig.skin_weights);
+  EXPECT_EQ(back->parents, rig.parents);
+  EXPECT_EQ(back->joints, rig.joints);
+  EXPECT_EQ(back->bone_names, rig.bone_names);
+  EXPECT_EQ(back->rotations, rig.rotations);
+  EXPECT_EQ(back->translations, rig.translations);
+  EXPECT_EQ(back->fps, rig.fps);
+  EXPECT_EQ(back->source_name, rig.source_name);
+  EXPECT_EQ(back->encoder_settings, rig.encoder_settings);
+}
+
+TEST(RigFile, WritingIsDeterministic) {
+  const Rig rig = test::chain_rig();
+  auto a = encode_rig_file(rig), b = encode_rig_file(rig);
+  ASSERT_TRUE(a && b);
+  EXPECT_EQ(*a, *b);
+}
+
+// Every decoded vertex stays within the error the file's stated quantization allows: rest
+// positions within step/2 per coordinate, each bone's decoded global transform within its local
+// quantization (error compensation keeps parents' errors from adding up), and weights within
+// one quantization step.
+TEST(RigFile, QuantizedErrorStaysWithinTheStatedBound) {
+  const Rig rig = test::chain_rig(40, 6, 10);
+  RigQuantization q;
+  auto bytes = encode_rig_file(rig, q);
+  ASSERT_TRUE(bytes) << bytes.message();
+  auto info = inspect_rig_file(*bytes);
+  ASSERT_TRUE(info) << info.message();
+  auto back = load_rig(*bytes);
+  ASSERT_TRUE(back) << back.message();
+  ASSERT_EQ(back->vertex_count(), rig.vertex_count());
+  ASSERT_EQ(back->frame_count(), rig.frame_count());
+
+  const float sp = info->position_step, st = info->translation_step;
+  for (size_t n = 0; n < rig.rest_positions.size(); ++n)
+    EXPECT_LE(std::fabs(back->rest_positions[n] - rig.rest_positions[n]), 0.5f * sp * 1.0001f) << "coordinate " << n;
+
+  const double max_dw = 1.0 / double((1 << info->weight_bits) - 1) + 1.0 / 65535;
+  for (size_t i = 0; i < rig.vertex_count(); ++i) {
+    uint32_t sum16 = 0;
+    for (int s = 0; s < 4; ++s) {
+      const float w = back->skin_weights[4 * i + size_t(s)];
+      sum16 += uint32_t(std::lround(double(w) * 65535));
+    }
+    EXPECT_EQ(sum16, 65535u) << "vertex " << i << ": quantized weights must sum to exactly 65535";
+  }
+
+  // The rotation filter keeps three components at rotation_bits; the angle error is at most twice
+  // the quaternion's component error over the three stored components, plus the int16 rounding.
+  const double comp = 0.70711 / double((1 << (info->rotation_bits - 1)) - 1) + 1.0 / 32767;
+  const double theta = 2 * std::sqrt(3.0) * comp;
+  const size_t J = rig.bone_count(), V = rig.vertex_count();
+  std::vector<float> a(3 * V), b(3 * V);
+  for (size_t k = 0; k < rig.frame_count(); ++k) {
+    reconstruct_frame(rig, k, a);
+    reconstruct_frame(*back, k, b);
+    for (size_t i = 0; i < V; ++i) {
+      const float* p = &rig.rest_positions[3 * i];
+      double bound = std::sqrt(3.0) * 0.5 * sp;  // the rest position
+      double spread = 0;  // how far apart the vertex's bones carry it: what a weight error costs
+      for (int s = 0; s < 4; ++s) {
+        const float w = rig.skin_weights[4 * i + size_t(s)];
+        if (w == 0) continue;
+        const size_t j = rig.skin_bones[4 * i + size_t(s)];
+        const float* jt = &rig.joints[3 * j];
+        const double r = std::hypot(p[0] - jt[0], p[1] - jt[1], p[2] - jt[2]);
+        bound += w * (std::sqrt(3.0) * 0.5 * st + theta * r);
+        for (int s2 = 0; s2 < 4; ++s2) {
+          if (rig.skin_weights[4 * i + size_t(s2)] == 0) continue;
+          const size_t j2 = rig.skin_bones[4 * i + size_t(s2)];
+          float y1[3], y2[3];
+          const float* q1 = &rig.rotations[4 * (k * J + j)];
+          const float* q2 = &rig.rotations[4 * (k * J + j2)];
+          quat_rotate(QuatT<float>{q1[0], q1[1], q1[2], q1[3]}, p, y1);
+          quat_rotate(QuatT<float>{q2[0], q2[1], q2[2], q2[3]}, p, y2);
+          double d2 = 0;
+          for (int c = 0; c < 3; ++c) {
+            const double d = (y1[c] + rig.translations[3 * (k * J + j) + size_t(c)]) -
+                             (y2[c] + rig.translations[3 * (k * J + j2) + size_t(c)]);
+            d2 += d * d;
+          }
+          spread = std::max(spread, std::sqrt(d2));
+        }
+      }
+      bound += 4 * max_dw * spread + 1e-5;
+      const double err = std::hypot(a[3 * i] - b[3 * i], a[3 * i + 1] - b[3 * i + 1], a[3 * i + 2] - b[3 * i + 2]);
+      EXPECT_LE(err, bound) << "vertex " << i << " frame " << k;
+    }
+  }
+}
+
+TEST(RigFile, InspectReportsSectionsAndQuantization) {
+  const Rig rig = test::chain_rig();
+  auto bytes = encode_rig_file(rig);
+  ASSERT_TRUE(bytes);
+  auto info = inspect_rig_file(*bytes);
+  ASSERT_TRUE(info) << info.message();
+  EXPECT_EQ(info->version, kRigFileVersion);
+  EXPECT_EQ(info->file_bytes, bytes->size());
+  EXPECT_EQ(info->bones, rig.bone_count());
+  EXPECT_EQ(info->frames, rig.frame_count());
+  EXPECT_EQ(info->vertices, rig.vertex_count());
+  EXPECT_EQ(info->triangles, rig.triangle_count());
+  EXPECT_EQ(info->source_name, "chain");
+  size_t total = 24;
+  std::string tags;
+  for (auto& s : info->sections) total += 16 + s.bytes, tags += s.tag + " ";
+  EXPECT_EQ(total, bytes->size());
+  EXPECT_EQ(tags, "META VPOS TRIS SKIN SKEL TRAK ");
+  EXPECT_FALSE(info->lossless);
+  EXPECT_GE(info->position_bits, 1);
+  EXPECT_LE(info->position_bits, 16);
+  EXPECT_GT(info->position_step, 0);
+}
+
+TEST(RigFile, RejectsRigsThatCannotBeStored) {
+  Rig rig = test::chain_rig();
+  rig.parents[1] = 3;  // a parent after its child
+  auto bytes = encode_rig_file(rig);
+  ASSERT_FALSE(bytes);
+  EXPECT_NE(bytes.message().find("parent"), std::string::npos) << bytes.message();
+  rig = test::chain_rig();
+  rig.skin_weights[0] = 2.0f;
+  EXPECT_FALSE(encode_rig_file(rig));
+}
+
+// The v1 bytes of a tiny rig, frozen. If this fails, the format changed: bump kRigFileVersion,
+// keep loading version 1, and freeze the new bytes beside these.
+TEST(RigFileGolden, VersionOneBytesAreFrozen) {
+  const Rig rig = test::chain_rig(4, 2, 2);
+  auto bytes = encode_rig_file(rig);
+  ASSERT_TRUE(bytes);
+  const std::vector<uint8_t> golden(std::begin(test::kGoldenRigV1), std::end(test::kGoldenRigV1));
+  if (std::getenv("OSSIFY_PRINT_GOLDEN")) {
+    for (size_t n = 0; n < bytes->size(); ++n) std::printf("0x%02x,%s", (*bytes)[n], n % 16 == 15 ? "\n" : " ");
+    std::printf("\n");
+  }
+  EXPECT_EQ(*bytes, golden) << "the writer no longer produces the frozen version-1 bytes";
+}
+
+TEST(RigFileGolden, VersionOneFileStillLoads) {
+  const std::span<const uint8_t> golden(test::kGoldenRigV1);
+  auto rig = load_rig(golden);
+  ASSERT_TRUE(rig) << rig.message();
+  const Rig expected = test::chain_rig(4, 2, 2);
+  EXPECT_EQ(rig->parents, expected.parents);
+  EXPECT_EQ(rig->bone_names, expected.bone_names);
+  EXPECT_EQ(rig->vertex_count(), 8u);
+  EXPECT_EQ(rig->frame_count(), 2u);
+  for (size_t n = 0; n < expected.rest_positions.size(); ++n) EXPECT_NEAR(rig->rest_positions[n], expected.rest_positions[n], 1e-3);
+  for (size_t n = 0; n < expected.translations.size(); ++n) EXPECT_NEAR(rig->translations[n], expected.translations[n], 2e-3);
+}
+
+TEST(RigFileBadBytes, EveryTruncationIsRejected) {
+  for (bool lossless : {false, true}) {
+    RigQuantization q;
+    q.lossless = lossless;
+    auto bytes = encode_rig_file(test::chain_rig(), q);
+    ASSERT_TRUE(bytes);
+    for (size_t n = 0; n < bytes->size(); ++n) {
+      auto r = load_rig(std::span(bytes->data(), n));
+      ASSERT_FALSE(r) << "a file cut to " << n << " of " << bytes->size() << " bytes loaded";
+    }
+  }
+  auto bytes = encode_rig_file(test::chain_rig());
+  auto r = load_rig(std::span(bytes->data(), bytes->size() - 1));
+  EXPECT_NE(r.message().find("truncated"), std::string::npos) << r.message();
+}
+
+TEST(RigFileBadBytes, TrailingDataWrongVersionAndBadMagicAreRejectedWithAReason) {
+  auto bytes = encode_rig_file(test::chain_rig());
+  ASSERT_TRUE(bytes);
+  std::vector<uint8_t> b = *bytes;
+  b.push_back(0);
+  auto r = load_rig(b);
+  ASSERT_FALSE(r);
+  EXPECT_NE(r.message().find("trailing"), std::string::npos) << r.message();
+  b = *bytes;
+  b[4] = 7;  // version 7
+  r = load_rig(b);
+  ASSERT_FALSE(r);
+  EXPECT_NE(r.message().find("version 7"), std::string::npos) << r.message();
+  b = *bytes;
+  b[0] = 'X';
+  r = load_rig(b);
+  ASSERT_FALSE(r);
+  EXPECT_NE(r.message().find("magic"), std::string::npos) << r.message();
+}
+
+TEST(RigFileBadBytes, EveryCorruptedHeaderOrTableByteIsRejected) {
+  auto bytes = encode_rig_file(test::chain_rig());
+  ASSERT_TRUE(bytes);
+  const size_t table_end = 24 + 16 * 6;
+  for (size_t n = 0; n < table_end; ++n)
+    for (uint8_t flip : {uint8_t(0x01), uint8_t(0x80), uint8_t(0xff)}) {
+      std::vector<uint8_t> b = *bytes;
+      b[n] ^= flip;
+      auto r = load_rig(b);
+      EXPECT_FALSE(r) << "byte " << n << " ^ " << int(flip) << " loaded";
+    }
+}
+
+TEST(RigFileBadBytes, CorruptedPayloadFailsItsSectionChecksum) {
+  auto bytes = encode_rig_file(test::chain_rig());
+  ASSERT_TRUE(bytes);
+  for (size_t n = 24 + 16 * 6; n < bytes->size(); ++n) {
+    std::vector<uint8_t> b = *bytes;
+    b[n] ^= 0x10;
+    auto r = load_rig(b);
+    ASSERT_FALSE(r) << "payload byte " << n;
+    EXPECT_NE(r.message().find("checksum"), std::string::npos) << r.message();
+  }
+}
+
+TEST(RigFile, WriteIsAtomicAndErrorsNameTheFile) {
+  test::ScratchDir dir;
+  const Rig rig = test::chain_rig();
+  ASSERT_TRUE(write_rig_file(dir / "a.oss", rig));
+  auto back = read_rig_file(dir / "a.oss");
+  ASSERT_TRUE(back) << back.message();
+  EXPECT_EQ(back->bone_count(), rig.bone_count());
+  EXPECT_EQ(dir.file_count(), 1u) << "no temporary file may be left behind";
+
+  Rig bad = rig;
+  bad.triangles.push_back(0);  // not a whole triangle
+  Status st = write_rig_file(dir / "b.oss", bad);
+  ASSERT_FALSE(st);
+  EXPECT_NE(st.message().find("b.oss"), std::string::npos) << st.message();
+  EXPECT_EQ(dir.file_count(), 1u);
+
+  ASSERT_TRUE(write_file_atomic(dir / "c.oss", std::string_view("OSSR garbage")));
+  auto r = read_rig_file(dir / "c.oss");
+  ASSERT_FALSE(r);
+  EXPECT_NE(r.message().find("c.oss"), std::string::npos) << r.message();
+}
+
+}  // namespace
+}  // namespace ossify
