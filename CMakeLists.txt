@@ -14,10 +14,16 @@ set(CMAKE_POSITION_INDEPENDENT_CODE ON)
 option(OSSIFY_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
 option(OSSIFY_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(OSSIFY_BUILD_BENCH "Build the benchmarks" ON)
+option(OSSIFY_BUILD_FUZZ "Build the libFuzzer targets (clang only; see scripts/fuzz.sh)" OFF)
 
 include(GNUInstallDirs)
 include(cmake/OssifyWarnings.cmake)
 
+if(OSSIFY_BUILD_FUZZ)
+  # Coverage instrumentation for everything; the fuzz target itself links the libFuzzer driver.
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=address,undefined)
+endif()
 if(OSSIFY_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
   add_link_options(-fsanitize=address,undefined)
@@ -37,6 +43,9 @@ if(OSSIFY_BUILD_TESTS)
 endif()
 if(OSSIFY_BUILD_BENCH)
   add_subdirectory(bench)
+endif()
+if(OSSIFY_BUILD_FUZZ)
+  add_subdirectory(tests/fuzz)
 endif()
 
 # Package config: find_package(ossify) gives ossify::rig, ossify::io, ossify::encoder, ossify::runtime.

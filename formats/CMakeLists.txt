@@ -7,6 +7,7 @@ add_library(ossify_rig STATIC
   src/metrics.cpp
   src/rig_file.cpp
   src/rig_reconstruction.cpp
+  src/vertex_animation_baseline.cpp
   src/weld.cpp)
 target_include_directories(ossify_rig PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>

@@ -2,7 +2,10 @@
 // depend on the encoder.
 #pragma once
 
+#include <algorithm>
 #include <cmath>
+#include <string>
+#include <vector>
 
 #include "ossify/formats/rig.h"
 #include "ossify/formats/rig_pose.h"

@@ -104,3 +104,45 @@ TEST(CliData, InfoHorseGallop) {
   EXPECT_NE(r.out.find("\"vertices\":8431"), std::string::npos) << r.out;
   EXPECT_NE(r.out.find("\"triangles\":16843"), std::string::npos) << r.out;
 }
+
+TEST(Cli, EncodeWritesARigThatInfoDescribes) {
+  ScratchDir dir;
+  write_tiny_sequence(dir, "seq");
+  auto r = run_cli("encode " + q(dir / "seq") + " --bones 2 -o " + q(dir / "tiny.oss") + " --json");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_NE(r.out.find("\"bones\":2"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("\"file_bytes\":"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("\"raw_bytes\":168"), std::string::npos) << r.out;  // 12·3·4 + 12·2
+  EXPECT_NE(r.out.find("\"write\":"), std::string::npos) << r.out;
+  ASSERT_TRUE(std::filesystem::exists(dir / "tiny.oss"));
+
+  r = run_cli("info " + q(dir / "tiny.oss") + " --json");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  for (const char* field : {"\"bones\":2", "\"frames\":3", "\"vertices\":4", "\"triangles\":2", "\"root\":0",
+                            "\"parents\":[-1,0]", "\"sections\":{\"META\":", "\"TRAK\":", "\"quantization\":{",
+                            "\"position_bits\":", "\"fps\":30"})
+    EXPECT_NE(r.out.find(field), std::string::npos) << field << " missing from " << r.out;
+
+  // A corrupt rig is refused with the file's name and the reason.
+  std::string bytes = test::read_text(dir / "tiny.oss");
+  bytes[bytes.size() - 1] ^= 0x55;
+  write_text(dir / "bad.oss", bytes);
+  r = run_cli("info " + q(dir / "bad.oss") + " --json");
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_TRUE(r.out.empty()) << r.out;
+  EXPECT_NE(r.err.find("bad.oss"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("checksum"), std::string::npos) << r.err;
+}
+
+TEST(Cli, FailedEncodeLeavesNoOutput) {
+  ScratchDir dir;
+  write_tiny_sequence(dir, "seq");
+  auto r = run_cli("encode " + q(dir / "seq") + " --bones 2 -o " + q(dir / "no/such/dir/x.oss"));
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.err.find("x.oss"), std::string::npos) << r.err;
+  EXPECT_FALSE(std::filesystem::exists(dir / "no"));
+  const size_t before = dir.file_count();
+  r = run_cli("encode " + q(dir / "seq") + " --bones 0 -o " + q(dir / "y.oss"));
+  EXPECT_NE(r.exit_code, 0);
+  EXPECT_EQ(dir.file_count(), before);
+}

@@ -281,3 +281,25 @@ TEST(RigFile, WriteIsAtomicAndErrorsNameTheFile) {
 
 }  // namespace
 }  // namespace ossify
+
+namespace ossify {
+namespace {
+
+TEST(RigFile, ManyBonesUseSixteenBitIndices) {
+  const Rig rig = test::chain_rig(30, 300, 3);
+  auto bytes = encode_rig_file(rig);
+  ASSERT_TRUE(bytes) << bytes.message();
+  auto back = load_rig(*bytes);
+  ASSERT_TRUE(back) << back.message();
+  for (size_t i = 0; i < rig.vertex_count(); ++i)
+    for (int s = 0; s < 4; ++s)
+      if (rig.skin_weights[4 * i + size_t(s)] > 0.01f) {
+        const uint16_t b = rig.skin_bones[4 * i + size_t(s)];
+        bool found = false;
+        for (int t = 0; t < 4; ++t) found |= back->skin_bones[4 * i + size_t(t)] == b && back->skin_weights[4 * i + size_t(t)] > 0;
+        EXPECT_TRUE(found) << "vertex " << i << " lost bone " << b;
+      }
+}
+
+}  // namespace
+}  // namespace ossify

@@ -6,6 +6,8 @@
 #include "ossify/formats/load_animation.h"
 #include "ossify/formats/rig_pose.h"
 #include "synthetic.h"
+#include "ossify/formats/rig_file.h"
+#include "ossify/formats/rig_reconstruction.h"
 #include "test_support.h"
 
 using namespace ossify;
@@ -189,6 +191,25 @@ TEST(SkinningData, HorseGallopAtThirtyBonesBeatsDemBones) {
   std::printf("horse-gallop 30 bones: erms %.4f (paper pipeline %.4f, before locality %.4f), %d iterations\n",
               r->metrics.erms, r->paper_erms, r->erms_before_locality, r->refine.iterations);
   EXPECT_LE(r->metrics.erms, 1.35);  // Dem Bones' best setting, measured on this machine
+
+  // Stored in the default quantization, the rig loses under 2% of its erms; lossless is exact.
+  auto bytes = encode_rig_file(r->rig);
+  ASSERT_TRUE(bytes) << bytes.message();
+  auto stored = load_rig(*bytes);
+  ASSERT_TRUE(stored) << stored.message();
+  auto stored_error = rig_error(*stored, *a);
+  ASSERT_TRUE(stored_error) << stored_error.message();
+  const SizeMetrics size = size_metrics(bytes->size(), a->frame_count(), a->vertex_count(), a->triangle_count());
+  std::printf("horse-gallop 30 bones stored: %zu bytes, ratio %.1f:1, %.3f bpvf, erms %.4f (float %.4f)\n",
+              size.file_bytes, size.ratio, size.bpvf, stored_error->erms, r->metrics.erms);
+  EXPECT_LT(stored_error->erms, 1.02 * r->metrics.erms);
+  EXPECT_GT(size.ratio, 50.0);
+  RigQuantization lossless;
+  lossless.lossless = true;
+  auto exact = load_rig(*encode_rig_file(r->rig, lossless));
+  ASSERT_TRUE(exact) << exact.message();
+  EXPECT_EQ(exact->rotations, r->rig.rotations);
+  EXPECT_EQ(exact->skin_weights, r->rig.skin_weights);
   // One connected tree with every joint inside the bounding box.
   EXPECT_EQ(std::count(r->rig.parents.begin(), r->rig.parents.end(), -1), 1);
   float lo[3] = {1e30f, 1e30f, 1e30f}, hi[3] = {-1e30f, -1e30f, -1e30f};

@@ -69,6 +69,17 @@ inline void write_text(const std::string& path, const std::string& text) {
   std::fclose(f);
 }
 
+inline std::string read_text(const std::string& path) {
+  std::string s;
+  if (FILE* f = std::fopen(path.c_str(), "rb")) {
+    char buf[4096];
+    size_t n;
+    while ((n = std::fread(buf, 1, sizeof buf, f)) > 0) s.append(buf, n);
+    std::fclose(f);
+  }
+  return s;
+}
+
 struct CommandResult {
   int exit_code = -1;
   std::string out, err;

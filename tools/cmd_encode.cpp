@@ -7,6 +7,7 @@
 #include "ossify/formats/atomic_file.h"
 #include "ossify/formats/rig_file.h"
 #include "ossify/formats/rig_reconstruction.h"
+#include "ossify/formats/vertex_animation_baseline.h"
 #include "progress_bar.h"
 
 namespace ossify::cli {
@@ -59,6 +60,7 @@ int run_encode(int argc, char** argv) {
   // The figures a user gets are those of the stored file: encode, reload, measure.
   ErrorMetrics m = result->metrics;
   SizeMetrics size;
+  BaselineReport baseline;
   double write_s = 0;
   if (!output.empty()) {
     auto tw = std::chrono::steady_clock::now();
@@ -72,6 +74,8 @@ int run_encode(int argc, char** argv) {
     if (!fm) return fail("encode", output + ": " + fm.message());
     m = *fm;
     size = size_metrics(bytes->size(), anim->frame_count(), anim->vertex_count(), anim->triangle_count());
+    auto b = vertex_animation_baseline(*anim);
+    if (b) baseline = *b;
   }
   const int threads = eo.threads > 0 ? eo.threads : int(std::max(1u, std::thread::hardware_concurrency()));
   if (args->has("--json")) {
@@ -109,6 +113,14 @@ int run_encode(int argc, char** argv) {
         .field("total", load_s + result->time.total + write_s)
         .end_object();
     j.field("threads", threads);
+    if (!output.empty())
+      j.key("baseline").begin_object()
+          .field("bytes", baseline.bytes)
+          .field("ratio", baseline.ratio)
+          .field("erms", baseline.erms)
+          .field("frame_by_frame_bytes", baseline.frame_by_frame_bytes)
+          .field("delta_bytes", baseline.delta_bytes)
+          .end_object();
     if (!result->tolerance_search.empty()) {
       j.key("tolerance_search").begin_array();
       for (auto [n, e] : result->tolerance_search) j.begin_object().field("bones", n).field("erms", e).end_object();
@@ -120,8 +132,9 @@ int run_encode(int argc, char** argv) {
     std::printf("%s: %zu bones, erms %.4f (paper pipeline %.4f), kg %.4f, rms %.6g, max_err %.6g\n", input.c_str(),
                 rig.bone_count(), m.erms, result->paper_erms, m.kg, m.rms, m.max_err);
     if (!output.empty())
-      std::printf("  wrote %s: %zu bytes, ratio %.1f:1, %.3f bits per vertex per frame (float rig erms %.4f)\n",
-                  output.c_str(), size.file_bytes, size.ratio, size.bpvf, result->metrics.erms);
+      std::printf("  wrote %s: %zu bytes, ratio %.1f:1, %.3f bits per vertex per frame (float rig erms %.4f); "
+                  "16-bit vertex animation: %zu bytes, %.2f:1\n",
+                  output.c_str(), size.file_bytes, size.ratio, size.bpvf, result->metrics.erms, baseline.bytes, baseline.ratio);
     std::printf("  time: load %.3f s, clustering %.3f s, skinning %.3f s, refine %.3f s (%d iterations), skeleton %.4f s\n",
                 load_s, result->time.clustering, result->time.skinning, result->time.refine, result->refine.iterations,
                 result->time.skeleton);
