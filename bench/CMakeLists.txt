@@ -5,3 +5,7 @@ add_executable(bench_encoder bench_encoder.cpp)
 target_link_libraries(bench_encoder PRIVATE ossify_encoder ossify_io benchmark::benchmark Eigen3::Eigen)
 target_compile_definitions(bench_encoder PRIVATE OSSIFY_DEFAULT_DATA_DIR="${PROJECT_SOURCE_DIR}/../shared/data")
 ossify_set_warnings(bench_encoder)
+
+add_executable(bench_rig_file bench_rig_file.cpp)
+target_link_libraries(bench_rig_file PRIVATE ossify_rig benchmark::benchmark)
+ossify_set_warnings(bench_rig_file)

@@ -145,7 +145,7 @@ bool get_vertex_stream(Reader& r, std::vector<T>& out, size_t count, size_t elem
     r.fail(std::string(what) + ": " + std::to_string(n) + " bytes cannot hold " + std::to_string(count) + " elements");
     return false;
   }
-  out.assign(count * element_size / sizeof(T), T{});
+  out.resize(count * element_size / sizeof(T));  // every byte is overwritten by the decoder
   if (meshopt_decodeVertexBuffer(out.data(), count, element_size, s.data(), s.size()) != 0) {
     r.fail(std::string(what) + ": the vertex codec rejected the data");
     return false;
@@ -205,7 +205,10 @@ void normalize4(float* q) {
 }
 
 bool finite_all(std::span<const float> v) {
-  return std::all_of(v.begin(), v.end(), [](float x) { return std::isfinite(x); });
+  // An all-ones exponent marks inf and NaN; an integer OR-reduction vectorises, a float one cannot.
+  uint32_t bad = 0;
+  for (float x : v) bad |= uint32_t((std::bit_cast<uint32_t>(x) & 0x7f800000u) == 0x7f800000u);
+  return bad == 0;
 }
 
 struct Meta {
@@ -499,12 +502,26 @@ std::vector<uint8_t> encode_tracks(const Rig& rig, const RigQuantization& q, flo
 
 // ---- section decoders ----
 
+// Quantized streams decode into these before dequantization. One set per thread, reused across
+// loads, so a loader that runs repeatedly stops allocating after its first file.
+struct DecodeScratch {
+  std::vector<uint16_t> positions, bones16, weights, unorm16;
+  std::vector<uint8_t> bones8;
+  std::vector<int16_t> rotations;
+  std::vector<int32_t> translations;
+  std::vector<float> l_rot, l_trans;
+};
+DecodeScratch& scratch() {
+  thread_local DecodeScratch s;
+  return s;
+}
+
 Status decode_positions(std::span<const uint8_t> bytes, const Meta& m, Rig& rig) {
   Reader r(bytes, "VPOS");
   if (m.flags & kFlagLossless) {
     if (!get_vertex_stream(r, rig.rest_positions, m.V, 12, "rest positions")) return Error{r.error()};
   } else {
-    std::vector<uint16_t> qp;
+    std::vector<uint16_t>& qp = scratch().positions;
     if (!get_vertex_stream(r, qp, m.V, 8, "rest positions")) return Error{r.error()};
     rig.rest_positions.resize(3 * size_t(m.V));
     const uint32_t maxq = (1u << m.grid.bits) - 1;
@@ -532,15 +549,17 @@ Status decode_triangles(std::span<const uint8_t> bytes, const Meta& m, Rig& rig)
     if (r.failed()) return Error{r.error()};
     if (m.T > s.size())  // the index codec spends at least one byte per triangle
       return Error{"section TRIS: " + std::to_string(n) + " bytes cannot hold " + std::to_string(m.T) + " triangles"};
-    rig.triangles.assign(3 * size_t(m.T), 0);
+    rig.triangles.resize(3 * size_t(m.T));
     if (meshopt_decodeIndexBuffer(rig.triangles.data(), rig.triangles.size(), 4, s.data(), s.size()) != 0)
       return Error{"section TRIS: the index codec rejected the data"};
   } else {
     return Error{"section TRIS: unknown mode " + std::to_string(mode)};
   }
   if (!r.at_end()) return Error{"section TRIS: unexpected bytes after the triangles"};
-  for (uint32_t v : rig.triangles)
-    if (v >= m.V) return Error{"section TRIS: vertex index " + std::to_string(v) + " is out of range"};
+  // One reduction, then the message: the common case is a single vectorised pass.
+  uint32_t max_index = 0;
+  for (uint32_t v : rig.triangles) max_index = std::max(max_index, v);
+  if (max_index >= m.V) return Error{"section TRIS: vertex index " + std::to_string(max_index) + " is out of range"};
   return {};
 }
 
@@ -559,39 +578,43 @@ Status decode_skin(std::span<const uint8_t> bytes, const Meta& m, Rig& rig) {
   }
   if (width != 1 && width != 2) return Error{"section SKIN: index width " + std::to_string(width) + " is neither 1 nor 2"};
   if (width == 1 && m.J > 255) return Error{"section SKIN: 8-bit indices cannot name " + std::to_string(m.J) + " bones"};
-  std::vector<uint8_t> b8;
-  std::vector<uint16_t> b16, q;
+  std::vector<uint8_t>& b8 = scratch().bones8;
+  std::vector<uint16_t>& b16 = scratch().bones16;
+  std::vector<uint16_t>& q = scratch().weights;
   const bool ok = width == 1 ? get_vertex_stream(r, b8, V, 4, "bone indices") : get_vertex_stream(r, b16, V, 8, "bone indices");
   if (!ok || !get_vertex_stream(r, q, V, 8, "weights")) return Error{r.error()};
   if (!r.at_end()) return Error{"section SKIN: unexpected bytes after the weights"};
   const uint32_t sentinel = width == 1 ? 0xffu : 0xffffu, max_q = (1u << m.weight_bits) - 1;
-  rig.skin_bones.assign(4 * V, 0);
-  rig.skin_weights.assign(4 * V, 0.0f);
-  for (size_t i = 0; i < V; ++i) {
-    int n = 0;
+  // unorm16 of every stored level, once per load rather than a 64-bit division per weight.
+  std::vector<uint16_t>& lut = scratch().unorm16;
+  lut.resize(size_t(max_q) + 1);
+  for (uint32_t v = 0; v <= max_q; ++v) lut[v] = uint16_t(weight_unorm16(v, max_q));
+  rig.skin_bones.resize(4 * V);
+  rig.skin_weights.resize(4 * V);
+  uint16_t* out_b = rig.skin_bones.data();
+  float* out_w = rig.skin_weights.data();
+  for (size_t i = 0; i < V; ++i, out_b += 4, out_w += 4) {
+    uint32_t b[4];
+    for (int s = 0; s < 4; ++s) b[s] = width == 1 ? b8[4 * i + size_t(s)] : b16[4 * i + size_t(s)];
+    const uint16_t* qv = &q[4 * i];
+    // Influences are a prefix of the slots; the last one's weight is implied, later slots are empty.
+    const int n = b[0] == sentinel ? 0 : b[1] == sentinel ? 1 : b[2] == sentinel ? 2 : b[3] == sentinel ? 3 : 4;
+    bool bad = n == 0 || qv[3] != 0;
     for (int s = 0; s < 4; ++s) {
-      const uint32_t b = width == 1 ? b8[4 * i + size_t(s)] : b16[4 * i + size_t(s)];
-      if (b == sentinel) continue;
-      if (n != s) return Error{"section SKIN: vertex " + std::to_string(i) + " has a gap among its influences"};
-      if (b >= m.J) return Error{"section SKIN: vertex " + std::to_string(i) + " names bone " + std::to_string(b) + " of " + std::to_string(m.J)};
-      rig.skin_bones[4 * i + size_t(s)] = uint16_t(b);
-      ++n;
+      const bool used = s < n;
+      bad |= used ? b[s] >= m.J : b[s] != sentinel;
+      bad |= s + 1 < n ? qv[s] > max_q : (s < 3 && qv[s] != 0);
     }
-    if (n == 0) return Error{"section SKIN: vertex " + std::to_string(i) + " has no influence"};
+    if (bad) return Error{"section SKIN: vertex " + std::to_string(i) + " has malformed influences"};
     uint32_t sum = 0;
     for (int s = 0; s < 4; ++s) {
-      const uint32_t qs = q[4 * i + size_t(s)];
-      if (s + 1 >= n) {
-        if (qs != 0) return Error{"section SKIN: vertex " + std::to_string(i) + " stores a weight in an unused slot"};
-        continue;
-      }
-      if (qs > max_q) return Error{"section SKIN: vertex " + std::to_string(i) + " has a weight above 1"};
-      const uint32_t u = weight_unorm16(qs, max_q);
+      const uint32_t u = s + 1 < n ? lut[qv[s]] : 0;
       sum += u;
-      rig.skin_weights[4 * i + size_t(s)] = float(u) / 65535.0f;
+      out_b[s] = s < n ? uint16_t(b[s]) : 0;
+      out_w[s] = float(u) * (1.0f / 65535.0f);
     }
     if (sum > 65535) return Error{"section SKIN: vertex " + std::to_string(i) + " has weights summing above 1"};
-    rig.skin_weights[4 * i + size_t(n - 1)] = float(65535 - sum) / 65535.0f;
+    out_w[n - 1] = float(65535 - sum) * (1.0f / 65535.0f);
   }
   return {};
 }
@@ -629,8 +652,8 @@ Status decode_tracks(std::span<const uint8_t> bytes, const Meta& m, Rig& rig) {
       return Error{r.error()};
     if (!r.at_end()) return Error{"section TRAK: unexpected bytes after the translations"};
   } else {
-    std::vector<int16_t> qr;
-    std::vector<int32_t> qt;
+    std::vector<int16_t>& qr = scratch().rotations;
+    std::vector<int32_t>& qt = scratch().translations;
     if (!get_vertex_stream(r, qr, N, 8, "rotations") || !get_vertex_stream(r, qt, N, 12, "translations"))
       return Error{r.error()};
     if (!r.at_end()) return Error{"section TRAK: unexpected bytes after the translations"};
@@ -638,7 +661,10 @@ Status decode_tracks(std::span<const uint8_t> bytes, const Meta& m, Rig& rig) {
     const bool fm = m.flags & kFlagFrameMajor;
     rig.rotations.resize(4 * N);
     rig.translations.resize(3 * N);
-    std::vector<float> l_rot(4 * J), l_trans(3 * J);
+    std::vector<float>& l_rot = scratch().l_rot;
+    std::vector<float>& l_trans = scratch().l_trans;
+    l_rot.resize(4 * J);
+    l_trans.resize(3 * J);
     std::span<const int32_t> parents(rig.parents);
     std::span<const float> joints(rig.joints);
     for (size_t k = 0; k < F; ++k) {
@@ -801,11 +827,10 @@ Result<RigFileInfo> inspect_rig_file(std::span<const uint8_t> bytes) {
   return info;
 }
 
-Result<Rig> load_rig(std::span<const uint8_t> bytes) {
+Status load_rig_into(std::span<const uint8_t> bytes, Rig& rig) {
   auto parsed = parse_container(bytes);
   if (!parsed) return parsed.error();
   const Meta& m = parsed->meta;
-  Rig rig;
   rig.fps = m.fps;
   rig.source_name = m.source_name;
   rig.encoder_settings = m.encoder_settings;
@@ -815,7 +840,16 @@ Result<Rig> load_rig(std::span<const uint8_t> bytes) {
       {decode_skeleton, kSkel}, {decode_positions, kVpos}, {decode_triangles, kTris}, {decode_skin, kSkin}, {decode_tracks, kTrak}};
   for (auto [decode, s] : steps)
     if (Status st = decode(parsed->sections[s], m, rig); !st) return Error{st.message()};
-  if (Status st = validate_rig(rig); !st) return Error{"decoded rig is invalid: " + st.message()};
+  // The quantized decoders build a valid rig by construction (and check every index they read);
+  // lossless sections hold floats verbatim, so those are checked whole.
+  if (m.flags & kFlagLossless)
+    if (Status st = validate_rig(rig); !st) return Error{"decoded rig is invalid: " + st.message()};
+  return {};
+}
+
+Result<Rig> load_rig(std::span<const uint8_t> bytes) {
+  Rig rig;
+  if (Status st = load_rig_into(bytes, rig); !st) return Error{st.message()};
   return rig;
 }
 

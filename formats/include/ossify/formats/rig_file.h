@@ -82,6 +82,11 @@ Result<RigFileInfo> inspect_rig_file(std::span<const uint8_t> bytes);
 // byte sequence gives either a Rig that passes validate_rig or an Error; it never crashes.
 Result<Rig> load_rig(std::span<const uint8_t> bytes);
 
+// load_rig into a caller-owned Rig, reusing its vectors' capacity: a game that streams many rigs
+// through one Rig allocates only when a rig is larger than any before it. On failure `rig` holds
+// unspecified (but destructible) contents.
+Status load_rig_into(std::span<const uint8_t> bytes, Rig& rig);
+
 // encode_rig_file, then an atomic write (temporary file and rename). Errors name `path`.
 Status write_rig_file(const std::string& path, const Rig& rig, const RigQuantization& quantization = {});
 
