@@ -1,7 +1,10 @@
+#include <algorithm>
+#include <array>
 #include <cmath>
 
 #include "ossify/encoder/encode.h"
 #include "ossify/formats/metrics.h"
+#include "ossify/runtime/fast_skinning_job.h"
 #include "ossify/runtime/player.h"
 #include "ossify/runtime/skinning_job.h"
 #include "synthetic.h"
@@ -41,6 +44,30 @@ TEST(Runtime, PlayerAndCpuSkinningReproduceTheEncodedFrames) {
   EXPECT_EQ(acc.result().frames, a.frame_count());
 }
 
+TEST(Runtime, IntegerFramesGiveTheStoredTransformsThroughTheHierarchy) {
+  MeshAnimation a;
+  Rig rig = encoded_tube(a);
+  runtime::Player player(rig);
+  const size_t J = rig.bone_count();
+  ASSERT_GT(J, 1u);
+  ASSERT_GE(*std::max_element(rig.parents.begin(), rig.parents.end()), 0) << "the tube's skeleton has a chain";
+  std::vector<runtime::Matrix3x4> palette(J);
+  for (size_t k = 0; k < rig.frame_count(); ++k) {
+    ASSERT_TRUE(player.sample(double(k) / rig.fps, runtime::PlaybackMode::kClamp, palette));
+    for (size_t j = 0; j < J; ++j) {
+      const runtime::Matrix3x4 direct = runtime::palette_matrix(&rig.rotations[4 * (k * J + j)], &rig.translations[3 * (k * J + j)]);
+      for (int c = 0; c < 12; ++c) EXPECT_NEAR(palette[j].m[c], direct.m[c], 1e-5f) << "frame " << k << " bone " << j;
+    }
+  }
+}
+
+// The joint point of bone j, G_j(q_j), from a palette entry.
+std::array<float, 3> joint_point(const runtime::Matrix3x4& m, const float* q) {
+  std::array<float, 3> p{};
+  for (int r = 0; r < 3; ++r) p[size_t(r)] = m.m[4 * r] * q[0] + m.m[4 * r + 1] * q[1] + m.m[4 * r + 2] * q[2] + m.m[4 * r + 3];
+  return p;
+}
+
 TEST(Runtime, HalfwaySampleInterpolatesTranslationAndRotation) {
   MeshAnimation a;
   Rig rig = encoded_tube(a);
@@ -50,13 +77,38 @@ TEST(Runtime, HalfwaySampleInterpolatesTranslationAndRotation) {
   ASSERT_TRUE(player.sample(1.0 / rig.fps, runtime::PlaybackMode::kClamp, p0));
   ASSERT_TRUE(player.sample(2.0 / rig.fps, runtime::PlaybackMode::kClamp, p1));
   ASSERT_TRUE(player.sample(1.5 / rig.fps, runtime::PlaybackMode::kClamp, half));
+  // The root's local translation is its joint point, lerped; its rotation is the nlerp of its own.
+  const float* q0 = &rig.joints[0];
+  const auto j0 = joint_point(p0[0], q0), j1 = joint_point(p1[0], q0), jh = joint_point(half[0], q0);
+  for (int c = 0; c < 3; ++c) EXPECT_NEAR(jh[size_t(c)], 0.5f * (j0[size_t(c)] + j1[size_t(c)]), 1e-5f);
+  const float* ra = &rig.rotations[4 * (1 * J)];
+  const float* rb = &rig.rotations[4 * (2 * J)];
+  const float sign = ra[0] * rb[0] + ra[1] * rb[1] + ra[2] * rb[2] + ra[3] * rb[3] < 0 ? -1.0f : 1.0f;
+  float q[4], n = 0;
+  for (int c = 0; c < 4; ++c) q[c] = 0.5f * (ra[c] + sign * rb[c]), n += q[c] * q[c];
+  for (float& v : q) v /= std::sqrt(n);
+  const float zero[3] = {0, 0, 0};
+  const runtime::Matrix3x4 expected = runtime::palette_matrix(q, zero);
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 3; ++c) EXPECT_NEAR(half[0].m[4 * r + c], expected.m[4 * r + c], 1e-5f);
   for (size_t j = 0; j < J; ++j) {
-    for (int r = 0; r < 3; ++r) EXPECT_NEAR(half[j].m[4 * r + 3], 0.5f * (p0[j].m[4 * r + 3] + p1[j].m[4 * r + 3]), 1e-5f);
-    // The halfway rotation is orthonormal (nlerp renormalises).
+    // Every halfway rotation is orthonormal (nlerp renormalises).
     for (int r = 0; r < 3; ++r) {
-      float n = 0;
-      for (int c = 0; c < 3; ++c) n += half[j].m[4 * r + c] * half[j].m[4 * r + c];
-      EXPECT_NEAR(n, 1.0f, 1e-5f);
+      float len = 0;
+      for (int c = 0; c < 3; ++c) len += half[j].m[4 * r + c] * half[j].m[4 * r + c];
+      EXPECT_NEAR(len, 1.0f, 1e-5f);
+    }
+    // A child's joint is carried by its parent's halfway transform: the hierarchy, not a blend of globals.
+    if (rig.parents[j] >= 0) {
+      const auto via_child = joint_point(half[j], &rig.joints[3 * j]);
+      const auto via_parent = joint_point(half[size_t(rig.parents[j])], &rig.joints[3 * j]);
+      const auto c0 = joint_point(p0[j], &rig.joints[3 * j]), pp0 = joint_point(p0[size_t(rig.parents[j])], &rig.joints[3 * j]);
+      // Attached at frame 1 as much as at halfway (the encoder does not force attachment exactly).
+      float gap_half = 0, gap0 = 0;
+      for (int c = 0; c < 3; ++c)
+        gap_half = std::max(gap_half, std::fabs(via_child[size_t(c)] - via_parent[size_t(c)])),
+        gap0 = std::max(gap0, std::fabs(c0[size_t(c)] - pp0[size_t(c)]));
+      EXPECT_LT(gap_half, gap0 + 0.05f) << "bone " << j;
     }
   }
   // Clamp and loop agree inside the clip; a wrong palette size is refused.
@@ -101,4 +153,81 @@ TEST(Metrics, KnownOffsetGivesKnownFigures) {
   EXPECT_EQ(s.raw_bytes, 12u * 10 * 100 + 12 * 50);
   EXPECT_NEAR(s.ratio, 12.6, 1e-12);
   EXPECT_NEAR(s.bpvf, 8.0, 1e-12);
+}
+
+namespace {
+
+// A random skin on a random palette: every vertex with 1 to 4 influences.
+struct RandomSkin {
+  std::vector<runtime::Matrix3x4> palette;
+  std::vector<float> rest, weights;
+  std::vector<uint16_t> bones, unorm;
+};
+RandomSkin random_skin(size_t V, size_t J, uint32_t seed) {
+  RandomSkin s;
+  uint32_t state = seed;
+  auto next = [&] { return (state = state * 1664525u + 1013904223u) >> 8; };
+  auto uniform = [&] { return float(next()) / float(1u << 24); };
+  for (size_t j = 0; j < J; ++j) {
+    float q[4] = {uniform() - 0.5f, uniform() - 0.5f, uniform() - 0.5f, uniform() - 0.5f}, n = 0;
+    for (float v : q) n += v * v;
+    for (float& v : q) v /= std::sqrt(n);
+    const float t[3] = {uniform() * 4 - 2, uniform() * 4 - 2, uniform() * 4 - 2};
+    s.palette.push_back(runtime::palette_matrix(q, t));
+  }
+  s.rest.resize(3 * V), s.weights.resize(4 * V), s.bones.resize(4 * V), s.unorm.resize(4 * V);
+  for (size_t i = 0; i < V; ++i) {
+    for (int c = 0; c < 3; ++c) s.rest[3 * i + size_t(c)] = uniform() * 2 - 1;
+    const int n = 1 + int(next() % 4);
+    float sum = 0;
+    for (int k = 0; k < 4; ++k) {
+      s.bones[4 * i + size_t(k)] = uint16_t(next() % J);
+      s.weights[4 * i + size_t(k)] = k < n ? uniform() + 0.01f : 0.0f;
+      sum += s.weights[4 * i + size_t(k)];
+    }
+    for (int k = 0; k < 4; ++k) s.weights[4 * i + size_t(k)] /= sum;
+  }
+  runtime::weights_to_unorm16(s.weights, s.unorm);
+  // The reference reads the very weights the fast path reads.
+  for (size_t n = 0; n < s.weights.size(); ++n) s.weights[n] = float(s.unorm[n]) / 65535.0f;
+  return s;
+}
+
+}  // namespace
+
+TEST(FastSkinning, MatchesTheReferenceOnOneAndTwoThreads) {
+  for (size_t V : {1u, 7u, 5000u, 20000u}) {
+    RandomSkin s = random_skin(V, 37, uint32_t(V));
+    for (size_t i = 0; i < V; ++i) {
+      uint32_t sum = 0;
+      for (int k = 0; k < 4; ++k) sum += s.unorm[4 * i + size_t(k)];
+      ASSERT_EQ(sum, 65535u);
+    }
+    std::vector<float> ref(3 * V), fast(3 * V, -1), scratch(runtime::kFastSkinningScratchPerBone * 37);
+    runtime::SkinningJob reference{s.palette, s.rest, s.bones, s.weights, ref};
+    ASSERT_TRUE(reference.Run());
+    for (int threads : {1, 2}) {
+      runtime::WorkerPool pool(threads);
+      runtime::FastSkinningJob job{s.palette, s.rest, s.bones, s.unorm, fast, scratch, &pool};
+      ASSERT_TRUE(job.Run());
+      for (size_t n = 0; n < 3 * V; ++n)
+        ASSERT_NEAR(fast[n], ref[n], 1e-6 * std::max(1.0f, std::fabs(ref[n])))
+            << "coordinate " << n << " of " << V << " vertices, " << threads << " threads, " << runtime::FastSkinningJob::Isa();
+    }
+  }
+}
+
+TEST(FastSkinning, RejectsBadSpansAndNeverReadsOutsideThePalette) {
+  RandomSkin s = random_skin(16, 3, 1);
+  std::vector<float> out(3 * 16), scratch(runtime::kFastSkinningScratchPerBone * 3);
+  s.bones[5] = 999;  // clamps to the last bone (ASan would catch a read past the scratch)
+  runtime::FastSkinningJob job{s.palette, s.rest, s.bones, s.unorm, out, scratch};
+  EXPECT_TRUE(job.Run());
+  std::vector<float> small_scratch(10);
+  runtime::FastSkinningJob bad{s.palette, s.rest, s.bones, s.unorm, out, small_scratch};
+  EXPECT_FALSE(bad.Validate());
+  EXPECT_FALSE(bad.Run());
+  std::vector<float> short_out(5);
+  runtime::FastSkinningJob bad2{s.palette, s.rest, s.bones, s.unorm, short_out, scratch};
+  EXPECT_FALSE(bad2.Run());
 }

@@ -1,4 +1,6 @@
-// Sampling a rig at any time: interpolates the stored frames and returns the skinning palette.
+// Sampling a rig at any time: interpolates each bone's local (parent-relative) transform between the
+// stored frames, composes the global transforms down the hierarchy, and returns the skinning palette.
+// Index letters: j bone, k frame.
 #pragma once
 
 #include <span>
@@ -13,12 +15,16 @@ enum class PlaybackMode { kClamp, kLoop };
 
 class Player {
  public:
-  // Keeps a reference to `rig`, which must outlive the player. Scratch is sized once here.
+  // Keeps a reference to `rig`, which must outlive the player, and derives its local tracks once
+  // (F x J rotations and translations). All scratch is sized here.
   explicit Player(const Rig& rig);
 
-  // Writes the palette (J matrices) for time `seconds` (frame = seconds * fps). Rotations are
-  // nlerped on the shortest arc, translations lerped. `palette` must hold bone_count() entries;
-  // returns false otherwise. Allocates nothing.
+  // Writes the palette (J matrices, rest -> pose) for time `seconds` (frame = seconds * fps).
+  // Local rotations are nlerped on the shortest arc and local translations lerped, so that joints
+  // stay attached between frames; at integer frames the stored global transforms come back (to
+  // float rounding). kClamp holds the end frames; kLoop wraps over duration(). `palette` must hold
+  // bone_count() entries, else returns false. Allocates nothing. Not thread-safe (one Player per
+  // thread): it composes into member scratch.
   bool sample(double seconds, PlaybackMode mode, std::span<Matrix3x4> palette) const;
 
   size_t bone_count() const { return rig_.bone_count(); }
@@ -26,6 +32,11 @@ class Player {
 
  private:
   const Rig& rig_;
+  std::vector<float> local_rot_, local_trans_;            // F x J x 4, F x J x 3
+  mutable std::vector<float> l_rot_, l_trans_, g_rot_, g_trans_;  // J x 4, J x 3: one frame's scratch
 };
+
+// The palette entry of a global transform: rotation (x, y, z, w) and translation as [R | t].
+Matrix3x4 palette_matrix(const float rotation[4], const float translation[3]);
 
 }  // namespace ossify::runtime

@@ -1,0 +1,44 @@
+// The CPU fast path for linear-blend skinning. Same maths as SkinningJob, with the layout a
+// streaming pass wants: 12-byte positions in, 8-byte bone indices, 8-byte unorm16 weights, 12-byte
+// positions out (40 bytes per vertex, the roofline in docs/DESIGN.md §8). Each vertex blends its
+// four bones' matrices with AVX2/FMA when the CPU has them (checked once at run time), else with
+// the scalar loop. A plain struct of caller-owned spans; Run() allocates nothing.
+// Index letters: i vertex, j bone.
+#pragma once
+
+#include <cstdint>
+#include <span>
+
+#include "ossify/runtime/skinning_job.h"
+#include "ossify/runtime/worker_pool.h"
+
+namespace ossify::runtime {
+
+// Floats of scratch the job needs per bone (the palette, repacked as column pairs).
+inline constexpr size_t kFastSkinningScratchPerBone = 32;
+
+struct FastSkinningJob {
+  std::span<const Matrix3x4> palette;     // J, non-empty
+  std::span<const float> rest_positions;  // V x 3
+  std::span<const uint16_t> bones;        // V x 4; an index >= J reads bone J − 1 (never out of bounds)
+  std::span<const uint16_t> weights;      // V x 4, unorm16 (65535 = 1), summing to 65535 per vertex
+  std::span<float> out_positions;         // V x 3, written
+  std::span<float> scratch;               // >= kFastSkinningScratchPerBone · J floats
+  WorkerPool* pool = nullptr;             // optional: split the vertices over its threads
+
+  // True when the palette is non-empty and every span has the size its comment states.
+  bool Validate() const;
+
+  // Skins every vertex; returns Validate(). The result matches SkinningJob on the same weights
+  // (divided by 65535) to float rounding.
+  bool Run() const;
+
+  // Which inner loop Run() uses on this CPU: "avx2+fma" or "scalar".
+  static const char* Isa();
+};
+
+// Converts convex float weights (V x 4) to unorm16 that sum to exactly 65535 per vertex (largest
+// remainder rounding), the form FastSkinningJob and the GPU path read. Sizes must match.
+void weights_to_unorm16(std::span<const float> weights, std::span<uint16_t> out);
+
+}  // namespace ossify::runtime

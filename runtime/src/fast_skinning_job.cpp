@@ -1,0 +1,141 @@
+#include "ossify/runtime/fast_skinning_job.h"
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+
+#if defined(__x86_64__) || defined(__i386__)
+#include <immintrin.h>
+#define OSSIFY_X86 1
+#endif
+
+namespace ossify::runtime {
+namespace {
+
+// Scratch layout per bone: columns (c0 | c1) then (c2 | t), each column (x, y, z, 0).
+void repack_palette(std::span<const Matrix3x4> palette, float* out) {
+  for (size_t j = 0; j < palette.size(); ++j) {
+    const float* m = palette[j].m;
+    float* o = out + kFastSkinningScratchPerBone * j;
+    for (int c = 0; c < 4; ++c) {
+      for (int r = 0; r < 3; ++r) o[4 * c + r] = m[4 * r + c];
+      o[4 * c + 3] = 0;
+    }
+    // Only the first 16 floats are used by the scalar loop; the second 16 keep 32-float strides.
+    std::fill(o + 16, o + 32, 0.0f);
+  }
+}
+
+void skin_scalar(const float* packed, uint32_t max_bone, const float* pos, const uint16_t* bones, const uint16_t* weights,
+                 float* out, size_t begin, size_t end) {
+  for (size_t i = begin; i < end; ++i) {
+    const float x = pos[3 * i], y = pos[3 * i + 1], z = pos[3 * i + 2];
+    float o[3] = {0, 0, 0};
+    for (int s = 0; s < 4; ++s) {
+      const float w = float(weights[4 * i + size_t(s)]) * (1.0f / 65535.0f);
+      const float* m = packed + kFastSkinningScratchPerBone * std::min<uint32_t>(bones[4 * i + size_t(s)], max_bone);
+      for (int r = 0; r < 3; ++r) o[r] += w * (m[r] * x + m[4 + r] * y + m[8 + r] * z + m[12 + r]);
+    }
+    for (int r = 0; r < 3; ++r) out[3 * i + size_t(r)] = o[r];
+  }
+}
+
+#ifdef OSSIFY_X86
+// Per vertex: blend the four bones' (c0|c1) and (c2|t) column pairs with broadcast weights (8
+// FMAs), multiply by (x x x x | y y y y) and (z z z z | 1 1 1 1), and add the halves.
+__attribute__((target("avx2,fma"))) void skin_avx2(const float* packed, uint32_t max_bone, const float* pos,
+                                                   const uint16_t* bones, const uint16_t* weights, float* out,
+                                                   size_t begin, size_t end) {
+  const __m128 scale = _mm_set1_ps(1.0f / 65535.0f);
+  const __m128i max_b = _mm_set1_epi32(int(max_bone));
+  alignas(16) float w[4];
+  alignas(16) int32_t b[4];
+  for (size_t i = begin; i < end; ++i) {
+    const __m128i b16 = _mm_loadl_epi64(reinterpret_cast<const __m128i*>(bones + 4 * i));
+    _mm_store_si128(reinterpret_cast<__m128i*>(b), _mm_min_epu32(_mm_cvtepu16_epi32(b16), max_b));
+    const __m128i w16 = _mm_loadl_epi64(reinterpret_cast<const __m128i*>(weights + 4 * i));
+    _mm_store_ps(w, _mm_mul_ps(_mm_cvtepi32_ps(_mm_cvtepu16_epi32(w16)), scale));
+    __m256 c01 = _mm256_setzero_ps(), c2t = _mm256_setzero_ps();
+    for (int s = 0; s < 4; ++s) {
+      const float* m = packed + kFastSkinningScratchPerBone * size_t(b[s]);
+      const __m256 ws = _mm256_broadcast_ss(&w[s]);
+      c01 = _mm256_fmadd_ps(ws, _mm256_loadu_ps(m), c01);
+      c2t = _mm256_fmadd_ps(ws, _mm256_loadu_ps(m + 8), c2t);
+    }
+    const __m256 xy = _mm256_set_m128(_mm_set1_ps(pos[3 * i + 1]), _mm_set1_ps(pos[3 * i]));
+    const __m256 z1 = _mm256_set_m128(_mm_set1_ps(1.0f), _mm_set1_ps(pos[3 * i + 2]));
+    const __m256 acc = _mm256_fmadd_ps(c2t, z1, _mm256_mul_ps(c01, xy));
+    const __m128 r = _mm_add_ps(_mm256_castps256_ps128(acc), _mm256_extractf128_ps(acc, 1));
+    if (i + 1 < end) {
+      _mm_storeu_ps(out + 3 * i, r);  // the fourth lane is overwritten by the next vertex
+    } else {
+      _mm_storel_pi(reinterpret_cast<__m64*>(out + 3 * i), r);
+      _mm_store_ss(out + 3 * i + 2, _mm_movehl_ps(r, r));
+    }
+  }
+}
+
+bool has_avx2_fma() {
+  static const bool yes = __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
+  return yes;
+}
+#endif
+
+}  // namespace
+
+const char* FastSkinningJob::Isa() {
+#ifdef OSSIFY_X86
+  if (has_avx2_fma()) return "avx2+fma";
+#endif
+  return "scalar";
+}
+
+bool FastSkinningJob::Validate() const {
+  const size_t V = rest_positions.size() / 3;
+  return !palette.empty() && rest_positions.size() == 3 * V && out_positions.size() == 3 * V && bones.size() == 4 * V &&
+         weights.size() == 4 * V && scratch.size() >= kFastSkinningScratchPerBone * palette.size();
+}
+
+bool FastSkinningJob::Run() const {
+  if (!Validate()) return false;
+  repack_palette(palette, scratch.data());
+  const size_t V = rest_positions.size() / 3;
+  const uint32_t max_bone = uint32_t(palette.size() - 1);
+  auto kernel = skin_scalar;
+#ifdef OSSIFY_X86
+  if (has_avx2_fma()) kernel = skin_avx2;
+#endif
+  const float* packed = scratch.data();
+  auto range = [&](size_t b, size_t e) {
+    kernel(packed, max_bone, rest_positions.data(), bones.data(), weights.data(), out_positions.data(), b, e);
+  };
+  if (pool && pool->threads() > 1 && V >= 4096)
+    pool->run(V, range);
+  else
+    range(0, V);
+  return true;
+}
+
+void weights_to_unorm16(std::span<const float> weights, std::span<uint16_t> out) {
+  const size_t V = std::min(weights.size(), out.size()) / 4;
+  for (size_t i = 0; i < V; ++i) {
+    double sum = 0;
+    for (int s = 0; s < 4; ++s) sum += std::max(0.0f, weights[4 * i + size_t(s)]);
+    std::array<uint32_t, 4> q{};
+    std::array<double, 4> frac{};
+    uint32_t total = 0;
+    for (int s = 0; s < 4; ++s) {
+      const double x = sum > 0 ? std::max(0.0f, weights[4 * i + size_t(s)]) / sum * 65535.0 : (s == 0 ? 65535.0 : 0.0);
+      q[size_t(s)] = uint32_t(std::floor(x));
+      frac[size_t(s)] = x - std::floor(x);
+      total += q[size_t(s)];
+    }
+    while (total < 65535) {  // at most 3 rounds: hand the remainder to the largest fractions
+      const size_t s = size_t(std::max_element(frac.begin(), frac.end()) - frac.begin());
+      ++q[s], ++total, frac[s] = -1;
+    }
+    for (int s = 0; s < 4; ++s) out[4 * i + size_t(s)] = uint16_t(q[size_t(s)]);
+  }
+}
+
+}  // namespace ossify::runtime
