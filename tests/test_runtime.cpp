@@ -5,6 +5,8 @@
 #include "ossify/encoder/encode.h"
 #include "ossify/formats/metrics.h"
 #include "ossify/runtime/fast_skinning_job.h"
+#include "ossify/runtime/gpu_context.h"
+#include "ossify/runtime/gpu_skinner.h"
 #include "ossify/runtime/player.h"
 #include "ossify/runtime/skinning_job.h"
 #include "synthetic.h"
@@ -230,4 +232,58 @@ TEST(FastSkinning, RejectsBadSpansAndNeverReadsOutsideThePalette) {
   std::vector<float> short_out(5);
   runtime::FastSkinningJob bad2{s.palette, s.rest, s.bones, s.unorm, short_out, scratch};
   EXPECT_FALSE(bad2.Run());
+}
+
+namespace {
+
+// The GPU tests need a GL 4.3 driver; llvmpipe provides one on every machine Ossify is built on.
+// Where EGL cannot give a context the tests skip with the reason.
+#define OSSIFY_REQUIRE_GPU(ctx)                                                            \
+  auto ctx##_result = runtime::GpuContext::create();                                       \
+  if (!ctx##_result) GTEST_SKIP() << "no GL 4.3 context: " << ctx##_result.message();      \
+  runtime::GpuContext& ctx = **ctx##_result
+
+double max_abs_diff(const std::vector<float>& a, const std::vector<float>& b) {
+  double m = 0;
+  for (size_t n = 0; n < a.size(); ++n) m = std::max(m, double(std::fabs(a[n] - b[n])));
+  return m;
+}
+
+}  // namespace
+
+TEST(GpuSkinning, ComputeAndVertexShaderPathsMatchTheCpuReference) {
+  OSSIFY_REQUIRE_GPU(ctx);
+  std::printf("GL_RENDERER %s, GL_VERSION %s, via %s\n", ctx.renderer().c_str(), ctx.version().c_str(), ctx.platform().c_str());
+  for (size_t V : {1u, 100u, 70000u}) {
+    RandomSkin s = random_skin(V, 300, uint32_t(V + 5));  // 300 bones: past any UBO-sized palette
+    std::vector<float> ref(3 * V), gpu(3 * V, -7), vs(3 * V, -7);
+    runtime::SkinningJob reference{s.palette, s.rest, s.bones, s.weights, ref};
+    ASSERT_TRUE(reference.Run());
+    auto skinner = runtime::GpuSkinner::create(ctx, s.rest, s.bones, s.unorm, s.palette.size());
+    ASSERT_TRUE(skinner) << skinner.message();
+    Status st = skinner->skin(s.palette, gpu);
+    ASSERT_TRUE(st) << st.message();
+    st = skinner->skin_vertex_shader(s.palette, vs);
+    ASSERT_TRUE(st) << st.message();
+    const double diag = std::max(1.0, bounding_box_diagonal(ref));  // one vertex has no extent
+    EXPECT_LE(max_abs_diff(gpu, ref), 1e-5 * diag) << V << " vertices, compute";
+    EXPECT_LE(max_abs_diff(vs, ref), 1e-5 * diag) << V << " vertices, vertex shader";
+  }
+}
+
+TEST(GpuSkinning, AnUnusablePlatformIsAClearErrorAndTheCpuPathStillWorks) {
+  runtime::GpuContextOptions o;
+  o.platform = "device";
+  o.device_index = 999;
+  auto ctx = runtime::GpuContext::create(o);
+  ASSERT_FALSE(ctx);
+  EXPECT_NE(ctx.message().find("EGL"), std::string::npos) << ctx.message();
+  o.platform = "wayland";
+  ctx = runtime::GpuContext::create(o);
+  ASSERT_FALSE(ctx);
+  EXPECT_NE(ctx.message().find("unknown platform"), std::string::npos) << ctx.message();
+  RandomSkin s = random_skin(10, 2, 3);
+  std::vector<float> out(30);
+  runtime::SkinningJob job{s.palette, s.rest, s.bones, s.weights, out};
+  EXPECT_TRUE(job.Run());
 }
