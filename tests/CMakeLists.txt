@@ -45,4 +45,4 @@ add_test(NAME package_config
 
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 ossify_add_test(test_encoder SOURCES test_clustering.cpp test_skinning.cpp LIBS ossify_encoder ossify_io Eigen3::Eigen)
-ossify_add_test(test_runtime SOURCES test_runtime.cpp LIBS ossify_runtime ossify_encoder)
+ossify_add_test(test_runtime SOURCES test_runtime.cpp LIBS ossify_runtime ossify_encoder ossify_io)

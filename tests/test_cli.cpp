@@ -1,5 +1,8 @@
 // The CLI contract (docs/DESIGN.md §3): --json prints one object, exit codes 0 / 1 / 2, errors name
 // the file, and no partial output is ever left behind.
+#include <cmath>
+#include <cstdlib>
+
 #include "ossify/formats/obj_mesh.h"
 #include "ossify/formats/point_cache.h"
 #include "test_support.h"
@@ -145,4 +148,86 @@ TEST(Cli, FailedEncodeLeavesNoOutput) {
   r = run_cli("encode " + q(dir / "seq") + " --bones 0 -o " + q(dir / "y.oss"));
   EXPECT_NE(r.exit_code, 0);
   EXPECT_EQ(dir.file_count(), before);
+}
+
+namespace {
+// A small animated strip that two bones fit: six quads bending at the middle over four frames.
+void write_bending_strip(const ScratchDir& dir, const std::string& sub) {
+  std::filesystem::create_directories(dir.path / sub);
+  for (int k = 1; k <= 4; ++k) {
+    std::string obj;
+    const float angle = 0.2f * float(k);
+    for (int i = 0; i <= 6; ++i)
+      for (int side = 0; side < 2; ++side) {
+        float x = float(i), y = float(side), z = 0;
+        if (i > 3) {  // the right half rotates about the joint at x = 3
+          const float dx = x - 3;
+          x = 3 + dx * std::cos(angle), z = dx * std::sin(angle);
+        }
+        obj += "v " + std::to_string(x) + " " + std::to_string(y) + " " + std::to_string(z) + "\n";
+      }
+    for (int i = 0; i < 6; ++i) {
+      const int a = 2 * i + 1, b = a + 1, c = a + 2, d = a + 3;
+      obj += "f " + std::to_string(a) + " " + std::to_string(c) + " " + std::to_string(b) + "\n";
+      obj += "f " + std::to_string(b) + " " + std::to_string(c) + " " + std::to_string(d) + "\n";
+    }
+    write_text(dir / (sub + "/f" + std::to_string(k) + ".obj"), obj);
+  }
+}
+
+double json_number(const std::string& json, const std::string& key) {
+  const size_t p = json.find("\"" + key + "\":");
+  return p == std::string::npos ? -1 : std::atof(json.c_str() + p + key.size() + 3);
+}
+}  // namespace
+
+TEST(Cli, EvalMeasuresTheRigOnCpuAndGpuAlike) {
+  ScratchDir dir;
+  write_bending_strip(dir, "strip");
+  auto enc = run_cli("encode " + q(dir / "strip") + " --bones 2 -o " + q(dir / "s.oss") + " --json");
+  ASSERT_EQ(enc.exit_code, 0) << enc.err;
+  auto cpu = run_cli("eval " + q(dir / "s.oss") + " " + q(dir / "strip") + " --cpu --json");
+  ASSERT_EQ(cpu.exit_code, 0) << cpu.err;
+  for (const char* field : {"\"backend\":\"cpu", "\"rms\":", "\"erms\":", "\"kg\":", "\"max_err\":", "\"ratio\":", "\"bpvf\":",
+                            "\"file_bytes\":", "\"raw_bytes\":", "\"baseline\":{\"bytes\":"})
+    EXPECT_NE(cpu.out.find(field), std::string::npos) << field << " missing from " << cpu.out;
+  // The runtime's playback measures what the encoder measured on the stored file.
+  EXPECT_NEAR(json_number(cpu.out, "erms"), json_number(enc.out, "erms"), 1e-3 * json_number(enc.out, "erms") + 1e-6);
+  EXPECT_EQ(json_number(cpu.out, "file_bytes"), json_number(enc.out, "file_bytes"));
+
+  auto gpu = run_cli("eval " + q(dir / "s.oss") + " " + q(dir / "strip") + " --json");
+  ASSERT_EQ(gpu.exit_code, 0) << gpu.err;
+  if (gpu.out.find("\"backend\":\"gpu: ") != std::string::npos)
+    EXPECT_NEAR(json_number(gpu.out, "erms"), json_number(cpu.out, "erms"), 1e-4 * json_number(cpu.out, "erms") + 1e-6);
+  else
+    ADD_FAILURE() << "no GPU backend here: " << gpu.err;
+}
+
+TEST(Cli, EvalWithoutEglFallsBackOrFailsClearly) {
+  ScratchDir dir;
+  write_bending_strip(dir, "strip");
+  ASSERT_EQ(run_cli("encode " + q(dir / "strip") + " --bones 2 -o " + q(dir / "s.oss")).exit_code, 0);
+  // GLVND finds no EGL vendor at all: exactly a machine without a GL driver.
+  ::setenv("__EGL_VENDOR_LIBRARY_FILENAMES", (dir / "no-vendor.json").c_str(), 1);
+  auto forced = run_cli("eval " + q(dir / "s.oss") + " " + q(dir / "strip") + " --gpu --json");
+  auto fallback = run_cli("eval " + q(dir / "s.oss") + " " + q(dir / "strip") + " --json");
+  ::unsetenv("__EGL_VENDOR_LIBRARY_FILENAMES");
+  EXPECT_EQ(forced.exit_code, 1);
+  EXPECT_TRUE(forced.out.empty()) << forced.out;
+  EXPECT_NE(forced.err.find("EGL"), std::string::npos) << forced.err;
+  ASSERT_EQ(fallback.exit_code, 0) << fallback.err;
+  EXPECT_NE(fallback.out.find("\"backend\":\"cpu"), std::string::npos) << fallback.out;
+  EXPECT_NE(fallback.err.find("CPU"), std::string::npos) << fallback.err;
+}
+
+TEST(Cli, EvalRefusesAMismatchedInput) {
+  ScratchDir dir;
+  write_bending_strip(dir, "strip");
+  write_tiny_sequence(dir, "seq");
+  ASSERT_EQ(run_cli("encode " + q(dir / "strip") + " --bones 2 -o " + q(dir / "s.oss")).exit_code, 0);
+  auto r = run_cli("eval " + q(dir / "s.oss") + " " + q(dir / "seq") + " --cpu");
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.err.find("s.oss"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("vertices"), std::string::npos) << r.err;
+  EXPECT_EQ(run_cli("eval " + q(dir / "s.oss") + " " + q(dir / "strip") + " --cpu --gpu").exit_code, 2);
 }

@@ -287,3 +287,35 @@ TEST(GpuSkinning, AnUnusablePlatformIsAClearErrorAndTheCpuPathStillWorks) {
   runtime::SkinningJob job{s.palette, s.rest, s.bones, s.weights, out};
   EXPECT_TRUE(job.Run());
 }
+
+TEST(GpuSkinningData, CesiumManOnTheGpuMatchesTheCpuReference) {
+  OSSIFY_REQUIRE_DATA(path, "gltf-CesiumMan/CesiumMan.glb", false);
+  OSSIFY_REQUIRE_GPU(ctx);
+  auto a = load_mesh_animation(path);
+  ASSERT_TRUE(a) << a.message();
+  encoder::EncodeOptions o;
+  o.bones = 19;
+  auto r = encoder::encode(*a, o);
+  ASSERT_TRUE(r) << r.message();
+  const Rig& rig = r->rig;
+  const size_t V = rig.vertex_count(), J = rig.bone_count();
+  std::vector<uint16_t> unorm(4 * V);
+  runtime::weights_to_unorm16(rig.skin_weights, unorm);
+  std::vector<float> weights(4 * V);
+  for (size_t n = 0; n < weights.size(); ++n) weights[n] = float(unorm[n]) / 65535.0f;
+  auto skinner = runtime::GpuSkinner::create(ctx, rig.rest_positions, rig.skin_bones, unorm, J);
+  ASSERT_TRUE(skinner) << skinner.message();
+  runtime::Player player(rig);
+  std::vector<runtime::Matrix3x4> palette(J);
+  std::vector<float> ref(3 * V), gpu(3 * V), vs(3 * V);
+  const double diag = bounding_box_diagonal(rig.rest_positions);
+  for (double t : {0.0, 0.37, 1.0, player.duration()}) {
+    ASSERT_TRUE(player.sample(t, runtime::PlaybackMode::kClamp, palette));
+    runtime::SkinningJob reference{palette, rig.rest_positions, rig.skin_bones, weights, ref};
+    ASSERT_TRUE(reference.Run());
+    ASSERT_TRUE(skinner->skin(palette, gpu));
+    ASSERT_TRUE(skinner->skin_vertex_shader(palette, vs));
+    EXPECT_LE(max_abs_diff(gpu, ref), 1e-5 * diag) << "t = " << t;
+    EXPECT_LE(max_abs_diff(vs, ref), 1e-5 * diag) << "t = " << t;
+  }
+}

@@ -15,7 +15,11 @@ const char* kUsage =
     "  info    INPUT [--rest REST.obj] [--fps F] [--clip NAME|INDEX] [--weld] [--json]\n"
     "  convert INPUT [--rest REST.obj] [--fps F] [--clip ...] [--weld] -o (X.pc2 | X.mdd | DIR/) [--json]\n"
     "  encode  INPUT [--rest REST.obj] [--bones N | --tolerance E] [--max-influences 1..4] [--refine ITERS]\n"
-    "          [--threads N] [--fps F] [--clip ...] [--weld] [--no-locality] [--stop-after clustering] [--json]\n"
+    "          [--threads N] [--fps F] [--clip ...] [--weld] [--no-locality] [--stop-after clustering]\n"
+    "          [-o OUT.oss [--lossless | --position-tolerance T --rotation-bits B --translation-tolerance T\n"
+    "          --weight-bits B]] [--json]\n"
+    "  eval    OUT.oss INPUT [--rest REST.obj] [--fps F] [--clip ...] [--gpu | --cpu] [--egl-platform auto|device|surfaceless]\n"
+    "          [--threads N] [--json]\n"
     "INPUT: a folder of .obj frames, a .pc2 or .mdd (with --rest), a .gltf/.glb, or an .oss rig (info).\n";
 
 }  // namespace
@@ -30,6 +34,7 @@ int main(int argc, char** argv) {
     if (command == "info") return ossify::cli::run_info(argc, argv);
     if (command == "convert") return ossify::cli::run_convert(argc, argv);
     if (command == "encode") return ossify::cli::run_encode(argc, argv);
+    if (command == "eval") return ossify::cli::run_eval(argc, argv);
   } catch (const ossify::cli::UsageError& e) {
     std::fprintf(stderr, "ossify %s: %s\n", command.c_str(), e.message.c_str());
     return 2;

@@ -1,0 +1,144 @@
+// ossify eval OUT.oss INPUT: plays the rig back through the runtime (GPU by default, CPU fast path
+// otherwise) and measures it against the input animation, beside the vertex-animation baseline.
+#include <chrono>
+#include <memory>
+#include <thread>
+
+#include "commands.h"
+#include "json_writer.h"
+#include "ossify/formats/atomic_file.h"
+#include "ossify/formats/metrics.h"
+#include "ossify/formats/rig_file.h"
+#include "ossify/formats/vertex_animation_baseline.h"
+#include "ossify/runtime/fast_skinning_job.h"
+#include "ossify/runtime/gpu_context.h"
+#include "ossify/runtime/gpu_skinner.h"
+#include "ossify/runtime/player.h"
+#include "progress_bar.h"
+
+namespace ossify::cli {
+
+int run_eval(int argc, char** argv) {
+  std::set<std::string> values = kInputOptions;
+  values.insert({"--egl-platform", "--threads"});
+  auto args = parse_or_report("eval", argc, argv, values, {"--gpu", "--cpu", "--weld"});
+  if (!args) return 2;
+  if (args->positional().size() != 2) {
+    std::fprintf(stderr, "ossify eval: expected OUT.oss INPUT\n");
+    return 2;
+  }
+  if (args->has("--gpu") && args->has("--cpu")) {
+    std::fprintf(stderr, "ossify eval: give --gpu or --cpu, not both\n");
+    return 2;
+  }
+  const std::string rig_path = args->positional()[0], input = args->positional()[1];
+  const int threads = int(args->integer("--threads", 0, 0, 256));
+  runtime::GpuContextOptions gpu_options;
+  gpu_options.platform = args->get("--egl-platform").empty() ? "auto" : args->get("--egl-platform");
+
+  auto t0 = std::chrono::steady_clock::now();
+  auto file = read_file(rig_path);
+  if (!file) return fail("eval", file.message());
+  const std::span<const uint8_t> bytes(reinterpret_cast<const uint8_t*>(file->data()), file->size());
+  auto rig = load_rig(bytes);
+  if (!rig) return fail("eval", rig_path + ": " + rig.message());
+  ProgressBar bar(args->has("--quiet"));
+  auto anim = load_mesh_animation(input, load_options(*args), [&](std::string_view s, double f) { return bar.update(s, f); });
+  bar.finish();
+  if (!anim) return fail("eval", anim.message());
+  const double load_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  if (anim->vertex_count() != rig->vertex_count())
+    return fail("eval", rig_path + " has " + std::to_string(rig->vertex_count()) + " vertices but " + input + " has " +
+                            std::to_string(anim->vertex_count()));
+  if (anim->frame_count() != rig->frame_count())
+    return fail("eval", rig_path + " has " + std::to_string(rig->frame_count()) + " frames but " + input + " has " +
+                            std::to_string(anim->frame_count()));
+
+  const size_t V = rig->vertex_count(), J = rig->bone_count(), F = rig->frame_count();
+  std::vector<uint16_t> unorm(4 * V);
+  runtime::weights_to_unorm16(rig->skin_weights, unorm);
+  runtime::Player player(*rig);
+  std::vector<runtime::Matrix3x4> palette(J);
+  std::vector<float> out(3 * V);
+
+  // The backend: the GPU unless --cpu; without --gpu a missing GPU falls back to the CPU.
+  std::unique_ptr<runtime::GpuContext> gpu;
+  std::string backend;
+  if (!args->has("--cpu")) {
+    auto ctx = runtime::GpuContext::create(gpu_options);
+    if (ctx) {
+      gpu = std::move(*ctx);
+      backend = "gpu: " + gpu->renderer();
+    } else if (args->has("--gpu")) {
+      return fail("eval", "--gpu: " + ctx.message());
+    } else {
+      std::fprintf(stderr, "ossify eval: no GPU (%s); skinning on the CPU\n", ctx.message().c_str());
+    }
+  }
+  std::optional<runtime::GpuSkinner> skinner;
+  if (gpu) {
+    auto s = runtime::GpuSkinner::create(*gpu, rig->rest_positions, rig->skin_bones, unorm, J);
+    if (!s) return fail("eval", s.message());
+    skinner.emplace(std::move(*s));
+  }
+  const int cpu_threads = threads > 0 ? threads : int(std::max(1u, std::thread::hardware_concurrency()));
+  runtime::WorkerPool pool(gpu ? 1 : cpu_threads);
+  std::vector<float> scratch(runtime::kFastSkinningScratchPerBone * J);
+  if (!gpu) backend = std::string("cpu: ") + runtime::FastSkinningJob::Isa() + ", " + std::to_string(pool.threads()) + " threads";
+
+  ErrorAccumulator acc(V, bounding_box_diagonal(rig->rest_positions));
+  double skin_s = 0;
+  for (size_t k = 0; k < F; ++k) {
+    auto ts = std::chrono::steady_clock::now();
+    player.sample(double(k) / double(rig->fps), runtime::PlaybackMode::kClamp, palette);
+    if (skinner) {
+      if (Status st = skinner->skin(palette, out); !st) return fail("eval", st.message());
+    } else {
+      runtime::FastSkinningJob job{palette, rig->rest_positions, rig->skin_bones, unorm, out, scratch, &pool};
+      if (!job.Run()) return fail("eval", rig_path + ": the skin does not fit the skinning job");
+    }
+    skin_s += std::chrono::duration<double>(std::chrono::steady_clock::now() - ts).count();
+    acc.add_frame(anim->frame(k), out);
+  }
+  const ErrorMetrics m = acc.result();
+  const SizeMetrics size = size_metrics(bytes.size(), F, V, anim->triangle_count());
+  auto baseline = vertex_animation_baseline(*anim);
+  if (!baseline) return fail("eval", input + ": " + baseline.message());
+
+  if (args->has("--json")) {
+    JsonWriter j;
+    j.begin_object()
+        .field("rig", rig_path)
+        .field("input", input)
+        .field("backend", backend)
+        .field("frames", F)
+        .field("vertices", V)
+        .field("bones", J)
+        .field("rms", m.rms)
+        .field("erms", m.erms)
+        .field("kg", m.kg)
+        .field("max_err", m.max_err)
+        .field("file_bytes", size.file_bytes)
+        .field("raw_bytes", size.raw_bytes)
+        .field("ratio", size.ratio)
+        .field("bpvf", size.bpvf);
+    j.key("baseline").begin_object()
+        .field("bytes", baseline->bytes)
+        .field("ratio", baseline->ratio)
+        .field("erms", baseline->erms)
+        .field("bits", baseline->bits)
+        .end_object();
+    j.key("time_s").begin_object().field("load", load_s).field("skin", skin_s).field("per_frame", skin_s / double(F)).end_object();
+    j.end_object();
+    std::printf("%s\n", j.str().c_str());
+  } else {
+    std::printf("%s on %s (%s): erms %.4f, kg %.4f, rms %.6g, max_err %.6g over %zu frames\n", rig_path.c_str(),
+                input.c_str(), backend.c_str(), m.erms, m.kg, m.rms, m.max_err, F);
+    std::printf("  %zu bytes, ratio %.1f:1, %.3f bpvf; 16-bit vertex animation: %zu bytes, %.2f:1, erms %.4f (the rig is %.1fx smaller)\n",
+                size.file_bytes, size.ratio, size.bpvf, baseline->bytes, baseline->ratio, baseline->erms,
+                double(baseline->bytes) / double(size.file_bytes));
+  }
+  return 0;
+}
+
+}  // namespace ossify::cli
