@@ -9,3 +9,7 @@ ossify_set_warnings(bench_encoder)
 add_executable(bench_rig_file bench_rig_file.cpp)
 target_link_libraries(bench_rig_file PRIVATE ossify_rig benchmark::benchmark)
 ossify_set_warnings(bench_rig_file)
+
+add_executable(bench_runtime bench_runtime.cpp)
+target_link_libraries(bench_runtime PRIVATE ossify_runtime benchmark::benchmark)
+ossify_set_warnings(bench_runtime)

@@ -41,37 +41,41 @@ void skin_scalar(const float* packed, uint32_t max_bone, const float* pos, const
 }
 
 #ifdef OSSIFY_X86
-// Per vertex: blend the four bones' (c0|c1) and (c2|t) column pairs with broadcast weights (8
-// FMAs), multiply by (x x x x | y y y y) and (z z z z | 1 1 1 1), and add the halves.
+// Per vertex: blend the four bones' (c0|c1) and (c2|t) column pairs with broadcast weights, as two
+// independent pairs summed at the end (a short dependency chain), multiply by (x x x x | y y y y)
+// and (z z z z | 1 1 1 1), and add the halves.
+__attribute__((target("avx2,fma"))) inline __m128 skin_one_avx2(const float* packed, uint32_t max_bone, const float* p,
+                                                                const uint16_t* b, const uint16_t* wq) {
+  const __m128 w = _mm_mul_ps(_mm_cvtepi32_ps(_mm_cvtepu16_epi32(_mm_loadl_epi64(reinterpret_cast<const __m128i*>(wq)))),
+                              _mm_set1_ps(1.0f / 65535.0f));
+  const __m256 w0 = _mm256_broadcastss_ps(w);
+  const __m256 w1 = _mm256_broadcastss_ps(_mm_shuffle_ps(w, w, 0x55));
+  const __m256 w2 = _mm256_broadcastss_ps(_mm_shuffle_ps(w, w, 0xaa));
+  const __m256 w3 = _mm256_broadcastss_ps(_mm_shuffle_ps(w, w, 0xff));
+  const float* m0 = packed + kFastSkinningScratchPerBone * std::min<uint32_t>(b[0], max_bone);
+  const float* m1 = packed + kFastSkinningScratchPerBone * std::min<uint32_t>(b[1], max_bone);
+  const float* m2 = packed + kFastSkinningScratchPerBone * std::min<uint32_t>(b[2], max_bone);
+  const float* m3 = packed + kFastSkinningScratchPerBone * std::min<uint32_t>(b[3], max_bone);
+  const __m256 c01 = _mm256_add_ps(_mm256_fmadd_ps(w1, _mm256_loadu_ps(m1), _mm256_mul_ps(w0, _mm256_loadu_ps(m0))),
+                                   _mm256_fmadd_ps(w3, _mm256_loadu_ps(m3), _mm256_mul_ps(w2, _mm256_loadu_ps(m2))));
+  const __m256 c2t = _mm256_add_ps(_mm256_fmadd_ps(w1, _mm256_loadu_ps(m1 + 8), _mm256_mul_ps(w0, _mm256_loadu_ps(m0 + 8))),
+                                   _mm256_fmadd_ps(w3, _mm256_loadu_ps(m3 + 8), _mm256_mul_ps(w2, _mm256_loadu_ps(m2 + 8))));
+  const __m256 xy = _mm256_set_m128(_mm_set1_ps(p[1]), _mm_set1_ps(p[0]));
+  const __m256 z1 = _mm256_set_m128(_mm_set1_ps(1.0f), _mm_set1_ps(p[2]));
+  const __m256 acc = _mm256_fmadd_ps(c2t, z1, _mm256_mul_ps(c01, xy));
+  return _mm_add_ps(_mm256_castps256_ps128(acc), _mm256_extractf128_ps(acc, 1));
+}
+
 __attribute__((target("avx2,fma"))) void skin_avx2(const float* packed, uint32_t max_bone, const float* pos,
                                                    const uint16_t* bones, const uint16_t* weights, float* out,
                                                    size_t begin, size_t end) {
-  const __m128 scale = _mm_set1_ps(1.0f / 65535.0f);
-  const __m128i max_b = _mm_set1_epi32(int(max_bone));
-  alignas(16) float w[4];
-  alignas(16) int32_t b[4];
-  for (size_t i = begin; i < end; ++i) {
-    const __m128i b16 = _mm_loadl_epi64(reinterpret_cast<const __m128i*>(bones + 4 * i));
-    _mm_store_si128(reinterpret_cast<__m128i*>(b), _mm_min_epu32(_mm_cvtepu16_epi32(b16), max_b));
-    const __m128i w16 = _mm_loadl_epi64(reinterpret_cast<const __m128i*>(weights + 4 * i));
-    _mm_store_ps(w, _mm_mul_ps(_mm_cvtepi32_ps(_mm_cvtepu16_epi32(w16)), scale));
-    __m256 c01 = _mm256_setzero_ps(), c2t = _mm256_setzero_ps();
-    for (int s = 0; s < 4; ++s) {
-      const float* m = packed + kFastSkinningScratchPerBone * size_t(b[s]);
-      const __m256 ws = _mm256_broadcast_ss(&w[s]);
-      c01 = _mm256_fmadd_ps(ws, _mm256_loadu_ps(m), c01);
-      c2t = _mm256_fmadd_ps(ws, _mm256_loadu_ps(m + 8), c2t);
-    }
-    const __m256 xy = _mm256_set_m128(_mm_set1_ps(pos[3 * i + 1]), _mm_set1_ps(pos[3 * i]));
-    const __m256 z1 = _mm256_set_m128(_mm_set1_ps(1.0f), _mm_set1_ps(pos[3 * i + 2]));
-    const __m256 acc = _mm256_fmadd_ps(c2t, z1, _mm256_mul_ps(c01, xy));
-    const __m128 r = _mm_add_ps(_mm256_castps256_ps128(acc), _mm256_extractf128_ps(acc, 1));
-    if (i + 1 < end) {
-      _mm_storeu_ps(out + 3 * i, r);  // the fourth lane is overwritten by the next vertex
-    } else {
-      _mm_storel_pi(reinterpret_cast<__m64*>(out + 3 * i), r);
-      _mm_store_ss(out + 3 * i + 2, _mm_movehl_ps(r, r));
-    }
+  size_t i = begin;
+  for (; i + 1 < end; ++i)  // the fourth lane of each store is overwritten by the next vertex
+    _mm_storeu_ps(out + 3 * i, skin_one_avx2(packed, max_bone, pos + 3 * i, bones + 4 * i, weights + 4 * i));
+  if (i < end) {
+    const __m128 r = skin_one_avx2(packed, max_bone, pos + 3 * i, bones + 4 * i, weights + 4 * i);
+    _mm_storel_pi(reinterpret_cast<__m64*>(out + 3 * i), r);
+    _mm_store_ss(out + 3 * i + 2, _mm_movehl_ps(r, r));
   }
 }
 

@@ -1,0 +1,193 @@
+// Runtime speed: skinned vertices per second for the CPU reference, the CPU fast path on 1 and 2
+// threads, and GL compute (llvmpipe here, the real GPU elsewhere), beside a STREAM-like copy of
+// the same 40 bytes per vertex (the memory roofline); the palette for 30 bones; and loading
+// horse-gallop and skinning its first frame (OSSIFY_BENCH_RIG names the .oss file).
+#include <benchmark/benchmark.h>
+
+#include <cmath>
+#include <cstdlib>
+#include <cstring>
+#include <map>
+#include <memory>
+
+#include "../tests/rig_fixture.h"
+#include "ossify/formats/atomic_file.h"
+#include "ossify/formats/rig_file.h"
+#include "ossify/runtime/fast_skinning_job.h"
+#include "ossify/runtime/gpu_context.h"
+#include "ossify/runtime/gpu_skinner.h"
+#include "ossify/runtime/player.h"
+
+namespace {
+
+using namespace ossify;
+
+struct Workload {
+  std::vector<runtime::Matrix3x4> palette;
+  std::vector<float> rest, weights, out;
+  std::vector<uint16_t> bones, unorm;
+};
+
+// V vertices with 4 influences each on 64 bones, deterministic.
+const Workload& workload(size_t V) {
+  static std::map<size_t, std::unique_ptr<Workload>> cache;
+  auto& w = cache[V];
+  if (w) return *w;
+  w = std::make_unique<Workload>();
+  uint32_t s = 12345;
+  auto next = [&] { return (s = s * 1664525u + 1013904223u) >> 8; };
+  auto u = [&] { return float(next()) / float(1u << 24); };
+  for (int j = 0; j < 64; ++j) {
+    float q[4] = {u() - 0.5f, u() - 0.5f, u() - 0.5f, u() - 0.5f}, n = 0;
+    for (float v : q) n += v * v;
+    for (float& v : q) v /= std::sqrt(n);
+    const float t[3] = {u(), u(), u()};
+    w->palette.push_back(runtime::palette_matrix(q, t));
+  }
+  w->rest.resize(3 * V), w->out.resize(3 * V), w->weights.resize(4 * V), w->bones.resize(4 * V), w->unorm.resize(4 * V);
+  for (size_t i = 0; i < V; ++i) {
+    for (int c = 0; c < 3; ++c) w->rest[3 * i + size_t(c)] = u();
+    const uint16_t base = uint16_t(next() % 61);  // neighbouring bones, as real skins have
+    float sum = 0;
+    for (int k = 0; k < 4; ++k) w->bones[4 * i + size_t(k)] = uint16_t(base + k), w->weights[4 * i + size_t(k)] = u() + 0.05f, sum += w->weights[4 * i + size_t(k)];
+    for (int k = 0; k < 4; ++k) w->weights[4 * i + size_t(k)] /= sum;
+  }
+  runtime::weights_to_unorm16(w->weights, w->unorm);
+  return *w;
+}
+
+void set_vertices(benchmark::State& state, size_t V) {
+  state.SetItemsProcessed(int64_t(state.iterations()) * int64_t(V));
+  state.SetBytesProcessed(int64_t(state.iterations()) * int64_t(V) * 40);
+}
+
+void BM_SkinReference(benchmark::State& state) {
+  const size_t V = size_t(state.range(0));
+  const Workload& w = workload(V);
+  std::vector<float> out(3 * V);
+  runtime::SkinningJob job{w.palette, w.rest, w.bones, w.weights, out};
+  for (auto _ : state) {
+    job.Run();
+    benchmark::DoNotOptimize(out.data());
+  }
+  set_vertices(state, V);
+}
+BENCHMARK(BM_SkinReference)->Arg(10000)->Arg(100000)->Arg(1000000)->Unit(benchmark::kMicrosecond);
+
+void BM_SkinFast(benchmark::State& state) {
+  const size_t V = size_t(state.range(0));
+  const Workload& w = workload(V);
+  std::vector<float> out(3 * V), scratch(runtime::kFastSkinningScratchPerBone * w.palette.size());
+  runtime::WorkerPool pool(int(state.range(1)));
+  runtime::FastSkinningJob job{w.palette, w.rest, w.bones, w.unorm, out, scratch, &pool};
+  for (auto _ : state) {
+    job.Run();
+    benchmark::DoNotOptimize(out.data());
+  }
+  set_vertices(state, V);
+  state.SetLabel(runtime::FastSkinningJob::Isa());
+}
+BENCHMARK(BM_SkinFast)->ArgsProduct({{10000, 100000, 1000000}, {1, 2}})->Unit(benchmark::kMicrosecond)->UseRealTime();
+
+// The roofline: read 28 bytes and write 12 per vertex, as the skinning does, with nothing else.
+void BM_StreamCopy(benchmark::State& state) {
+  const size_t V = size_t(state.range(0));
+  const Workload& w = workload(V);
+  std::vector<float> out(3 * V);
+  runtime::WorkerPool pool(int(state.range(1)));
+  for (auto _ : state) {
+    pool.run(V, [&](size_t b, size_t e) {
+      for (size_t i = b; i < e; ++i) {
+        // Touch every input byte: positions, bones and weights; write the positions.
+        const float f = float(w.bones[4 * i] ^ w.unorm[4 * i + 3]) * 1e-30f;
+        out[3 * i] = w.rest[3 * i] + f;
+        out[3 * i + 1] = w.rest[3 * i + 1];
+        out[3 * i + 2] = w.rest[3 * i + 2] + float(w.unorm[4 * i + 1] ^ w.bones[4 * i + 2]) * 1e-30f;
+      }
+    });
+    benchmark::DoNotOptimize(out.data());
+  }
+  set_vertices(state, V);
+}
+BENCHMARK(BM_StreamCopy)->ArgsProduct({{10000, 100000, 1000000}, {1, 2}})->Unit(benchmark::kMicrosecond)->UseRealTime();
+
+runtime::GpuContext* gpu() {
+  static std::unique_ptr<runtime::GpuContext> ctx = [] {
+    auto c = runtime::GpuContext::create();
+    return c ? std::move(*c) : nullptr;
+  }();
+  return ctx.get();
+}
+
+void BM_SkinGpuCompute(benchmark::State& state) {
+  runtime::GpuContext* ctx = gpu();
+  if (!ctx) {
+    state.SkipWithError("no GL 4.3 context");
+    return;
+  }
+  const size_t V = size_t(state.range(0));
+  const Workload& w = workload(V);
+  auto skinner = runtime::GpuSkinner::create(*ctx, w.rest, w.bones, w.unorm, w.palette.size());
+  if (!skinner) {
+    state.SkipWithError(skinner.message().c_str());
+    return;
+  }
+  std::vector<float> out(3 * V);
+  const bool read_back = state.range(1) != 0;
+  for (auto _ : state) {
+    if (!skinner->dispatch(w.palette)) state.SkipWithError("dispatch failed");
+    if (read_back && !skinner->read_back(out)) state.SkipWithError("read back failed");
+  }
+  set_vertices(state, V);
+  state.SetLabel(ctx->renderer() + (read_back ? ", with read-back" : ""));
+}
+BENCHMARK(BM_SkinGpuCompute)->ArgsProduct({{10000, 100000, 1000000}, {0, 1}})->Unit(benchmark::kMicrosecond)->UseRealTime();
+
+void BM_Palette30Bones(benchmark::State& state) {
+  const Rig rig = test::chain_rig(64, 30, 48);
+  runtime::Player player(rig);
+  std::vector<runtime::Matrix3x4> palette(rig.bone_count());
+  double t = 0;
+  for (auto _ : state) {
+    player.sample(t, runtime::PlaybackMode::kLoop, palette);
+    t += 0.0123;
+    benchmark::DoNotOptimize(palette.data());
+  }
+}
+BENCHMARK(BM_Palette30Bones);
+
+// Bytes of the file to the first skinned frame: load_rig, the player, unorm16 weights, one palette
+// and one FastSkinningJob on the calling thread.
+void BM_LoadAndFirstFrame(benchmark::State& state) {
+  const char* path = std::getenv("OSSIFY_BENCH_RIG");
+  if (!path) {
+    state.SkipWithError("set OSSIFY_BENCH_RIG to an .oss file (bench/rig_file_table.sh writes horse-gallop)");
+    return;
+  }
+  auto text = read_file(path);
+  if (!text) {
+    state.SkipWithError(text.message().c_str());
+    return;
+  }
+  const std::vector<uint8_t> bytes(text->begin(), text->end());
+  for (auto _ : state) {
+    auto rig = load_rig(bytes);
+    if (!rig) {
+      state.SkipWithError(rig.message().c_str());
+      break;
+    }
+    runtime::Player player(*rig);
+    std::vector<runtime::Matrix3x4> palette(rig->bone_count());
+    std::vector<uint16_t> unorm(rig->skin_weights.size());
+    runtime::weights_to_unorm16(rig->skin_weights, unorm);
+    std::vector<float> out(rig->rest_positions.size()), scratch(runtime::kFastSkinningScratchPerBone * rig->bone_count());
+    player.sample(0, runtime::PlaybackMode::kClamp, palette);
+    runtime::FastSkinningJob{palette, rig->rest_positions, rig->skin_bones, unorm, out, scratch}.Run();
+    benchmark::DoNotOptimize(out.data());
+  }
+}
+BENCHMARK(BM_LoadAndFirstFrame)->Unit(benchmark::kMillisecond);
+
+}  // namespace
+
+BENCHMARK_MAIN();
