@@ -303,3 +303,36 @@ TEST(RigFile, ManyBonesUseSixteenBitIndices) {
 
 }  // namespace
 }  // namespace ossify
+
+namespace ossify {
+namespace {
+
+TEST(RigFile, ErrorBudgetTightensQuantizationUntilItHolds) {
+  const Rig rig = test::chain_rig(40, 5, 8);
+  // The animation the rig approximates: its own frames plus a small, fixed wobble.
+  MeshAnimation a;
+  a.rest = rig.rest_positions;
+  a.triangles = rig.triangles;
+  std::vector<float> frame(rig.rest_positions.size());
+  for (size_t k = 0; k < rig.frame_count(); ++k) {
+    reconstruct_frame(rig, k, frame);
+    for (size_t n = 0; n < frame.size(); ++n) frame[n] += 2e-4f * std::sin(float(n * 7 + k));
+    a.frames.insert(a.frames.end(), frame.begin(), frame.end());
+  }
+  RigQuantization coarse;
+  coarse.position_tolerance = coarse.translation_tolerance = 2e-3;
+  coarse.rotation_bits = 8;
+  coarse.weight_bits = 4;
+  auto r = encode_rig_file_within_budget(rig, a, 0.02, coarse);
+  ASSERT_TRUE(r) << r.message();
+  EXPECT_GT(r->tightenings, 0) << "the coarse start should not meet a 2% budget";
+  EXPECT_LE(r->stored_erms, 1.02 * r->float_erms);
+  EXPECT_LT(r->quantization.position_tolerance, coarse.position_tolerance);
+  // The bytes are the file for the settings reported.
+  auto again = encode_rig_file(rig, r->quantization);
+  ASSERT_TRUE(again);
+  EXPECT_EQ(*again, r->bytes);
+}
+
+}  // namespace
+}  // namespace ossify

@@ -15,7 +15,7 @@ namespace ossify::cli {
 int run_encode(int argc, char** argv) {
   std::set<std::string> values = kInputOptions;
   values.insert({"--bones", "--tolerance", "--max-influences", "--refine", "--threads", "--stop-after", "-o",
-                 "--position-tolerance", "--rotation-bits", "--translation-tolerance", "--weight-bits"});
+                 "--position-tolerance", "--rotation-bits", "--translation-tolerance", "--weight-bits", "--quant-budget"});
   auto args = parse_or_report("encode", argc, argv, values, {"--weld", "--no-locality", "--lossless"});
   if (!args) return 2;
   if (args->positional().size() != 1) {
@@ -47,6 +47,7 @@ int run_encode(int argc, char** argv) {
   quant.translation_tolerance = args->number("--translation-tolerance", quant.translation_tolerance, 1e-9, 1.0);
   quant.rotation_bits = int(args->integer("--rotation-bits", quant.rotation_bits, 4, 16));
   quant.weight_bits = int(args->integer("--weight-bits", quant.weight_bits, 1, 16));
+  const double budget = args->number("--quant-budget", 0.02, 0.0, 10.0);
   ProgressBar bar(args->has("--quiet"));
   auto progress = [&](std::string_view s, double f) { return bar.update(s, f); };
   auto t0 = std::chrono::steady_clock::now();
@@ -62,17 +63,20 @@ int run_encode(int argc, char** argv) {
   SizeMetrics size;
   BaselineReport baseline;
   double write_s = 0;
+  int tightenings = 0;
   if (!output.empty()) {
     auto tw = std::chrono::steady_clock::now();
-    auto bytes = encode_rig_file(rig, quant);
-    if (!bytes) return fail("encode", output + ": " + bytes.message());
-    if (Status st = write_file_atomic(output, *bytes); !st) return fail("encode", st.message());
+    auto file = encode_rig_file_within_budget(rig, *anim, budget, quant);
+    if (!file) return fail("encode", output + ": " + file.message());
+    if (Status st = write_file_atomic(output, file->bytes); !st) return fail("encode", st.message());
     write_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - tw).count();
-    auto stored = load_rig(*bytes);
+    auto stored = load_rig(file->bytes);
     if (!stored) return fail("encode", output + ": the written file does not load back: " + stored.message());
     auto fm = rig_error(*stored, *anim);
     if (!fm) return fail("encode", output + ": " + fm.message());
     m = *fm;
+    tightenings = file->tightenings;
+    const auto* bytes = &file->bytes;
     size = size_metrics(bytes->size(), anim->frame_count(), anim->vertex_count(), anim->triangle_count());
     auto b = vertex_animation_baseline(*anim);
     if (b) baseline = *b;
@@ -96,6 +100,7 @@ int run_encode(int argc, char** argv) {
         .field("kg", m.kg)
         .field("max_err", m.max_err)
         .field("erms_float", result->metrics.erms)
+        .field("quantization_tightenings", tightenings)
         .field("erms_paper", result->paper_erms)
         .field("erms_before_locality", result->erms_before_locality)
         .field("refine_iterations", result->refine.iterations)

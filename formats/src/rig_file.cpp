@@ -13,6 +13,7 @@
 #include "ossify/formats/crc32.h"
 #include "ossify/formats/mesh_animation.h"
 #include "ossify/formats/rig_pose.h"
+#include "ossify/formats/rig_reconstruction.h"
 
 namespace ossify {
 namespace {
@@ -803,6 +804,33 @@ Result<std::vector<uint8_t>> encode_rig_file(const Rig& rig, const RigQuantizati
   for (int i = 0; i < 4; ++i) w.bytes[20 + size_t(i)] = uint8_t(crc >> (8 * i));
   for (auto& s : sections) w.raw(s.data(), s.size());
   return std::move(w.bytes);
+}
+
+Result<BudgetedRigFile> encode_rig_file_within_budget(const Rig& rig, const MeshAnimation& animation, double budget,
+                                                      const RigQuantization& start) {
+  auto reference = rig_error(rig, animation);
+  if (!reference) return reference.error();
+  BudgetedRigFile out;
+  out.float_erms = reference->erms;
+  out.quantization = start;
+  for (;;) {
+    auto bytes = encode_rig_file(rig, out.quantization);
+    if (!bytes) return bytes.error();
+    auto stored = load_rig(*bytes);
+    if (!stored) return Error{"the encoded rig does not load back: " + stored.message()};
+    auto e = rig_error(*stored, animation);
+    if (!e) return e.error();
+    out.bytes = std::move(*bytes);
+    out.stored_erms = e->erms;
+    RigQuantization& q = out.quantization;
+    const bool at_limit = q.rotation_bits >= 16 && q.weight_bits >= 16 && q.position_tolerance < 1e-7;
+    if (q.lossless || out.stored_erms <= (1 + budget) * out.float_erms || out.tightenings >= 6 || at_limit) return out;
+    q.position_tolerance /= 2;
+    q.translation_tolerance /= 2;
+    q.rotation_bits = std::min(16, q.rotation_bits + 1);
+    q.weight_bits = std::min(16, q.weight_bits + 1);
+    ++out.tightenings;
+  }
 }
 
 Result<RigFileInfo> inspect_rig_file(std::span<const uint8_t> bytes) {

@@ -75,6 +75,20 @@ Status validate_rig(const Rig& rig);
 // validate_rig fails or a setting is out of range.
 Result<std::vector<uint8_t>> encode_rig_file(const Rig& rig, const RigQuantization& quantization = {});
 
+// The stored file for an error budget: encodes with `start`, loads it back, and measures it against
+// `animation`; while the stored rig's erms exceeds (1 + budget) times the float rig's, every
+// setting is tightened (tolerances halved, bits + 1) and the rig encoded again, at most 6 times.
+// Lossless `start` is returned as is. Fails when the rig does not match the animation.
+struct BudgetedRigFile {
+  std::vector<uint8_t> bytes;
+  RigQuantization quantization;  // the settings that met the budget (or the tightest tried)
+  double float_erms = 0, stored_erms = 0;
+  int tightenings = 0;
+};
+struct MeshAnimation;
+Result<BudgetedRigFile> encode_rig_file_within_budget(const Rig& rig, const MeshAnimation& animation, double budget = 0.02,
+                                                      const RigQuantization& start = {});
+
 // Validates the header, section table, checksums and META of `bytes` and describes the file.
 Result<RigFileInfo> inspect_rig_file(std::span<const uint8_t> bytes);
 
