@@ -7,6 +7,7 @@ add_library(ossify_rig STATIC
   src/metrics.cpp
   src/rig_file.cpp
   src/rig_reconstruction.cpp
+  src/skin_unorm16.cpp
   src/vertex_animation_baseline.cpp
   src/weld.cpp)
 target_include_directories(ossify_rig PUBLIC
@@ -23,6 +24,8 @@ add_library(ossify_io STATIC
   src/obj_sequence.cpp
   src/point_cache.cpp
   src/gltf_bake.cpp
+  src/gltf_export.cpp
+  src/dcc_scripts.cpp
   src/load_animation.cpp)
 target_link_libraries(ossify_io PUBLIC ossify_rig PRIVATE TinyGLTF::TinyGLTF Threads::Threads)
 ossify_set_warnings(ossify_io)

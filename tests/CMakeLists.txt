@@ -27,7 +27,7 @@ endfunction()
 
 find_package(TinyGLTF REQUIRED)
 ossify_add_test(test_formats
-  SOURCES test_obj.cpp test_point_cache.cpp test_gltf.cpp test_weld.cpp test_rig_file.cpp test_baseline.cpp
+  SOURCES test_obj.cpp test_point_cache.cpp test_gltf.cpp test_weld.cpp test_rig_file.cpp test_baseline.cpp test_interchange.cpp
   LIBS ossify_io TinyGLTF::TinyGLTF)
 ossify_add_test(test_cli SOURCES test_cli.cpp LIBS ossify_io)
 add_dependencies(test_cli ossify)
@@ -46,3 +46,9 @@ add_test(NAME package_config
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 ossify_add_test(test_encoder SOURCES test_clustering.cpp test_skinning.cpp LIBS ossify_encoder ossify_io Eigen3::Eigen)
 ossify_add_test(test_runtime SOURCES test_runtime.cpp LIBS ossify_runtime ossify_encoder ossify_io)
+
+# The Khronos glTF validator on our exports (skips, exit 77, without Node or the npm registry).
+add_test(NAME gltf_validator
+  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/interchange/gltf_validator.sh $<TARGET_FILE:ossify>
+          ${CMAKE_CURRENT_BINARY_DIR}/interchange ${PROJECT_SOURCE_DIR} ${OSSIFY_EXTRACTED_DIR})
+set_tests_properties(gltf_validator PROPERTIES SKIP_RETURN_CODE 77 FIXTURES_REQUIRED data)

@@ -4,6 +4,9 @@
 
 #include "ossify/encoder/encode.h"
 #include "ossify/formats/metrics.h"
+#include "ossify/formats/gltf_bake.h"
+#include "ossify/formats/gltf_export.h"
+#include "ossify/formats/rig_file.h"
 #include "ossify/runtime/fast_skinning_job.h"
 #include "ossify/runtime/gpu_context.h"
 #include "ossify/runtime/gpu_skinner.h"
@@ -318,4 +321,40 @@ TEST(GpuSkinningData, CesiumManOnTheGpuMatchesTheCpuReference) {
     EXPECT_LE(max_abs_diff(gpu, ref), 1e-5 * diag) << "t = " << t;
     EXPECT_LE(max_abs_diff(vs, ref), 1e-5 * diag) << "t = " << t;
   }
+}
+
+TEST(GltfExportData, CesiumManExportPlaysWhatTheRuntimePlays) {
+  OSSIFY_REQUIRE_DATA(path, "gltf-CesiumMan/CesiumMan.glb", false);
+  auto a = load_mesh_animation(path);
+  ASSERT_TRUE(a) << a.message();
+  encoder::EncodeOptions o;
+  o.bones = 19;
+  o.refine_iterations = 10;
+  auto r = encoder::encode(*a, o);
+  ASSERT_TRUE(r) << r.message();
+  auto stored = load_rig(*encode_rig_file(r->rig));  // what a user exports: the .oss file's rig
+  ASSERT_TRUE(stored) << stored.message();
+  test::ScratchDir dir;
+  ASSERT_TRUE(write_gltf(dir / "cesium.glb", *stored));
+  GltfBakeOptions bo;
+  bo.fps = stored->fps;
+  auto baked = bake_gltf(dir / "cesium.glb", bo);
+  ASSERT_TRUE(baked) << baked.message();
+  ASSERT_EQ(baked->frame_count(), stored->frame_count());
+  const size_t V = stored->vertex_count(), J = stored->bone_count();
+  std::vector<uint16_t> unorm(4 * V);
+  runtime::weights_to_unorm16(stored->skin_weights, unorm);
+  std::vector<float> scratch(runtime::kFastSkinningScratchPerBone * J), out(3 * V);
+  runtime::Player player(*stored);
+  std::vector<runtime::Matrix3x4> palette(J);
+  const double diag = bounding_box_diagonal(stored->rest_positions);
+  double worst = 0;
+  for (size_t k = 0; k < stored->frame_count(); ++k) {
+    ASSERT_TRUE(player.sample(double(k) / stored->fps, runtime::PlaybackMode::kClamp, palette));
+    ASSERT_TRUE((runtime::FastSkinningJob{palette, stored->rest_positions, stored->skin_bones, unorm, out, scratch}.Run()));
+    const auto b = baked->frame(k);
+    for (size_t n = 0; n < out.size(); ++n) worst = std::max(worst, double(std::fabs(b[n] - out[n])));
+  }
+  std::printf("CesiumMan glTF export vs runtime: worst %.3g (diagonal %.3g)\n", worst, diag);
+  EXPECT_LE(worst, 1e-5 * diag);
 }

@@ -9,15 +9,6 @@
 
 namespace ossify::cli {
 
-namespace {
-// File-name prefix for the frames: the source name with anything unsafe replaced.
-std::string obj_prefix(std::string name) {
-  if (name.empty()) return "frame";
-  for (char& c : name)
-    if (!std::isalnum(static_cast<unsigned char>(c)) && c != '-' && c != '_') c = '-';
-  return name;
-}
-}  // namespace
 
 int run_convert(int argc, char** argv) {
   std::set<std::string> values = kInputOptions;

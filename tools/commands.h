@@ -1,6 +1,7 @@
 // One function per CLI command; each returns the process exit code.
 #pragma once
 
+#include <cctype>
 #include <cstdio>
 #include <string>
 
@@ -13,6 +14,7 @@ int run_info(int argc, char** argv);
 int run_convert(int argc, char** argv);
 int run_encode(int argc, char** argv);
 int run_eval(int argc, char** argv);
+int run_export(int argc, char** argv);
 
 // Options shared by every command that reads a mesh animation.
 inline const std::set<std::string> kInputOptions = {"--rest", "--fps", "--clip"};
@@ -35,6 +37,14 @@ inline LoadOptions load_options(const Args& a) {
   o.clip = a.get("--clip");
   o.weld = a.has("--weld");
   return o;
+}
+
+// File-name prefix for written OBJ frames: the source name with anything unsafe replaced.
+inline std::string obj_prefix(std::string name) {
+  if (name.empty()) return "frame";
+  for (char& c : name)
+    if (!std::isalnum(static_cast<unsigned char>(c)) && c != '-' && c != '_') c = '-';
+  return name;
 }
 
 inline int fail(const char* command, const std::string& message) {

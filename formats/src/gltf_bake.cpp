@@ -429,7 +429,8 @@ Result<MeshAnimation> bake_gltf(const std::string& path, const GltfBakeOptions& 
   };
 
   const double duration = t_end - t_begin;
-  const size_t frame_count = size_t(std::floor(duration * options.fps + 1e-6)) + 1;
+  // Key times are float32: a clip of N frames at this fps may end a few ulps short of (N-1)/fps.
+  const size_t frame_count = size_t(std::floor(duration * options.fps + 1e-3)) + 1;
   if (frame_count > 1000000) return Error{path + ": clip is too long to bake at this fps"};
   anim.rest.resize(total_vertices * 3);
   anim.frames.resize(frame_count * total_vertices * 3);

@@ -9,6 +9,7 @@
 #include <cstdint>
 #include <span>
 
+#include "ossify/formats/skin_unorm16.h"
 #include "ossify/runtime/skinning_job.h"
 #include "ossify/runtime/worker_pool.h"
 
@@ -37,8 +38,7 @@ struct FastSkinningJob {
   static const char* Isa();
 };
 
-// Converts convex float weights (V x 4) to unorm16 that sum to exactly 65535 per vertex (largest
-// remainder rounding), the form FastSkinningJob and the GPU path read. Sizes must match.
-void weights_to_unorm16(std::span<const float> weights, std::span<uint16_t> out);
+// The unorm16 weights this job reads (shared with the GPU path and the glTF export).
+using ossify::weights_to_unorm16;
 
 }  // namespace ossify::runtime

@@ -1,0 +1,26 @@
+// glTF 2.0 export of a rig: a skinned mesh, the skeleton as a node hierarchy, and one animation.
+//
+// Joint j is a node whose rest transform is the translation q_j − q_parent (q_j for a root), so
+// its rest global matrix is translate(q_j) and its inverse bind matrix translate(−q_j). Each frame
+// keys the joint's local rotation and translation (rig_pose.h's global_to_local), which makes
+// node_global · IBM equal the rig's bone transform exactly: a glTF client skins what the runtime
+// skins. Weights are unorm16 that sum to exactly 65535.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "ossify/formats/result.h"
+#include "ossify/formats/rig.h"
+
+namespace ossify {
+
+// Serialises `rig` as glTF: binary (.glb) when `binary`, else JSON with the buffer embedded as a
+// data URI. Fails when the rig does not validate.
+Result<std::vector<uint8_t>> export_gltf(const Rig& rig, bool binary);
+
+// export_gltf, written atomically to `path`; .glb gives binary, .gltf JSON. Errors name `path`.
+Status write_gltf(const std::string& path, const Rig& rig);
+
+}  // namespace ossify

@@ -1,0 +1,28 @@
+#!/usr/bin/env bash
+# Runs the Khronos glTF validator (npm package gltf-validator, under the machine's Node) on glTF
+# exports of CesiumMan and horse-gallop rigs: 0 errors and 0 warnings. Exit 77 (CTest skip) when
+# Node or the package cannot be had, saying why.
+# Usage: gltf_validator.sh OSSIFY_CLI SCRATCH_DIR SOURCE_DIR EXTRACTED_DATA_DIR
+set -euo pipefail
+cli="$1" scratch="$2" src="$3" data="$4"
+command -v node >/dev/null && command -v npm >/dev/null || { echo "skip: no node/npm on this machine"; exit 77; }
+tools="$scratch/node"
+if [ ! -d "$tools/node_modules/gltf-validator" ]; then
+  mkdir -p "$tools"
+  npm install --prefix "$tools" --no-audit --no-fund --silent gltf-validator@2.0.0-dev.3.10 >/dev/null 2>&1 ||
+    { echo "skip: npm could not install gltf-validator (offline?)"; exit 77; }
+fi
+work="$scratch/exports"
+rm -rf "$work" && mkdir -p "$work"
+"$cli" encode "$src/samples/data/CesiumMan.glb" --bones 19 --refine 10 -o "$work/cesium.oss" --quiet
+"$cli" export "$work/cesium.oss" --gltf "$work/cesium.glb"
+"$cli" export "$work/cesium.oss" --gltf "$work/cesium.gltf"
+files=("$work/cesium.glb" "$work/cesium.gltf")
+if [ -d "$data/horse-gallop" ]; then
+  "$cli" encode "$data/horse-gallop" --bones 30 --refine 5 -o "$work/horse.oss" --quiet
+  "$cli" export "$work/horse.oss" --gltf "$work/horse.glb"
+  files+=("$work/horse.glb")
+else
+  echo "note: horse-gallop not extracted under $data; validating CesiumMan only"
+fi
+NODE_PATH="$tools/node_modules" node "$src/tests/interchange/validate_gltf.js" "${files[@]}"

@@ -1,0 +1,124 @@
+// Interchange: the glTF export plays back what the runtime plays (read back through our own glTF
+// bake), and the Maya and Blender scripts carry exactly the rig's joints, weights and keys.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <nlohmann/json.hpp>
+
+#include "ossify/formats/dcc_scripts.h"
+#include "ossify/formats/gltf_bake.h"
+#include "ossify/formats/gltf_export.h"
+#include "ossify/formats/rig_reconstruction.h"
+#include "ossify/formats/skin_unorm16.h"
+#include "rig_fixture.h"
+#include "test_support.h"
+
+namespace ossify {
+namespace {
+
+// The rig with its weights as the export stores them (unorm16), which is what a client skins.
+Rig with_unorm16_weights(Rig rig) {
+  std::vector<uint16_t> u(rig.skin_weights.size());
+  weights_to_unorm16(rig.skin_weights, u);
+  for (size_t n = 0; n < u.size(); ++n) rig.skin_weights[n] = float(u[n]) / 65535.0f;
+  return rig;
+}
+
+void expect_gltf_plays_the_rig(const Rig& rig, const std::string& path) {
+  ASSERT_TRUE(write_gltf(path, rig));
+  GltfBakeOptions o;
+  o.fps = rig.fps;
+  auto baked = bake_gltf(path, o);
+  ASSERT_TRUE(baked) << baked.message();
+  ASSERT_EQ(baked->vertex_count(), rig.vertex_count());
+  ASSERT_EQ(baked->frame_count(), rig.frame_count());
+  EXPECT_EQ(baked->triangles, rig.triangles);
+  EXPECT_EQ(baked->reference.parents, rig.parents) << "the authored skeleton read back is the rig's";
+  const Rig expected = with_unorm16_weights(rig);
+  const double diag = bounding_box_diagonal(rig.rest_positions);
+  std::vector<float> frame(rig.rest_positions.size());
+  double worst = 0;
+  for (size_t k = 0; k < rig.frame_count(); ++k) {
+    reconstruct_frame(expected, k, frame);
+    const auto b = baked->frame(k);
+    for (size_t n = 0; n < frame.size(); ++n) worst = std::max(worst, double(std::fabs(b[n] - frame[n])));
+  }
+  EXPECT_LE(worst, 1e-5 * diag) << path;
+}
+
+TEST(GltfExport, RoundTripReproducesTheRigFrameByFrame) {
+  test::ScratchDir dir;
+  expect_gltf_plays_the_rig(test::chain_rig(30, 6, 9), dir / "chain.glb");
+  expect_gltf_plays_the_rig(test::chain_rig(30, 6, 9), dir / "chain.gltf");
+  expect_gltf_plays_the_rig(test::chain_rig(60, 300, 3), dir / "many_joints.glb");  // ushort joints
+}
+
+TEST(GltfExport, RefusesBadNamesAndRigsLeavingNothingBehind) {
+  test::ScratchDir dir;
+  Status st = write_gltf(dir / "x.obj", test::chain_rig());
+  ASSERT_FALSE(st);
+  EXPECT_NE(st.message().find("x.obj"), std::string::npos);
+  Rig bad = test::chain_rig();
+  bad.parents[0] = 2;
+  EXPECT_FALSE(write_gltf(dir / "y.glb", bad));
+  EXPECT_EQ(dir.file_count(), 0u);
+}
+
+nlohmann::json script_data(const std::string& script) {
+  const std::string begin = "DATA = json.loads(r'''", end = "''')\n# --- ossify data end ---";
+  const size_t a = script.find(begin), b = script.find(end);
+  EXPECT_NE(a, std::string::npos);
+  EXPECT_NE(b, std::string::npos);
+  if (a == std::string::npos || b == std::string::npos) return {};
+  return nlohmann::json::parse(script.substr(a + begin.size(), b - a - begin.size()));
+}
+
+void expect_script_carries_the_rig(const std::string& script, const Rig& rig, const std::string& path) {
+  const auto d = script_data(script);
+  ASSERT_FALSE(d.is_null());
+  const size_t J = rig.bone_count(), F = rig.frame_count();
+  EXPECT_EQ(d["joints"]["names"].size(), J);
+  EXPECT_EQ(d["joints"]["parents"].get<std::vector<int>>(), rig.parents);
+  EXPECT_EQ(d["frames"].get<size_t>(), F);
+  EXPECT_EQ(d["positions"].size(), rig.rest_positions.size());
+  EXPECT_EQ(d["triangles"].get<std::vector<uint32_t>>(), rig.triangles);
+  ASSERT_EQ(d["skin"].size(), rig.vertex_count());
+  for (size_t i = 0; i < rig.vertex_count(); ++i) {
+    double sum = 0;
+    EXPECT_LE(d["skin"][i].size(), 4u);
+    for (auto& inf : d["skin"][i]) {
+      const int j = inf[0].get<int>();
+      const double w = inf[1].get<double>();
+      sum += w;
+      bool found = false;
+      for (int s = 0; s < 4; ++s) found |= rig.skin_bones[4 * i + size_t(s)] == j && std::fabs(rig.skin_weights[4 * i + size_t(s)] - w) < 1e-7;
+      EXPECT_TRUE(found) << "vertex " << i << " joint " << j;
+    }
+    EXPECT_NEAR(sum, 1.0, 1e-6);
+  }
+  EXPECT_EQ(d["tracks"]["rotation"].size(), 4 * F * J) << "one key per joint per frame";
+  EXPECT_EQ(d["tracks"]["translation"].size(), 3 * F * J);
+  // It is valid Python.
+  const std::string cmd = "python3 -m py_compile '" + path + "'";
+  EXPECT_EQ(std::system(cmd.c_str()), 0) << cmd;
+}
+
+TEST(DccScripts, MayaAndBlenderScriptsCarryTheJointsWeightsAndKeys) {
+  test::ScratchDir dir;
+  const Rig rig = test::chain_rig(20, 5, 7);
+  ASSERT_TRUE(write_maya_script(dir / "rig_maya.py", rig));
+  ASSERT_TRUE(write_blender_script(dir / "rig_blender.py", rig));
+  const std::string maya = test::read_text(dir / "rig_maya.py"), blender = test::read_text(dir / "rig_blender.py");
+  expect_script_carries_the_rig(maya, rig, dir / "rig_maya.py");
+  expect_script_carries_the_rig(blender, rig, dir / "rig_blender.py");
+  // Maya: only maya.cmds and maya.api.OpenMaya; a skinCluster of at most 4 influences; keys.
+  EXPECT_NE(maya.find("import maya.cmds as cmds"), std::string::npos);
+  EXPECT_EQ(maya.find("pymel"), std::string::npos);
+  EXPECT_NE(maya.find("maximumInfluences=4"), std::string::npos);
+  EXPECT_NE(maya.find("cmds.setKeyframe"), std::string::npos);
+  EXPECT_NE(blender.find("keyframe_insert"), std::string::npos);
+  EXPECT_NE(blender.find("\"ARMATURE\""), std::string::npos);
+}
+
+}  // namespace
+}  // namespace ossify

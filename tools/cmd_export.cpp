@@ -1,0 +1,80 @@
+// ossify export OUT.oss (--gltf X.glb|X.gltf | --maya X.py | --blender X.py | --obj DIR | --pc2 X.pc2)...
+// Several targets may be given at once; each is written atomically.
+#include "commands.h"
+#include "json_writer.h"
+#include "ossify/formats/dcc_scripts.h"
+#include "ossify/formats/gltf_export.h"
+#include "ossify/formats/obj_sequence.h"
+#include "ossify/formats/point_cache.h"
+#include "ossify/formats/rig_file.h"
+#include "ossify/formats/rig_reconstruction.h"
+
+namespace ossify::cli {
+namespace {
+
+// The rig's reconstruction of every frame, as a mesh animation.
+MeshAnimation reconstruction(const Rig& rig) {
+  MeshAnimation a;
+  a.rest = rig.rest_positions;
+  a.triangles = rig.triangles;
+  a.fps = rig.fps;
+  a.name = rig.source_name.empty() ? "ossify" : rig.source_name;
+  a.frames.resize(rig.frame_count() * rig.rest_positions.size());
+  for (size_t k = 0; k < rig.frame_count(); ++k) reconstruct_frame(rig, k, a.frame(k));
+  return a;
+}
+
+}  // namespace
+
+int run_export(int argc, char** argv) {
+  const std::set<std::string> targets = {"--gltf", "--maya", "--blender", "--obj", "--pc2"};
+  auto args = parse_or_report("export", argc, argv, targets, {});
+  if (!args) return 2;
+  bool any = false;
+  for (auto& t : targets) any |= args->has(t);
+  if (args->positional().size() != 1 || !any) {
+    std::fprintf(stderr, "ossify export: expected OUT.oss and at least one of --gltf X.glb|X.gltf, --maya X.py, "
+                         "--blender X.py, --obj DIR, --pc2 X.pc2\n");
+    return 2;
+  }
+  const std::string path = args->positional()[0];
+  auto rig = read_rig_file(path);
+  if (!rig) return fail("export", rig.message());
+  std::vector<std::pair<std::string, std::string>> written;
+  if (args->has("--gltf")) {
+    if (Status st = write_gltf(args->get("--gltf"), *rig); !st) return fail("export", st.message());
+    written.push_back({"gltf", args->get("--gltf")});
+  }
+  if (args->has("--maya")) {
+    if (Status st = write_maya_script(args->get("--maya"), *rig); !st) return fail("export", st.message());
+    written.push_back({"maya", args->get("--maya")});
+  }
+  if (args->has("--blender")) {
+    if (Status st = write_blender_script(args->get("--blender"), *rig); !st) return fail("export", st.message());
+    written.push_back({"blender", args->get("--blender")});
+  }
+  if (args->has("--obj") || args->has("--pc2")) {
+    const MeshAnimation a = reconstruction(*rig);
+    if (args->has("--obj")) {
+      if (Status st = write_obj_sequence(a, args->get("--obj"), obj_prefix(a.name)); !st) return fail("export", st.message());
+      written.push_back({"obj", args->get("--obj")});
+    }
+    if (args->has("--pc2")) {
+      if (Status st = write_pc2(a, args->get("--pc2")); !st) return fail("export", st.message());
+      written.push_back({"pc2", args->get("--pc2")});
+    }
+  }
+  if (args->has("--json")) {
+    JsonWriter j;
+    j.begin_object().field("rig", path).field("bones", rig->bone_count()).field("frames", rig->frame_count());
+    j.key("written").begin_object();
+    for (auto& [kind, out] : written) j.field(kind.c_str(), out);
+    j.end_object().end_object();
+    std::printf("%s\n", j.str().c_str());
+  } else {
+    for (auto& [kind, out] : written) std::fprintf(stderr, "wrote %s (%s)\n", out.c_str(), kind.c_str());
+  }
+  return 0;
+}
+
+}  // namespace ossify::cli
