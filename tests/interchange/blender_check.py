@@ -1,0 +1,64 @@
+# Runs inside Blender (blender -b --factory-startup --python-exit-code 1 --python THIS -- ARGS):
+# loads an Ossify export, evaluates the deformed mesh at several frames and compares it with the
+# runtime's reconstruction (a PC2 written by `ossify export --pc2`). Exits 1 past the tolerance.
+# ARGS: MODE (gltf | script) FILE REFERENCE.pc2 TOLERANCE_OVER_DIAGONAL FPS
+import struct
+import sys
+
+import bpy
+
+argv = sys.argv[sys.argv.index("--") + 1:]
+mode, path, reference, tolerance, fps = argv[0], argv[1], argv[2], float(argv[3]), float(argv[4])
+
+with open(reference, "rb") as f:
+    header = f.read(32)
+    magic, version, points, start, rate, samples = struct.unpack("<12siiffi", header)
+    data = f.read()
+frames = [struct.unpack_from("<%df" % (3 * points), data, 12 * points * k) for k in range(samples)]
+rest_lo = [min(frames[0][c::3]) for c in range(3)]
+rest_hi = [max(frames[0][c::3]) for c in range(3)]
+
+bpy.ops.wm.read_factory_settings(use_empty=True)
+scene = bpy.context.scene
+if mode == "gltf":
+    # Debian's Blender 3.4 glTF importer still uses numpy.bool, which Debian's numpy 1.24 removed;
+    # restore the alias for the importer (a harness workaround, nothing to do with the file).
+    import numpy
+    if not hasattr(numpy, "bool"):
+        numpy.bool = bool
+    # The importer turns key times into frames at the scene's rate: the rig's fps makes key k frame k.
+    scene.render.fps = max(1, round(fps))
+    scene.render.fps_base = scene.render.fps / fps
+    bpy.ops.import_scene.gltf(filepath=path)
+else:
+    namespace = {"__name__": "ossify_rig"}
+    exec(compile(open(path).read(), path, "exec"), namespace)
+    namespace["build"]()
+
+meshes = [o for o in scene.objects if o.type == "MESH"]
+assert len(meshes) == 1, "expected one mesh, found %d" % len(meshes)
+obj = meshes[0]
+armatures = [o for o in scene.objects if o.type == "ARMATURE"]
+action = armatures[0].animation_data.action if armatures and armatures[0].animation_data else None
+first = int(round(action.frame_range[0])) if action else 1
+
+diag = sum((h - l) ** 2 for h, l in zip(rest_hi, rest_lo)) ** 0.5  # of frame 0, close to the rest
+checked = sorted(set([0, samples // 3, samples // 2, samples - 1]))
+worst = 0.0
+for k in checked:
+    scene.frame_set(first + k)
+    depsgraph = bpy.context.evaluated_depsgraph_get()
+    evaluated = obj.evaluated_get(depsgraph)
+    mesh = evaluated.to_mesh()
+    assert len(mesh.vertices) == points, "Blender has %d vertices, the rig %d" % (len(mesh.vertices), points)
+    ref = frames[k]
+    for i, v in enumerate(mesh.vertices):
+        p = obj.matrix_world @ v.co
+        if mode == "gltf":  # the importer turns glTF's +Y up into Blender's +Z up
+            p = (p[0], p[2], -p[1])
+        d = max(abs(p[0] - ref[3 * i]), abs(p[1] - ref[3 * i + 1]), abs(p[2] - ref[3 * i + 2]))
+        worst = max(worst, d)
+    evaluated.to_mesh_clear()
+print("ossify blender check: %s %s: worst %.3g over frames %s (%.3g of the diagonal, tolerance %.3g)"
+      % (mode, path, worst, checked, worst / diag, tolerance))
+sys.exit(0 if worst <= tolerance * diag else 1)
