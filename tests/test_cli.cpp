@@ -231,3 +231,27 @@ TEST(Cli, EvalRefusesAMismatchedInput) {
   EXPECT_NE(r.err.find("vertices"), std::string::npos) << r.err;
   EXPECT_EQ(run_cli("eval " + q(dir / "s.oss") + " " + q(dir / "strip") + " --cpu --gpu").exit_code, 2);
 }
+
+TEST(Cli, RenderWritesAPngOfTheRequestedSize) {
+  ScratchDir dir;
+  write_bending_strip(dir, "strip");
+  ASSERT_EQ(run_cli("encode " + q(dir / "strip") + " --bones 2 -o " + q(dir / "s.oss")).exit_code, 0);
+  auto r = run_cli("render " + q(dir / "s.oss") + " --frame 2 --size 320x200 -o " + q(dir / "f.png") + " --json");
+  if (r.exit_code != 0 && r.err.find("EGL") != std::string::npos) GTEST_SKIP() << "no GL here: " << r.err;
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const std::string png = test::read_text(dir / "f.png");
+  ASSERT_GT(png.size(), 33u);
+  EXPECT_EQ(png.substr(1, 3), "PNG");
+  auto be32 = [&](size_t o) { return uint32_t(uint8_t(png[o])) << 24 | uint32_t(uint8_t(png[o + 1])) << 16 | uint32_t(uint8_t(png[o + 2])) << 8 | uint8_t(png[o + 3]); };
+  EXPECT_EQ(be32(16), 320u);  // IHDR width
+  EXPECT_EQ(be32(20), 200u);  // IHDR height
+  // Error colouring needs the input; a frame past the end is refused with the file's name.
+  EXPECT_EQ(run_cli("render " + q(dir / "s.oss") + " --frame 0 --color-by error -o " + q(dir / "g.png")).exit_code, 2);
+  r = run_cli("render " + q(dir / "s.oss") + " --frame 0 --color-by error --input " + q(dir / "strip") + " --side-by-side -o " +
+              q(dir / "g.png"));
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+  r = run_cli("render " + q(dir / "s.oss") + " --frame 99 -o " + q(dir / "h.png"));
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.err.find("s.oss"), std::string::npos) << r.err;
+  EXPECT_FALSE(std::filesystem::exists(dir / "h.png"));
+}

@@ -8,10 +8,13 @@
 #include "ossify/formats/gltf_export.h"
 #include "ossify/formats/rig_file.h"
 #include "ossify/runtime/fast_skinning_job.h"
+#include "ossify/formats/rig_reconstruction.h"
 #include "ossify/runtime/gpu_context.h"
+#include "ossify/runtime/gpu_renderer.h"
 #include "ossify/runtime/gpu_skinner.h"
 #include "ossify/runtime/player.h"
 #include "ossify/runtime/skinning_job.h"
+#include "rig_fixture.h"
 #include "synthetic.h"
 #include "test_support.h"
 
@@ -357,4 +360,49 @@ TEST(GltfExportData, CesiumManExportPlaysWhatTheRuntimePlays) {
   }
   std::printf("CesiumMan glTF export vs runtime: worst %.3g (diagonal %.3g)\n", worst, diag);
   EXPECT_LE(worst, 1e-5 * diag);
+}
+
+TEST(GpuRender, DrawsTheMeshInItsBoneColoursOverTheBackground) {
+  OSSIFY_REQUIRE_GPU(ctx);
+  const Rig rig = test::chain_rig(24, 2, 3);
+  const size_t V = rig.vertex_count();
+  std::vector<uint16_t> unorm(4 * V);
+  runtime::weights_to_unorm16(rig.skin_weights, unorm);
+  auto skinner = runtime::GpuSkinner::create(ctx, rig.rest_positions, rig.skin_bones, unorm, rig.bone_count());
+  ASSERT_TRUE(skinner) << skinner.message();
+  auto renderer = runtime::GpuRenderer::create(*skinner, rig.triangles, 160, 120);
+  ASSERT_TRUE(renderer) << renderer.message();
+  // Pure red for bone 0's vertices, pure green for bone 1's.
+  std::vector<float> colors(3 * V, 0.0f);
+  for (size_t i = 0; i < V; ++i) colors[3 * i + (rig.skin_weights[4 * i] >= 0.5f ? 0 : 1)] = 1.0f;
+  ASSERT_TRUE(renderer->set_colors(colors));
+  runtime::Player player(rig);
+  std::vector<runtime::Matrix3x4> palette(rig.bone_count());
+  ASSERT_TRUE(player.sample(0, runtime::PlaybackMode::kClamp, palette));
+  std::vector<float> posed(3 * V);
+  reconstruct_frame(rig, 0, posed);
+  float vp[16];
+  runtime::fit_camera(posed, 160.0f / 120.0f, vp);
+  ASSERT_TRUE(renderer->clear(0.0f, 0.0f, 1.0f));
+  ASSERT_TRUE(renderer->draw_skinned(palette, vp, {0, 0, 160, 120}));
+  std::vector<uint8_t> px;
+  ASSERT_TRUE(renderer->read_pixels(px));
+  ASSERT_EQ(px.size(), 160u * 120u * 4u);
+  auto at = [&](int x, int y) { return &px[4 * (size_t(y) * 160 + size_t(x))]; };
+  for (auto [x, y] : {std::pair{0, 0}, {159, 0}, {0, 119}, {159, 119}}) {  // the margin is background
+    EXPECT_EQ(at(x, y)[0], 0);
+    EXPECT_EQ(at(x, y)[2], 255);
+  }
+  size_t red = 0, green = 0, other = 0;
+  for (int y = 0; y < 120; ++y)
+    for (int x = 0; x < 160; ++x) {
+      const uint8_t* p = at(x, y);
+      if (p[2] == 255 && p[0] == 0 && p[1] == 0) continue;  // background
+      if (p[0] > 40 && p[1] < 8 && p[2] < 8) ++red;
+      else if (p[1] > 40 && p[0] < 8 && p[2] < 8) ++green;
+      else if (p[2] >= 8 || p[0] + p[1] < 40) ++other;  // neither bone colour nor a blend of the two
+    }
+  EXPECT_GT(red, 200u);
+  EXPECT_GT(green, 200u);
+  EXPECT_EQ(other, 0u) << "pixels in a colour no vertex has";
 }

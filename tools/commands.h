@@ -15,6 +15,7 @@ int run_convert(int argc, char** argv);
 int run_encode(int argc, char** argv);
 int run_eval(int argc, char** argv);
 int run_export(int argc, char** argv);
+int run_render(int argc, char** argv);
 
 // Options shared by every command that reads a mesh animation.
 inline const std::set<std::string> kInputOptions = {"--rest", "--fps", "--clip"};

@@ -21,6 +21,8 @@ const char* kUsage =
     "  eval    OUT.oss INPUT [--rest REST.obj] [--fps F] [--clip ...] [--gpu | --cpu] [--egl-platform auto|device|surfaceless]\n"
     "          [--threads N] [--json]\n"
     "  export  OUT.oss [--gltf X.glb|X.gltf] [--maya X.py] [--blender X.py] [--obj DIR/] [--pc2 X.pc2] [--json]\n"
+    "  render  OUT.oss --frame K -o X.png [--size WxH] [--color-by bone|error] [--input INPUT [--side-by-side]]\n"
+    "          [--no-skeleton] [--egl-platform auto|device|surfaceless] [--json]\n"
     "INPUT: a folder of .obj frames, a .pc2 or .mdd (with --rest), a .gltf/.glb, or an .oss rig (info).\n";
 
 }  // namespace
@@ -37,6 +39,7 @@ int main(int argc, char** argv) {
     if (command == "encode") return ossify::cli::run_encode(argc, argv);
     if (command == "eval") return ossify::cli::run_eval(argc, argv);
     if (command == "export") return ossify::cli::run_export(argc, argv);
+    if (command == "render") return ossify::cli::run_render(argc, argv);
   } catch (const ossify::cli::UsageError& e) {
     std::fprintf(stderr, "ossify %s: %s\n", command.c_str(), e.message.c_str());
     return 2;

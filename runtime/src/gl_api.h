@@ -87,7 +87,11 @@ namespace ossify::runtime::detail {
   X(PFNGLGENRENDERBUFFERSPROC, glGenRenderbuffers)                          \
   X(PFNGLDELETERENDERBUFFERSPROC, glDeleteRenderbuffers)                    \
   X(PFNGLBINDRENDERBUFFERPROC, glBindRenderbuffer)                          \
-  X(PFNGLRENDERBUFFERSTORAGEPROC, glRenderbufferStorage)
+  X(PFNGLRENDERBUFFERSTORAGEPROC, glRenderbufferStorage)                    \
+  X(PFNGLUNIFORM1IPROC, glUniform1i)                                        \
+  X(PFNGLUNIFORM1FPROC, glUniform1f)                                        \
+  X(PFNGLDEPTHFUNCPROC, glDepthFunc)                                        \
+  X(PFNGLDISABLEVERTEXATTRIBARRAYPROC, glDisableVertexAttribArray)
 
 struct GlApi {
 #define OSSIFY_DECLARE(type, name) type name = nullptr;

@@ -5,12 +5,26 @@
 #include <vector>
 
 #include "gl_api.h"
+#include "gl_program.h"
 #include "ossify_shaders.h"
 
 namespace ossify::runtime {
 namespace {
 
-Result<GLuint> compile(const detail::GlApi& gl, GLenum stage, const char* source, const char* name) {
+}  // namespace
+
+namespace detail {
+Status gl_status(const GlApi& gl, const char* what) {
+  const GLenum e = gl.glGetError();
+  if (e == GL_NO_ERROR) return {};
+  return Error{std::string("GL: ") + what + " failed (GL error 0x" + [&] {
+    char b[16];
+    std::snprintf(b, sizeof b, "%04x", e);
+    return std::string(b);
+  }() + ")"};
+}
+
+Result<GLuint> compile(const GlApi& gl, GLenum stage, const char* source, const char* name) {
   GLuint s = gl.glCreateShader(stage);
   gl.glShaderSource(s, 1, &source, nullptr);
   gl.glCompileShader(s);
@@ -26,7 +40,7 @@ Result<GLuint> compile(const detail::GlApi& gl, GLenum stage, const char* source
 }
 
 // Links `stages` into a program; `capture` names a transform-feedback varying (or null).
-Result<GLuint> link(const detail::GlApi& gl, std::initializer_list<std::pair<GLenum, std::pair<const char*, const char*>>> stages,
+Result<GLuint> link(const GlApi& gl, std::initializer_list<std::pair<GLenum, std::pair<const char*, const char*>>> stages,
                     const char* capture) {
   GLuint program = gl.glCreateProgram();
   std::vector<GLuint> shaders;
@@ -54,16 +68,11 @@ Result<GLuint> link(const detail::GlApi& gl, std::initializer_list<std::pair<GLe
   return program;
 }
 
-Status gl_status(const detail::GlApi& gl, const char* what) {
-  const GLenum e = gl.glGetError();
-  if (e == GL_NO_ERROR) return {};
-  return Error{std::string("GL: ") + what + " failed (GL error 0x" + [&] {
-    char b[16];
-    std::snprintf(b, sizeof b, "%04x", e);
-    return std::string(b);
-  }() + ")"};
-}
+}  // namespace detail
 
+namespace {
+using detail::gl_status;
+using detail::link;
 }  // namespace
 
 Result<GpuSkinner> GpuSkinner::create(GpuContext& context, std::span<const float> rest, std::span<const uint16_t> bones,
@@ -84,10 +93,6 @@ Result<GpuSkinner> GpuSkinner::create(GpuContext& context, std::span<const float
   auto capture = link(gl, {{GL_VERTEX_SHADER, {shaders::k_skin_vert, "skin.vert"}}}, "skinned_position");
   if (!capture) return capture.error();
   s.capture_program_ = *capture;
-  auto draw = link(gl, {{GL_VERTEX_SHADER, {shaders::k_skin_vert, "skin.vert"}}, {GL_FRAGMENT_SHADER, {shaders::k_shade_frag, "shade.frag"}}},
-                   nullptr);
-  if (!draw) return draw.error();
-  s.draw_program_ = *draw;
 
   GLuint buffers[5];
   gl.glGenBuffers(5, buffers);
@@ -131,7 +136,7 @@ Result<GpuSkinner> GpuSkinner::create(GpuContext& context, std::span<const float
 
 GpuSkinner::GpuSkinner(GpuSkinner&& o) noexcept
     : ctx_(o.ctx_), vertex_count_(o.vertex_count_), bone_count_(o.bone_count_), compute_program_(o.compute_program_),
-      capture_program_(o.capture_program_), draw_program_(o.draw_program_), rest_(o.rest_), bones_(o.bones_),
+      capture_program_(o.capture_program_), rest_(o.rest_), bones_(o.bones_),
       weights_(o.weights_), palette_(o.palette_), skinned_(o.skinned_), vao_(o.vao_), capture_fbo_(o.capture_fbo_),
       capture_rb_(o.capture_rb_) {
   o.ctx_ = nullptr;
@@ -147,7 +152,6 @@ GpuSkinner::~GpuSkinner() {
   gl.glDeleteRenderbuffers(1, &capture_rb_);
   gl.glDeleteProgram(compute_program_);
   gl.glDeleteProgram(capture_program_);
-  gl.glDeleteProgram(draw_program_);
 }
 
 Status GpuSkinner::upload_palette(std::span<const Matrix3x4> palette) {

@@ -37,18 +37,18 @@ class GpuSkinner {
   // feedback captures the positions into `out` (V x 3).
   Status skin_vertex_shader(std::span<const Matrix3x4> palette, std::span<float> out);
 
-  // The vertex array (position, integer joints, weights) and the palette binding, for a renderer
-  // that draws with the vertex-shader program (`draw_program`); the palette must be uploaded first
-  // by upload_palette.
+  // For a renderer drawing with shaders/skin.vert: the vertex array (attributes 0 position,
+  // 1 integer joints, 2 weights), and the palette upload into binding 3.
   unsigned vertex_array() const { return vao_; }
-  unsigned draw_program() const { return draw_program_; }
+  size_t bone_count() const { return bone_count_; }
+  GpuContext& context() const { return *ctx_; }
   Status upload_palette(std::span<const Matrix3x4> palette);
 
  private:
   GpuSkinner(GpuContext& context) : ctx_(&context) {}
   GpuContext* ctx_;
   size_t vertex_count_ = 0, bone_count_ = 0;
-  unsigned compute_program_ = 0, capture_program_ = 0, draw_program_ = 0;
+  unsigned compute_program_ = 0, capture_program_ = 0;
   unsigned rest_ = 0, bones_ = 0, weights_ = 0, palette_ = 0, skinned_ = 0, vao_ = 0, capture_fbo_ = 0, capture_rb_ = 0;
 };
 
