@@ -52,3 +52,8 @@ add_test(NAME gltf_validator
   COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/interchange/gltf_validator.sh $<TARGET_FILE:ossify>
           ${CMAKE_CURRENT_BINARY_DIR}/interchange ${PROJECT_SOURCE_DIR} ${OSSIFY_EXTRACTED_DIR})
 set_tests_properties(gltf_validator PROPERTIES SKIP_RETURN_CODE 77 FIXTURES_REQUIRED data)
+
+# README command 1 in CI: the demo runs on the bundled CesiumMan and its outputs check out.
+add_test(NAME demo
+  COMMAND bash -c "OSSIFY_CLI='$<TARGET_FILE:ossify>' bash '${PROJECT_SOURCE_DIR}/scripts/demo.sh' '${CMAKE_CURRENT_BINARY_DIR}/demo' >/dev/null && python3 '${CMAKE_CURRENT_SOURCE_DIR}/demo_check.py' '$<TARGET_FILE:ossify>' '${CMAKE_CURRENT_BINARY_DIR}/demo' '${CMAKE_CURRENT_BINARY_DIR}/interchange/node/node_modules'")
+set_tests_properties(demo PROPERTIES DEPENDS gltf_validator)
