@@ -1,0 +1,6 @@
+cmake_minimum_required(VERSION 3.25)
+project(ossify_encode_minimal LANGUAGES CXX)
+set(CMAKE_CXX_STANDARD 20)
+find_package(ossify REQUIRED)
+add_executable(encode_minimal main.cpp)
+target_link_libraries(encode_minimal PRIVATE ossify::encoder ossify::io)
