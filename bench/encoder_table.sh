@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Prints a markdown table of encoder results on the datasets of OSSIFY_DATA_DIR (extracted into
+# Prints the results table (encoder figures, the stored file's size and error, the baseline) on the datasets of OSSIFY_DATA_DIR (extracted into
 # build/release/data by the test fixture). Usage: bench/encoder_table.sh [build-dir]
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -7,14 +7,15 @@ build="${1:-$root/build/release}"
 data="$build/data"
 bash "$root/scripts/extract_data.sh" "$data" "$root/../shared/data" >/dev/null
 ossify="$build/tools/ossify"
-echo "| dataset | frames | vertices | bones | erms | erms (paper pipeline) | kg | max_err | clustering s | skinning s | refine s | skeleton s | total s |"
-echo "|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+mkdir -p "$build/tables"
+echo "| dataset | frames | vertices | bones | erms (file) | erms (float rig) | erms (paper pipeline) | kg | max_err | ratio | bpvf | baseline ratio | clustering s | skinning s | refine s | skeleton s | total s |"
+echo "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
 run() {
   local name="$1" bones="$2"; shift 2
-  "$ossify" encode "$@" --bones "$bones" --json --quiet | python3 -c '
+  "$ossify" encode "$@" --bones "$bones" -o "$build/tables/$name-$bones.oss" --json --quiet | python3 -c '
 import json,sys
 r=json.load(sys.stdin); t=r["time_s"]
-print("| %s | %d | %d | %d | %.3f | %.3f | %.3f | %.4g | %.3f | %.3f | %.3f | %.4f | %.3f |" % (sys.argv[1], r["frames"], r["vertices"], r["bones"], r["erms"], r["erms_paper"], r["kg"], r["max_err"], t["clustering"], t["skinning"], t["refine"], t["skeleton"], t["total"]))' "$name"
+print("| %s | %d | %d | %d | %.3f | %.3f | %.3f | %.3f | %.4g | %.1f:1 | %.3f | %.2f:1 | %.3f | %.3f | %.3f | %.4f | %.3f |" % (sys.argv[1], r["frames"], r["vertices"], r["bones"], r["erms"], r["erms_float"], r["erms_paper"], r["kg"], r["max_err"], r["ratio"], r["bpvf"], r["baseline"]["ratio"], t["clustering"], t["skinning"], t["refine"], t["skeleton"], t["total"]))' "$name"
 }
 for b in 10 20 30; do run horse-gallop $b "$data/horse-gallop"; done
 for b in 10 20; do run horse-collapse $b "$data/horse-collapse"; done
