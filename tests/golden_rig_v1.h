@@ -1,5 +1,5 @@
-// Frozen bytes of test::chain_rig(4, 2, 2) in the default quantization, format version 1.
-// Regenerate only with a version bump: OSSIFY_PRINT_GOLDEN=1 test_formats --gtest_filter=RigFileGolden.*
+// Frozen bytes of test::chain_rig(4, 2, 2) as format version 1 wrote them (weights 12 bits,
+// rotations 14 bits, tolerances 5e-5). Kept so that every later version still loads them.
 #pragma once
 
 #include <cstdint>

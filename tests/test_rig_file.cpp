@@ -9,6 +9,7 @@
 #include <string>
 
 #include "golden_rig_v1.h"
+#include "golden_rig_v2.h"
 #include "ossify/formats/atomic_file.h"
 #include "ossify/formats/crc32.h"
 #include "ossify/formats/rig_file.h"
@@ -169,22 +170,26 @@ TEST(RigFile, RejectsRigsThatCannotBeStored) {
   EXPECT_FALSE(encode_rig_file(rig));
 }
 
-// The v1 bytes of a tiny rig, frozen. If this fails, the format changed: bump kRigFileVersion,
-// keep loading version 1, and freeze the new bytes beside these.
-TEST(RigFileGolden, VersionOneBytesAreFrozen) {
+// The current version's bytes of a tiny rig, frozen. If this fails, the format changed: bump
+// kRigFileVersion, keep loading the older versions, and freeze the new bytes beside these.
+TEST(RigFileGolden, CurrentVersionBytesAreFrozen) {
+  static_assert(kRigFileVersion == 2, "freeze the new version's bytes in a golden_rig_vN.h");
   const Rig rig = test::chain_rig(4, 2, 2);
   auto bytes = encode_rig_file(rig);
   ASSERT_TRUE(bytes);
-  const std::vector<uint8_t> golden(std::begin(test::kGoldenRigV1), std::end(test::kGoldenRigV1));
+  const std::vector<uint8_t> golden(std::begin(test::kGoldenRigV2), std::end(test::kGoldenRigV2));
   if (std::getenv("OSSIFY_PRINT_GOLDEN")) {
     for (size_t n = 0; n < bytes->size(); ++n) std::printf("0x%02x,%s", (*bytes)[n], n % 16 == 15 ? "\n" : " ");
     std::printf("\n");
   }
-  EXPECT_EQ(*bytes, golden) << "the writer no longer produces the frozen version-1 bytes";
+  EXPECT_EQ(*bytes, golden) << "the writer no longer produces the frozen version-2 bytes";
 }
 
-TEST(RigFileGolden, VersionOneFileStillLoads) {
-  const std::span<const uint8_t> golden(test::kGoldenRigV1);
+// Every version ever written still loads, and gives the rig it was written from.
+void expect_golden_loads(std::span<const uint8_t> golden, uint32_t version) {
+  auto info = inspect_rig_file(golden);
+  ASSERT_TRUE(info) << info.message();
+  EXPECT_EQ(info->version, version);
   auto rig = load_rig(golden);
   ASSERT_TRUE(rig) << rig.message();
   const Rig expected = test::chain_rig(4, 2, 2);
@@ -194,7 +199,11 @@ TEST(RigFileGolden, VersionOneFileStillLoads) {
   EXPECT_EQ(rig->frame_count(), 2u);
   for (size_t n = 0; n < expected.rest_positions.size(); ++n) EXPECT_NEAR(rig->rest_positions[n], expected.rest_positions[n], 1e-3);
   for (size_t n = 0; n < expected.translations.size(); ++n) EXPECT_NEAR(rig->translations[n], expected.translations[n], 2e-3);
+  for (size_t n = 0; n < expected.skin_weights.size(); ++n) EXPECT_NEAR(rig->skin_weights[n], expected.skin_weights[n], 5e-3);
 }
+
+TEST(RigFileGolden, VersionOneFileStillLoads) { expect_golden_loads(test::kGoldenRigV1, 1); }
+TEST(RigFileGolden, VersionTwoFileLoads) { expect_golden_loads(test::kGoldenRigV2, 2); }
 
 TEST(RigFileBadBytes, EveryTruncationIsRejected) {
   for (bool lossless : {false, true}) {

@@ -213,6 +213,7 @@ bool finite_all(std::span<const float> v) {
 }
 
 struct Meta {
+  uint32_t version = 0;
   uint32_t flags = 0;
   uint32_t V = 0, T = 0, J = 0, F = 0;
   float fps = 0;
@@ -308,26 +309,109 @@ Result<Parsed> parse_container(std::span<const uint8_t> b) {
   }
   if (expected_offset != b.size()) return Error{"trailing data after the last section"};
   if (Status st = parse_meta(p.sections[kMeta], p.meta); !st) return Error{st.message()};
+  p.meta.version = p.version;
   return p;
 }
 
+// ---- rest positions in traversal order with parallelogram prediction (format version 2) ----
+
+// Visits every vertex once: first in order of first appearance in `tris` (as the decoder sees
+// them), then the vertices no triangle uses, in index order. For each it predicts the quantized
+// position from vertices already visited: the parallelogram a + b − c across the edge (a, b) of
+// the nearest of the last 16 triangles (a, b, c) that shares it, else the edge's midpoint, else a visited
+// neighbour, else the last visited vertex. visit(x, pred) must leave q[x] set (the decoder decodes
+// it there). Writer and loader run this very function, so they agree on every prediction.
+constexpr size_t kPredictionWindow = 16;  // triangles searched back for the shared edge
+
+template <class Visit>
+void traverse_predict(std::span<const uint32_t> tris, size_t V, std::vector<int32_t>& q_vec, std::vector<uint8_t>& seen_vec,
+                      Visit&& visit) {
+  seen_vec.assign(V, 0);
+  // Raw pointers: stores through uint8_t may alias anything, so the vectors' own pointers would
+  // otherwise be reloaded on every access.
+  uint8_t* const seen = seen_vec.data();
+  const int32_t* const q = q_vec.data();
+  const uint32_t* const tp = tris.data();
+  int64_t last = -1;
+  auto visit_one = [&](uint32_t x, const int32_t pred[3]) {
+    visit(x, pred);
+    seen[x] = 1;
+    last = x;
+  };
+  for (size_t t = 0; t + 2 < tris.size(); t += 3) {
+    const uint32_t v[3] = {tp[t], tp[t + 1], tp[t + 2]};
+    if (seen[v[0]] & seen[v[1]] & seen[v[2]]) continue;
+    for (int k = 0; k < 3; ++k) {
+      const uint32_t x = v[k];
+      if (seen[x]) continue;
+      const uint32_t a = v[(k + 1) % 3], b = v[(k + 2) % 3];
+      int32_t pred[3] = {0, 0, 0};
+      if (seen[a] && seen[b]) {
+        // Earlier triangles are wholly visited, so their third vertex is known. In strip order
+        // the neighbour across (a, b) is nearly always among the last few triangles.
+        bool done = false;
+        for (size_t back = 1; back <= kPredictionWindow && back * 3 <= t; ++back) {
+          const uint32_t* w = tp + t - 3 * back;
+          const bool has_a = w[0] == a || w[1] == a || w[2] == a, has_b = w[0] == b || w[1] == b || w[2] == b;
+          if (!(has_a && has_b)) continue;
+          const uint32_t c = w[0] != a && w[0] != b ? w[0] : w[1] != a && w[1] != b ? w[1] : w[2];
+          for (int d = 0; d < 3; ++d) pred[d] = q[3 * a + size_t(d)] + q[3 * b + size_t(d)] - q[3 * c + size_t(d)];
+          done = true;
+          break;
+        }
+        if (!done)
+          for (int d = 0; d < 3; ++d) pred[d] = (q[3 * a + size_t(d)] + q[3 * b + size_t(d)]) / 2;
+      } else if (seen[a] || seen[b]) {
+        const uint32_t n = seen[a] ? a : b;
+        for (int d = 0; d < 3; ++d) pred[d] = q[3 * n + size_t(d)];
+      } else if (last >= 0) {
+        for (int d = 0; d < 3; ++d) pred[d] = q[3 * size_t(last) + size_t(d)];
+      }
+      visit_one(x, pred);
+    }
+  }
+  for (uint32_t x = 0; x < V; ++x) {
+    if (seen[x]) continue;
+    int32_t pred[3] = {0, 0, 0};
+    if (last >= 0)
+      for (int d = 0; d < 3; ++d) pred[d] = q[3 * size_t(last) + size_t(d)];
+    visit_one(x, pred);
+  }
+}
+
+uint16_t zigzag16(int32_t d) {
+  const int16_t s = int16_t(uint16_t(uint32_t(d)));  // the difference modulo 2^16
+  return uint16_t((uint16_t(s) << 1) ^ uint16_t(s >> 15));
+}
+int32_t unzigzag16(uint16_t z) { return int32_t(int16_t(uint16_t((z >> 1) ^ uint16_t(-(z & 1))))); }
+
 // ---- section encoders ----
 
-std::vector<uint8_t> encode_positions(const Rig& rig, const RigQuantization& q, const PositionGrid& g) {
+std::vector<uint8_t> encode_positions(const Rig& rig, const RigQuantization& q, const PositionGrid& g,
+                                      std::span<const uint32_t> decoded_triangles) {
   Writer w;
   const size_t V = rig.vertex_count();
   if (q.lossless) {
+    w.u8(0);  // float32, index order
     put_vertex_stream(w, rig.rest_positions.data(), V, 12);
     return w.bytes;
   }
-  std::vector<uint16_t> qp(4 * V, 0);
+  std::vector<int32_t> qi(3 * V);
   const double maxq = double((1u << g.bits) - 1);
-  for (size_t i = 0; i < V; ++i)
-    for (int c = 0; c < 3; ++c) {
-      const double v = std::round((double(rig.rest_positions[3 * i + size_t(c)]) - g.origin[c]) / g.step);
-      qp[4 * i + size_t(c)] = uint16_t(std::clamp(v, 0.0, maxq));
-    }
-  put_vertex_stream(w, qp.data(), V, 8);
+  for (size_t n = 0; n < 3 * V; ++n) {
+    const double v = std::round((double(rig.rest_positions[n]) - g.origin[n % 3]) / g.step);
+    qi[n] = int32_t(std::clamp(v, 0.0, maxq));
+  }
+  // Residuals of the parallelogram prediction, in traversal order; zigzag keeps them small.
+  std::vector<uint16_t> residuals(4 * V, 0);
+  std::vector<uint8_t> seen;
+  size_t n = 0;
+  traverse_predict(decoded_triangles, V, qi, seen, [&](uint32_t x, const int32_t pred[3]) {
+    for (int d = 0; d < 3; ++d) residuals[4 * n + size_t(d)] = zigzag16(qi[3 * x + size_t(d)] - pred[d]);
+    ++n;
+  });
+  w.u8(1);  // quantized, parallelogram residuals in traversal order
+  put_vertex_stream(w, residuals.data(), V, 8);
   return w.bytes;
 }
 
@@ -339,10 +423,11 @@ std::vector<uint8_t> encode_triangles(const Rig& rig, const RigQuantization& q) 
     put_vertex_stream(w, rig.triangles.data(), T, 12);
     return w.bytes;
   }
-  // Triangle order carries no meaning, so reorder it for the vertex cache, which the index codec
-  // rewards; vertex numbering stays as the input's, so every per-vertex stream keeps its order.
+  // Triangle order carries no meaning, so reorder it for the index codec; vertex numbering stays
+  // the input's, so per-vertex data keep their correspondence without a permutation. Measured on
+  // horse-gallop: strip order 30,417 B, vertex-cache order 31,752 B, the input's order 59,625 B.
   std::vector<uint32_t> tris(rig.triangles.size());
-  meshopt_optimizeVertexCache(tris.data(), rig.triangles.data(), tris.size(), V);
+  meshopt_optimizeVertexCacheStrip(tris.data(), rig.triangles.data(), tris.size(), V);
   meshopt_encodeIndexVersion(1);
   std::vector<uint8_t> buf(meshopt_encodeIndexBufferBound(tris.size(), V));
   const size_t n = meshopt_encodeIndexBuffer(buf.data(), buf.size(), tris.data(), tris.size());
@@ -435,10 +520,8 @@ struct QuantizedTracks {
 
 QuantizedTracks quantize_tracks(const Rig& rig, const RigQuantization& q, float translation_step) {
   const size_t J = rig.bone_count(), F = rig.frame_count();
-  QuantizedTracks out;
-  out.rotations.resize(4 * F * J);
-  out.translations.resize(3 * F * J);
-  std::vector<float> g_rot(4 * J), g_trans(3 * J), l_rot(4 * J), l_trans(3 * J), d_rot(4 * J), d_trans(3 * J);
+  QuantizedTracks out{std::vector<int16_t>(4 * F * J), std::vector<int32_t>(3 * F * J)};
+  std::vector<float> l_rot(4 * J), l_trans(3 * J), d_rot(4 * J), d_trans(3 * J);
   std::span<const int32_t> parents(rig.parents);
   std::span<const float> joints(rig.joints);
   for (size_t k = 0; k < F; ++k) {
@@ -511,6 +594,8 @@ struct DecodeScratch {
   std::vector<int16_t> rotations;
   std::vector<int32_t> translations;
   std::vector<float> l_rot, l_trans;
+  std::vector<int32_t> quantized;
+  std::vector<uint8_t> seen;
 };
 DecodeScratch& scratch() {
   thread_local DecodeScratch s;
@@ -519,19 +604,42 @@ DecodeScratch& scratch() {
 
 Status decode_positions(std::span<const uint8_t> bytes, const Meta& m, Rig& rig) {
   Reader r(bytes, "VPOS");
-  if (m.flags & kFlagLossless) {
+  // Version 1 has no mode byte: float32 when lossless, else quantized in index order.
+  const uint8_t mode = m.version >= 2 ? r.u8("mode") : ((m.flags & kFlagLossless) ? 0 : 2);
+  if (r.failed()) return Error{r.error()};
+  if ((mode == 0) != bool(m.flags & kFlagLossless)) return Error{"section VPOS: mode " + std::to_string(mode) + " contradicts META"};
+  if (mode == 0) {
     if (!get_vertex_stream(r, rig.rest_positions, m.V, 12, "rest positions")) return Error{r.error()};
-  } else {
+  } else if (mode == 1 || mode == 2) {
     std::vector<uint16_t>& qp = scratch().positions;
     if (!get_vertex_stream(r, qp, m.V, 8, "rest positions")) return Error{r.error()};
     rig.rest_positions.resize(3 * size_t(m.V));
-    const uint32_t maxq = (1u << m.grid.bits) - 1;
-    for (size_t i = 0; i < m.V; ++i)
-      for (int c = 0; c < 3; ++c) {
-        const uint16_t v = qp[4 * i + size_t(c)];
+    const int32_t maxq = int32_t((1u << m.grid.bits) - 1);
+    if (mode == 2) {
+      for (size_t n = 0; n < 3 * size_t(m.V); ++n) {
+        const uint16_t v = qp[4 * (n / 3) + n % 3];
         if (v > maxq) return Error{"section VPOS: a coordinate exceeds the stated " + std::to_string(m.grid.bits) + " bits"};
-        rig.rest_positions[3 * i + size_t(c)] = dequantize_position(m.grid, c, v);
+        rig.rest_positions[n] = dequantize_position(m.grid, int(n % 3), v);
       }
+    } else {
+      std::vector<int32_t>& qi = scratch().quantized;
+      qi.resize(3 * size_t(m.V));
+      int32_t* const out = qi.data();
+      const uint16_t* residual = qp.data();
+      bool bad = false;
+      traverse_predict(rig.triangles, m.V, qi, scratch().seen, [&](uint32_t x, const int32_t pred[3]) {
+        for (int d = 0; d < 3; ++d) {
+          const int32_t v = int32_t(uint16_t(uint32_t(pred[d] + unzigzag16(residual[d]))));
+          bad |= v > maxq;
+          out[3 * x + size_t(d)] = v;
+        }
+        residual += 4;
+      });
+      if (bad) return Error{"section VPOS: a coordinate exceeds the stated " + std::to_string(m.grid.bits) + " bits"};
+      for (size_t k = 0; k < 3 * size_t(m.V); ++k) rig.rest_positions[k] = dequantize_position(m.grid, int(k % 3), uint16_t(qi[k]));
+    }
+  } else {
+    return Error{"section VPOS: unknown mode " + std::to_string(mode)};
   }
   if (!r.at_end()) return Error{"section VPOS: unexpected bytes after the positions"};
   if (!finite_all(rig.rest_positions)) return Error{"section VPOS: a position is not finite"};
@@ -758,8 +866,16 @@ Result<std::vector<uint8_t>> encode_rig_file(const Rig& rig, const RigQuantizati
   }
   bool frame_major = true;
   std::array<std::vector<uint8_t>, kSectionCount> sections;
-  sections[kVpos] = encode_positions(rig, q, grid);
   sections[kTris] = encode_triangles(rig, q);
+  {
+    // The positions are predicted along the triangles exactly as the loader will decode them.
+    Meta m;
+    m.version = kRigFileVersion;
+    m.V = uint32_t(rig.vertex_count()), m.T = uint32_t(rig.triangle_count());
+    Rig decoded;
+    if (Status st = decode_triangles(sections[kTris], m, decoded); !st) return Error{"internal: " + st.message()};
+    sections[kVpos] = encode_positions(rig, q, grid, decoded.triangles);
+  }
   sections[kSkin] = encode_skin(rig, q);
   sections[kSkel] = encode_skeleton(rig);
   sections[kTrak] = encode_tracks(rig, q, translation_step, frame_major);
@@ -862,10 +978,11 @@ Status load_rig_into(std::span<const uint8_t> bytes, Rig& rig) {
   rig.fps = m.fps;
   rig.source_name = m.source_name;
   rig.encoder_settings = m.encoder_settings;
-  // The skeleton first: the tracks need parents and joints to rebuild the global form.
+  // The skeleton first (the tracks need parents and joints to rebuild the global form), the
+  // triangles before the positions (which are predicted across them).
   using Decoder = Status (*)(std::span<const uint8_t>, const Meta&, Rig&);
   const std::pair<Decoder, SectionIndex> steps[] = {
-      {decode_skeleton, kSkel}, {decode_positions, kVpos}, {decode_triangles, kTris}, {decode_skin, kSkin}, {decode_tracks, kTrak}};
+      {decode_skeleton, kSkel}, {decode_triangles, kTris}, {decode_positions, kVpos}, {decode_skin, kSkin}, {decode_tracks, kTrak}};
   for (auto [decode, s] : steps)
     if (Status st = decode(parsed->sections[s], m, rig); !st) return Error{st.message()};
   // The quantized decoders build a valid rig by construction (and check every index they read);

@@ -4,6 +4,7 @@
 #include <tuple>
 
 #include "../golden_rig_v1.h"
+#include "../golden_rig_v2.h"
 #include "../rig_fixture.h"
 #include "ossify/formats/atomic_file.h"
 #include "ossify/formats/rig_file.h"
@@ -19,6 +20,7 @@ int main(int argc, char** argv) {
     if (!ossify::write_file_atomic(dir + "/seed" + std::to_string(n++) + ".oss", bytes)) std::exit(1);
   };
   put(ossify::test::kGoldenRigV1);
+  put(ossify::test::kGoldenRigV2);
   for (bool lossless : {false, true})
     for (auto [v, j, f] : {std::tuple<int, int, int>{4, 2, 2}, {12, 4, 6}, {30, 300, 3}}) {
       ossify::RigQuantization q;

@@ -25,7 +25,8 @@ namespace ossify {
 
 // The format version this library writes. Loaders accept every version in
 // [kRigFileOldestVersion, kRigFileVersion]; any change to the bytes bumps kRigFileVersion.
-inline constexpr uint32_t kRigFileVersion = 1;
+// Version 2 predicts the quantized rest positions across the triangles (VPOS gains a mode byte).
+inline constexpr uint32_t kRigFileVersion = 2;
 inline constexpr uint32_t kRigFileOldestVersion = 1;
 
 // How a rig is quantized on its way into the file. Tolerances are relative to d, the diagonal of the
