@@ -6,6 +6,7 @@ add_library(ossify_encoder STATIC
   src/skin_weights.cpp
   src/refinement.cpp
   src/skeleton.cpp
+  src/skeleton_evaluation.cpp
   src/encode.cpp)
 target_include_directories(ossify_encoder PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>

@@ -44,7 +44,7 @@ add_test(NAME package_config
           "${OSSIFY_OUTSIDE_FLAGS}")
 
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
-ossify_add_test(test_encoder SOURCES test_clustering.cpp test_skinning.cpp LIBS ossify_encoder ossify_io Eigen3::Eigen)
+ossify_add_test(test_encoder SOURCES test_clustering.cpp test_skinning.cpp test_skeleton.cpp LIBS ossify_encoder ossify_io Eigen3::Eigen)
 ossify_add_test(test_runtime SOURCES test_runtime.cpp LIBS ossify_runtime ossify_encoder ossify_io)
 
 # The Khronos glTF validator on our exports (skips, exit 77, without Node or the npm registry).

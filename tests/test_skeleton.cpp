@@ -1,0 +1,140 @@
+// The skeleton against true skeletons: glTF characters (CesiumMan, every Fox clip) and the
+// cheburashka ground truth (.tgf joints, .DMAT weights). Figures are printed for the notes.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <fstream>
+#include <sstream>
+
+#include "ossify/encoder/encode.h"
+#include "ossify/encoder/skeleton_evaluation.h"
+#include "ossify/formats/gltf_bake.h"
+#include "test_support.h"
+
+namespace ossify {
+namespace {
+
+using encoder::compare_skeletons;
+using encoder::SkeletonComparison;
+
+SkeletonComparison encode_and_compare(const MeshAnimation& a, const encoder::TrueSkeleton& truth, int bones,
+                                      const char* label, double* stage_s = nullptr) {
+  encoder::EncodeOptions o;
+  o.bones = bones;
+  auto r = encoder::encode(a, o);
+  EXPECT_TRUE(r) << r.message();
+  if (!r) return {};
+  const SkeletonComparison c = compare_skeletons(r->rig, truth);
+  std::printf("%s, %d bones: %zu of %zu true edges recovered (%.0f%%), joint error mean %.2f%% max %.2f%% of the diagonal, "
+              "skeleton stage %.4f s, erms %.3f\n",
+              label, bones, c.recovered_edges, c.exercised_edges, 100 * c.edge_recovery, 100 * c.mean_joint_error,
+              100 * c.max_joint_error, r->time.skeleton, r->metrics.erms);
+  if (stage_s) *stage_s = r->time.skeleton;
+  EXPECT_EQ(std::count(r->rig.parents.begin(), r->rig.parents.end(), -1), 1) << "one tree";
+  return c;
+}
+
+TEST(SkeletonData, CesiumManRecoversTheTrueTree) {
+  OSSIFY_REQUIRE_DATA(path, "gltf-CesiumMan/CesiumMan.glb", false);
+  auto a = load_mesh_animation(path);
+  ASSERT_TRUE(a) << a.message();
+  ASSERT_EQ(a->reference.parents.size(), 19u);
+  const auto truth = encoder::true_skeleton_from_reference(a->reference);
+  double stage = 0;
+  const SkeletonComparison c = encode_and_compare(*a, truth, 19, "CesiumMan", &stage);
+  EXPECT_GE(c.edge_recovery, 0.8);  // issue 5's floor
+  // Issue 5 asks for 3% of the diagonal; measured 4.9% (the open part of that issue). This guards
+  // what is reached.
+  EXPECT_LE(c.mean_joint_error, 0.055);
+  EXPECT_LT(stage, 0.5);
+}
+
+TEST(SkeletonData, FoxEveryClip) {
+  OSSIFY_REQUIRE_DATA(path, "gltf-Fox/Fox.glb", false);
+  for (const char* clip : {"0", "1", "2"}) {
+    LoadOptions lo;
+    lo.clip = clip;
+    lo.weld = true;
+    auto a = load_mesh_animation(path, lo);
+    ASSERT_TRUE(a) << a.message();
+    const auto truth = encoder::true_skeleton_from_reference(a->reference);
+    const std::string label = std::string("Fox clip ") + clip + " (" + a->name + ")";
+    const SkeletonComparison c = encode_and_compare(*a, truth, 24, label.c_str());
+    // Clips exercise different joints. Measured: Survey 69% / 9.5%, Walk 93% / 4.6%, Run 94% / 3.8%;
+    // these bounds guard that.
+    EXPECT_GE(c.edge_recovery, 0.65) << label;
+    EXPECT_LE(c.mean_joint_error, 0.10) << label;
+  }
+}
+
+// cheburashka.tgf: joint nodes "id x y z", '#', bones "from to", '#'. cheburashka.DMAT: "cols rows"
+// then the weights column by column (one column per bone, in .tgf bone order).
+encoder::TrueSkeleton read_cheburashka_truth(const std::string& dir, size_t V) {
+  encoder::TrueSkeleton t;
+  std::ifstream tgf(dir + "/cheburashka.tgf");
+  std::string line;
+  std::vector<float> nodes;
+  while (std::getline(tgf, line) && line.find('#') == std::string::npos) {
+    std::istringstream s(line);
+    int id;
+    float x, y, z;
+    if (s >> id >> x >> y >> z) {
+      nodes.resize(std::max(nodes.size(), size_t(3 * id)));
+      nodes[3 * size_t(id - 1)] = x, nodes[3 * size_t(id - 1) + 1] = y, nodes[3 * size_t(id - 1) + 2] = z;
+    }
+  }
+  std::vector<std::pair<int, int>> bones;
+  while (std::getline(tgf, line) && line.find('#') == std::string::npos) {
+    std::istringstream s(line);
+    int a, b;
+    if (s >> a >> b) bones.push_back({a, b});
+  }
+  t.bone_count = bones.size();
+  // A bone's parent is the bone that ends where it starts; bones that start at a node no bone ends
+  // at (the star at the torso) hang under the first of them. Each meets its parent at its start.
+  int first_root = -1;
+  for (size_t e = 0; e < bones.size(); ++e) {
+    int parent = -1;
+    for (size_t f = 0; f < bones.size(); ++f)
+      if (bones[f].second == bones[e].first) parent = int(f);
+    if (parent < 0) {
+      if (first_root < 0) first_root = int(e);
+      else parent = first_root;
+    }
+    t.parents.push_back(parent);
+    const size_t n = size_t(bones[e].first - 1);
+    t.joint_positions.insert(t.joint_positions.end(), &nodes[3 * n], &nodes[3 * n] + 3);
+  }
+  std::ifstream dmat(dir + "/cheburashka.DMAT");
+  size_t cols = 0, rows = 0;
+  dmat >> cols >> rows;
+  EXPECT_EQ(cols, bones.size());
+  EXPECT_EQ(rows, V);
+  std::vector<double> w(cols * rows);
+  for (double& x : w) dmat >> x;
+  t.vertex_bones.assign(4 * V, 0);
+  t.vertex_weights.assign(4 * V, 0.0f);
+  for (size_t i = 0; i < V && rows == V; ++i) {
+    std::vector<std::pair<double, uint16_t>> inf;
+    for (size_t b = 0; b < cols; ++b) inf.push_back({w[b * rows + i], uint16_t(b)});
+    std::sort(inf.rbegin(), inf.rend());
+    for (int s = 0; s < 4 && s < int(inf.size()); ++s)
+      t.vertex_bones[4 * i + size_t(s)] = inf[size_t(s)].second, t.vertex_weights[4 * i + size_t(s)] = float(inf[size_t(s)].first);
+  }
+  return t;
+}
+
+TEST(SkeletonData, CheburashkaElevenBoneTree) {
+  OSSIFY_REQUIRE_DATA(dir, "cheburashka-gt", true);
+  auto a = test::load_cheburashka(dir);
+  ASSERT_TRUE(a) << a.message();
+  const auto truth = read_cheburashka_truth(dir, a->vertex_count());
+  ASSERT_EQ(truth.bone_count, 11u);
+  const SkeletonComparison c = encode_and_compare(*a, truth, 11, "cheburashka");
+  // Measured 5 of 7 contracted edges and 5.5%; the whole 11-bone tree is the open target.
+  EXPECT_GE(c.edge_recovery, 0.7);
+  EXPECT_LE(c.mean_joint_error, 0.06);
+}
+
+}  // namespace
+}  // namespace ossify
