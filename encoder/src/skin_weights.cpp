@@ -23,6 +23,11 @@ double objective(const std::vector<double>& G, const std::vector<double>& h, siz
   return e;
 }
 
+// The active set's KKT systems have at most a few dozen unknowns: keep them, and the QR
+// factorisation's workspace, on the stack (heap traffic cost more than the solves).
+using SmallMatrix = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, 32, 32>;
+using SmallVector = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, 32, 1>;
+
 }  // namespace
 
 std::vector<double> solve_simplex_least_squares(const std::vector<double>& G, const std::vector<double>& h, size_t n,
@@ -46,8 +51,9 @@ std::vector<double> solve_simplex_least_squares(const std::vector<double>& G, co
   for (int iter = 0; iter < 100; ++iter) {
     // Equality-constrained minimum on P: [G_PP 1; 1ᵀ 0][z; μ] = [h_P; 1].
     const size_t p = P.size();
-    Eigen::MatrixXd K = Eigen::MatrixXd::Zero(Eigen::Index(p + 1), Eigen::Index(p + 1));
-    Eigen::VectorXd rhs(Eigen::Index(p + 1));
+    if (p + 1 > 32) break;  // far more free bones than any skin keeps; the current w stands
+    SmallMatrix K = SmallMatrix::Zero(Eigen::Index(p + 1), Eigen::Index(p + 1));
+    SmallVector rhs(Eigen::Index(p + 1));
     for (size_t a = 0; a < p; ++a) {
       for (size_t b = 0; b < p; ++b) K(Eigen::Index(a), Eigen::Index(b)) = G[P[a] * n + P[b]];
       K(Eigen::Index(a), Eigen::Index(a)) += ridge;  // two bones with identical motion make G_PP singular
@@ -55,7 +61,7 @@ std::vector<double> solve_simplex_least_squares(const std::vector<double>& G, co
       rhs(Eigen::Index(a)) = h[P[a]];
     }
     rhs(Eigen::Index(p)) = 1;
-    Eigen::VectorXd z = K.colPivHouseholderQr().solve(rhs);
+    const SmallVector z = K.colPivHouseholderQr().solve(rhs);
     bool feasible = true;
     for (size_t a = 0; a < p; ++a) feasible &= z(Eigen::Index(a)) > 0;
     if (feasible) {
