@@ -44,14 +44,15 @@ void skin_scalar(const float* packed, uint32_t max_bone, const float* pos, const
 // Per vertex: blend the four bones' (c0|c1) and (c2|t) column pairs with broadcast weights, as two
 // independent pairs summed at the end (a short dependency chain), multiply by (x x x x | y y y y)
 // and (z z z z | 1 1 1 1), and add the halves.
-__attribute__((target("avx2,fma"))) inline __m128 skin_one_avx2(const float* packed, uint32_t max_bone, const float* p,
+__attribute__((target("avx2,fma"))) inline __m128 skin_one_avx2(const float* packed, uint32_t max_bone, __m256 p_xyz,
                                                                 const uint16_t* b, const uint16_t* wq) {
-  const __m128 w = _mm_mul_ps(_mm_cvtepi32_ps(_mm_cvtepu16_epi32(_mm_loadl_epi64(reinterpret_cast<const __m128i*>(wq)))),
-                              _mm_set1_ps(1.0f / 65535.0f));
-  const __m256 w0 = _mm256_broadcastss_ps(w);
-  const __m256 w1 = _mm256_broadcastss_ps(_mm_shuffle_ps(w, w, 0x55));
-  const __m256 w2 = _mm256_broadcastss_ps(_mm_shuffle_ps(w, w, 0xaa));
-  const __m256 w3 = _mm256_broadcastss_ps(_mm_shuffle_ps(w, w, 0xff));
+  // Weights to float, then each broadcast across a register by one permute.
+  const __m256 w = _mm256_castps128_ps256(_mm_mul_ps(
+      _mm_cvtepi32_ps(_mm_cvtepu16_epi32(_mm_loadl_epi64(reinterpret_cast<const __m128i*>(wq)))), _mm_set1_ps(1.0f / 65535.0f)));
+  const __m256 w0 = _mm256_permutevar8x32_ps(w, _mm256_set1_epi32(0));
+  const __m256 w1 = _mm256_permutevar8x32_ps(w, _mm256_set1_epi32(1));
+  const __m256 w2 = _mm256_permutevar8x32_ps(w, _mm256_set1_epi32(2));
+  const __m256 w3 = _mm256_permutevar8x32_ps(w, _mm256_set1_epi32(3));
   const float* m0 = packed + kFastSkinningScratchPerBone * std::min<uint32_t>(b[0], max_bone);
   const float* m1 = packed + kFastSkinningScratchPerBone * std::min<uint32_t>(b[1], max_bone);
   const float* m2 = packed + kFastSkinningScratchPerBone * std::min<uint32_t>(b[2], max_bone);
@@ -60,8 +61,9 @@ __attribute__((target("avx2,fma"))) inline __m128 skin_one_avx2(const float* pac
                                    _mm256_fmadd_ps(w3, _mm256_loadu_ps(m3), _mm256_mul_ps(w2, _mm256_loadu_ps(m2))));
   const __m256 c2t = _mm256_add_ps(_mm256_fmadd_ps(w1, _mm256_loadu_ps(m1 + 8), _mm256_mul_ps(w0, _mm256_loadu_ps(m0 + 8))),
                                    _mm256_fmadd_ps(w3, _mm256_loadu_ps(m3 + 8), _mm256_mul_ps(w2, _mm256_loadu_ps(m2 + 8))));
-  const __m256 xy = _mm256_set_m128(_mm_set1_ps(p[1]), _mm_set1_ps(p[0]));
-  const __m256 z1 = _mm256_set_m128(_mm_set1_ps(1.0f), _mm_set1_ps(p[2]));
+  // (x x x x | y y y y) and (z z z z | 1 1 1 1) from one (x y z ·) register.
+  const __m256 xy = _mm256_permutevar8x32_ps(p_xyz, _mm256_setr_epi32(0, 0, 0, 0, 1, 1, 1, 1));
+  const __m256 z1 = _mm256_blend_ps(_mm256_permutevar8x32_ps(p_xyz, _mm256_set1_epi32(2)), _mm256_set1_ps(1.0f), 0xf0);
   const __m256 acc = _mm256_fmadd_ps(c2t, z1, _mm256_mul_ps(c01, xy));
   return _mm_add_ps(_mm256_castps256_ps128(acc), _mm256_extractf128_ps(acc, 1));
 }
@@ -70,10 +72,15 @@ __attribute__((target("avx2,fma"))) void skin_avx2(const float* packed, uint32_t
                                                    const uint16_t* bones, const uint16_t* weights, float* out,
                                                    size_t begin, size_t end) {
   size_t i = begin;
-  for (; i + 1 < end; ++i)  // the fourth lane of each store is overwritten by the next vertex
-    _mm_storeu_ps(out + 3 * i, skin_one_avx2(packed, max_bone, pos + 3 * i, bones + 4 * i, weights + 4 * i));
+  // Every vertex but the last reads 16 bytes of positions (its own 12 and the next one's x), and
+  // stores 16 (the fourth lane is overwritten by the next vertex).
+  for (; i + 1 < end; ++i) {
+    const __m256 p = _mm256_castps128_ps256(_mm_loadu_ps(pos + 3 * i));
+    _mm_storeu_ps(out + 3 * i, skin_one_avx2(packed, max_bone, p, bones + 4 * i, weights + 4 * i));
+  }
   if (i < end) {
-    const __m128 r = skin_one_avx2(packed, max_bone, pos + 3 * i, bones + 4 * i, weights + 4 * i);
+    const __m256 p = _mm256_castps128_ps256(_mm_setr_ps(pos[3 * i], pos[3 * i + 1], pos[3 * i + 2], 0.0f));
+    const __m128 r = skin_one_avx2(packed, max_bone, p, bones + 4 * i, weights + 4 * i);
     _mm_storel_pi(reinterpret_cast<__m64*>(out + 3 * i), r);
     _mm_store_ss(out + 3 * i + 2, _mm_movehl_ps(r, r));
   }
