@@ -34,10 +34,9 @@ void bone_color(size_t j, float rgb[3]) {
 // Blue (no error) through green and yellow to red (the scale's top), for u in [0, 1].
 void heat_color(float u, float rgb[3]) {
   u = std::clamp(u, 0.0f, 1.0f);
-  rgb[0] = std::clamp(2.0f * u - 0.5f, 0.0f, 1.0f) + (u > 0.75f ? 0.0f : 0.0f);
-  rgb[1] = u < 0.5f ? 2.0f * u : 2.0f * (1.0f - u) + 0.2f;
+  rgb[0] = std::clamp(2.0f * u - 0.5f, 0.0f, 1.0f);
+  rgb[1] = std::clamp(u < 0.5f ? 2.0f * u : 2.0f * (1.0f - u) + 0.2f, 0.0f, 1.0f);
   rgb[2] = std::clamp(1.0f - 2.0f * u, 0.0f, 1.0f);
-  rgb[1] = std::clamp(rgb[1], 0.0f, 1.0f);
 }
 
 void append_bytes(void* context, void* data, int size) {
