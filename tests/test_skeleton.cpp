@@ -43,9 +43,9 @@ TEST(SkeletonData, CesiumManRecoversTheTrueTree) {
   double stage = 0;
   const SkeletonComparison c = encode_and_compare(*a, truth, 19, "CesiumMan", &stage);
   EXPECT_GE(c.edge_recovery, 0.8);  // issue 5's floor
-  // Issue 5 asks for 3% of the diagonal; measured 4.9% (the open part of that issue). This guards
+  // Issue 5 asks for 3% of the diagonal; measured 3.7% (the open part of that issue). This guards
   // what is reached.
-  EXPECT_LE(c.mean_joint_error, 0.055);
+  EXPECT_LE(c.mean_joint_error, 0.042);
   EXPECT_LT(stage, 0.5);
 }
 
@@ -60,10 +60,10 @@ TEST(SkeletonData, FoxEveryClip) {
     const auto truth = encoder::true_skeleton_from_reference(a->reference);
     const std::string label = std::string("Fox clip ") + clip + " (" + a->name + ")";
     const SkeletonComparison c = encode_and_compare(*a, truth, 24, label.c_str());
-    // Clips exercise different joints. Measured: Survey 69% / 9.5%, Walk 93% / 4.6%, Run 94% / 3.8%;
+    // Clips exercise different joints. Measured: Survey 69% / 7.8%, Walk 93% / 4.9%, Run 94% / 3.0%;
     // these bounds guard that.
     EXPECT_GE(c.edge_recovery, 0.65) << label;
-    EXPECT_LE(c.mean_joint_error, 0.10) << label;
+    EXPECT_LE(c.mean_joint_error, 0.085) << label;
   }
 }
 
@@ -131,7 +131,7 @@ TEST(SkeletonData, CheburashkaElevenBoneTree) {
   const auto truth = read_cheburashka_truth(dir, a->vertex_count());
   ASSERT_EQ(truth.bone_count, 11u);
   const SkeletonComparison c = encode_and_compare(*a, truth, 11, "cheburashka");
-  // Measured 5 of 7 contracted edges and 5.5%; the whole 11-bone tree is the open target.
+  // Measured 5 of 7 contracted edges and 5.4%; the whole 11-bone tree is the open target.
   EXPECT_GE(c.edge_recovery, 0.7);
   EXPECT_LE(c.mean_joint_error, 0.06);
 }

@@ -25,11 +25,23 @@ std::array<double, 3> solve_joint(const std::vector<RigidTransform>& tr, size_t 
     S += D.transpose() * D;
     rhs -= D.transpose() * t;
   }
-  const double top = Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(S, Eigen::EigenvaluesOnly).eigenvalues()(2);
-  // When nothing moves relative to the other bone, S ≈ 0 and the prior alone decides.
-  const double lambda = reg * top + 1e-12;
-  Eigen::Vector3d c(prior[0], prior[1], prior[2]);
-  Eigen::Vector3d q = (S + lambda * Eigen::Matrix3d::Identity()).ldlt().solve(rhs + lambda * c);
+  // In S's eigenbasis the least-squares step from the prior ĉ splits into independent directions.
+  // Each keeps the fraction σ²/(σ² + λ²) of its step, λ = reg · σ_max: a direction the motion
+  // determines (σ near σ_max) keeps its exact solution to within (reg)², one it barely determines
+  // (a hinge axis, a joint that hardly moves) falls back to ĉ. Plain Tikhonov (S + λI) biases the
+  // well-determined directions by λ/σ instead, which is why this filter is sharper.
+  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(S);
+  const double top = std::max(eig.eigenvalues()(2), 0.0);
+  const double lambda = reg * top + 1e-300;
+  const Eigen::Vector3d c(prior[0], prior[1], prior[2]);
+  const Eigen::Vector3d g = eig.eigenvectors().transpose() * (rhs - S * c);
+  Eigen::Vector3d step = Eigen::Vector3d::Zero();
+  for (int i = 0; i < 3; ++i) {
+    const double sigma = std::max(eig.eigenvalues()(i), 0.0);
+    if (sigma <= 1e-14 * top || sigma <= 0) continue;  // nothing moves that way: the prior decides
+    step(i) = sigma / (sigma * sigma + lambda * lambda) * g(i);  // = (σ²/(σ²+λ²)) · g/σ
+  }
+  const Eigen::Vector3d q = c + eig.eigenvectors() * step;
   return {q(0), q(1), q(2)};
 }
 
