@@ -148,6 +148,10 @@ TEST(Cli, FailedEncodeLeavesNoOutput) {
   r = run_cli("encode " + q(dir / "seq") + " --bones 0 -o " + q(dir / "y.oss"));
   EXPECT_NE(r.exit_code, 0);
   EXPECT_EQ(dir.file_count(), before);
+  r = run_cli("encode " + q(dir / "seq") + " --bones 2 -o " + q(dir / "rig.glb"));  // not a rig file name
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find(".oss"), std::string::npos) << r.err;
+  EXPECT_EQ(dir.file_count(), before);
 }
 
 namespace {

@@ -41,6 +41,14 @@ int run_encode(int argc, char** argv) {
   }
   eo.stop_after_clustering = stop == "clustering";
   const std::string output = args->get("-o");
+  if (!output.empty()) {
+    std::string ext = output.size() >= 4 ? output.substr(output.size() - 4) : "";
+    for (char& c : ext) c = char(std::tolower(static_cast<unsigned char>(c)));
+    if (ext != ".oss") {
+      std::fprintf(stderr, "ossify encode: -o names the rig file and must end in .oss, got '%s'\n", output.c_str());
+      return 2;
+    }
+  }
   RigQuantization quant;
   quant.lossless = args->has("--lossless");
   quant.position_tolerance = args->number("--position-tolerance", quant.position_tolerance, 1e-9, 1.0);
