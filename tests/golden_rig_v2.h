@@ -1,6 +1,5 @@
-// Frozen bytes of test::chain_rig(4, 2, 2) in the default quantization, format version 2 (rest
-// positions predicted across the triangles). Regenerate only with a version bump:
-// OSSIFY_PRINT_GOLDEN=1 test_formats --gtest_filter=RigFileGolden.CurrentVersionBytesAreFrozen
+// Frozen bytes of test::chain_rig(4, 2, 2) as format version 2 wrote them (rest positions predicted
+// across the triangles, the skin in index order). Kept so that every later version still loads them.
 #pragma once
 
 #include <cstdint>

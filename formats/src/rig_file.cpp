@@ -379,6 +379,15 @@ void traverse_predict(std::span<const uint32_t> tris, size_t V, std::vector<int3
   }
 }
 
+// The vertices in traverse_predict's visiting order.
+void traversal_order(std::span<const uint32_t> tris, size_t V, std::vector<uint32_t>& order, std::vector<int32_t>& q,
+                     std::vector<uint8_t>& seen) {
+  order.clear();
+  order.reserve(V);
+  q.assign(3 * V, 0);
+  traverse_predict(tris, V, q, seen, [&](uint32_t x, const int32_t*) { order.push_back(x); });
+}
+
 uint16_t zigzag16(int32_t d) {
   const int16_t s = int16_t(uint16_t(uint32_t(d)));  // the difference modulo 2^16
   return uint16_t((uint16_t(s) << 1) ^ uint16_t(s >> 15));
@@ -437,7 +446,9 @@ std::vector<uint8_t> encode_triangles(const Rig& rig, const RigQuantization& q) 
   return w.bytes;
 }
 
-std::vector<uint8_t> encode_skin(const Rig& rig, const RigQuantization& q) {
+// `order` lists the vertices in storage order (the positions' traversal order from version 3 on,
+// which keeps mesh neighbours, and so equal bone sets, adjacent for the vertex codec).
+std::vector<uint8_t> encode_skin(const Rig& rig, const RigQuantization& q, std::span<const uint32_t> order) {
   Writer w;
   const size_t V = rig.vertex_count(), J = rig.bone_count();
   if (q.lossless) {
@@ -452,7 +463,8 @@ std::vector<uint8_t> encode_skin(const Rig& rig, const RigQuantization& q) {
   std::vector<uint8_t> bones8(width == 1 ? 4 * V : 0, uint8_t(sentinel));
   std::vector<uint16_t> bones16(width == 2 ? 4 * V : 0, uint16_t(sentinel));
   std::vector<uint16_t> weights(4 * V, 0);
-  for (size_t i = 0; i < V; ++i) {
+  for (size_t slot = 0; slot < V; ++slot) {
+    const size_t i = order[slot];
     // Influences sorted by bone index, so that neighbours with the same bones store the same bytes.
     std::array<std::pair<uint32_t, double>, 4> inf{};
     int n = 0;
@@ -486,10 +498,10 @@ std::vector<uint8_t> encode_skin(const Rig& rig, const RigQuantization& q) {
       if (qs[size_t(s)] > 0) inf[size_t(m)] = inf[size_t(s)], qs[size_t(m)] = qs[size_t(s)], ++m;
     for (int s = 0; s < m; ++s) {
       if (width == 1)
-        bones8[4 * i + size_t(s)] = uint8_t(inf[size_t(s)].first);
+        bones8[4 * slot + size_t(s)] = uint8_t(inf[size_t(s)].first);
       else
-        bones16[4 * i + size_t(s)] = uint16_t(inf[size_t(s)].first);
-      if (s + 1 < m) weights[4 * i + size_t(s)] = uint16_t(qs[size_t(s)]);  // the last one is implied
+        bones16[4 * slot + size_t(s)] = uint16_t(inf[size_t(s)].first);
+      if (s + 1 < m) weights[4 * slot + size_t(s)] = uint16_t(qs[size_t(s)]);  // the last one is implied
     }
   }
   w.u8(uint8_t(width));
@@ -596,6 +608,7 @@ struct DecodeScratch {
   std::vector<float> l_rot, l_trans;
   std::vector<int32_t> quantized;
   std::vector<uint8_t> seen;
+  std::vector<uint32_t> order;  // the positions' traversal order, for the skin (version 3)
 };
 DecodeScratch& scratch() {
   thread_local DecodeScratch s;
@@ -627,7 +640,11 @@ Status decode_positions(std::span<const uint8_t> bytes, const Meta& m, Rig& rig)
       int32_t* const out = qi.data();
       const uint16_t* residual = qp.data();
       bool bad = false;
+      std::vector<uint32_t>& order = scratch().order;
+      order.clear();
+      order.reserve(m.V);
       traverse_predict(rig.triangles, m.V, qi, scratch().seen, [&](uint32_t x, const int32_t pred[3]) {
+        order.push_back(x);
         for (int d = 0; d < 3; ++d) {
           const int32_t v = int32_t(uint16_t(uint32_t(pred[d] + unzigzag16(residual[d]))));
           bad |= v > maxq;
@@ -700,9 +717,17 @@ Status decode_skin(std::span<const uint8_t> bytes, const Meta& m, Rig& rig) {
   for (uint32_t v = 0; v <= max_q; ++v) lut[v] = uint16_t(weight_unorm16(v, max_q));
   rig.skin_bones.resize(4 * V);
   rig.skin_weights.resize(4 * V);
-  uint16_t* out_b = rig.skin_bones.data();
-  float* out_w = rig.skin_weights.data();
-  for (size_t i = 0; i < V; ++i, out_b += 4, out_w += 4) {
+  // Version 3 stores the skin in the positions' traversal order; earlier versions in index order.
+  const uint32_t* order = nullptr;
+  if (m.version >= 3) {
+    std::vector<uint32_t>& o = scratch().order;
+    if (o.size() != V) traversal_order(rig.triangles, V, o, scratch().quantized, scratch().seen);
+    order = o.data();
+  }
+  for (size_t i = 0; i < V; ++i) {
+    const size_t v = order ? order[i] : i;
+    uint16_t* out_b = rig.skin_bones.data() + 4 * v;
+    float* out_w = rig.skin_weights.data() + 4 * v;
     uint32_t b[4];
     for (int s = 0; s < 4; ++s) b[s] = width == 1 ? b8[4 * i + size_t(s)] : b16[4 * i + size_t(s)];
     const uint16_t* qv = &q[4 * i];
@@ -714,7 +739,7 @@ Status decode_skin(std::span<const uint8_t> bytes, const Meta& m, Rig& rig) {
       bad |= used ? b[s] >= m.J : b[s] != sentinel;
       bad |= s + 1 < n ? qv[s] > max_q : (s < 3 && qv[s] != 0);
     }
-    if (bad) return Error{"section SKIN: vertex " + std::to_string(i) + " has malformed influences"};
+    if (bad) return Error{"section SKIN: vertex " + std::to_string(v) + " has malformed influences"};
     uint32_t sum = 0;
     for (int s = 0; s < 4; ++s) {
       const uint32_t u = s + 1 < n ? lut[qv[s]] : 0;
@@ -722,7 +747,7 @@ Status decode_skin(std::span<const uint8_t> bytes, const Meta& m, Rig& rig) {
       out_b[s] = s < n ? uint16_t(b[s]) : 0;
       out_w[s] = float(u) * (1.0f / 65535.0f);
     }
-    if (sum > 65535) return Error{"section SKIN: vertex " + std::to_string(i) + " has weights summing above 1"};
+    if (sum > 65535) return Error{"section SKIN: vertex " + std::to_string(v) + " has weights summing above 1"};
     out_w[n - 1] = float(65535 - sum) * (1.0f / 65535.0f);
   }
   return {};
@@ -867,6 +892,7 @@ Result<std::vector<uint8_t>> encode_rig_file(const Rig& rig, const RigQuantizati
   bool frame_major = true;
   std::array<std::vector<uint8_t>, kSectionCount> sections;
   sections[kTris] = encode_triangles(rig, q);
+  std::vector<uint32_t> storage_order;  // the skin's vertex order
   {
     // The positions are predicted along the triangles exactly as the loader will decode them.
     Meta m;
@@ -875,8 +901,16 @@ Result<std::vector<uint8_t>> encode_rig_file(const Rig& rig, const RigQuantizati
     Rig decoded;
     if (Status st = decode_triangles(sections[kTris], m, decoded); !st) return Error{"internal: " + st.message()};
     sections[kVpos] = encode_positions(rig, q, grid, decoded.triangles);
+    if (q.lossless) {
+      storage_order.resize(rig.vertex_count());
+      std::iota(storage_order.begin(), storage_order.end(), 0u);
+    } else {
+      std::vector<int32_t> scratch_q;
+      std::vector<uint8_t> seen;
+      traversal_order(decoded.triangles, rig.vertex_count(), storage_order, scratch_q, seen);
+    }
   }
-  sections[kSkin] = encode_skin(rig, q);
+  sections[kSkin] = encode_skin(rig, q, storage_order);
   sections[kSkel] = encode_skeleton(rig);
   sections[kTrak] = encode_tracks(rig, q, translation_step, frame_major);
   {
@@ -974,6 +1008,7 @@ Result<RigFileInfo> inspect_rig_file(std::span<const uint8_t> bytes) {
 Status load_rig_into(std::span<const uint8_t> bytes, Rig& rig) {
   auto parsed = parse_container(bytes);
   if (!parsed) return parsed.error();
+  scratch().order.clear();  // filled by this load's positions, if they are in traversal order
   const Meta& m = parsed->meta;
   rig.fps = m.fps;
   rig.source_name = m.source_name;

@@ -5,6 +5,7 @@
 
 #include "../golden_rig_v1.h"
 #include "../golden_rig_v2.h"
+#include "../golden_rig_v3.h"
 #include "../rig_fixture.h"
 #include "ossify/formats/atomic_file.h"
 #include "ossify/formats/rig_file.h"
@@ -21,6 +22,7 @@ int main(int argc, char** argv) {
   };
   put(ossify::test::kGoldenRigV1);
   put(ossify::test::kGoldenRigV2);
+  put(ossify::test::kGoldenRigV3);
   for (bool lossless : {false, true})
     for (auto [v, j, f] : {std::tuple<int, int, int>{4, 2, 2}, {12, 4, 6}, {30, 300, 3}}) {
       ossify::RigQuantization q;

@@ -26,7 +26,8 @@ namespace ossify {
 // The format version this library writes. Loaders accept every version in
 // [kRigFileOldestVersion, kRigFileVersion]; any change to the bytes bumps kRigFileVersion.
 // Version 2 predicts the quantized rest positions across the triangles (VPOS gains a mode byte).
-inline constexpr uint32_t kRigFileVersion = 2;
+// Version 3 stores the quantized skin in the same traversal order as the positions.
+inline constexpr uint32_t kRigFileVersion = 3;
 inline constexpr uint32_t kRigFileOldestVersion = 1;
 
 // How a rig is quantized on its way into the file. Tolerances are relative to d, the diagonal of the
