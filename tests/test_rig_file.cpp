@@ -343,6 +343,24 @@ TEST(RigFile, ErrorBudgetTightensQuantizationUntilItHolds) {
   auto again = encode_rig_file(rig, r->quantization);
   ASSERT_TRUE(again);
   EXPECT_EQ(*again, r->bytes);
+
+  // The ladder: the first level within the budget, and every coarser level was over it.
+  auto ladder = encode_rig_file_smallest_within_budget(rig, a, 0.02);
+  ASSERT_TRUE(ladder) << ladder.message();
+  EXPECT_LE(ladder->stored_erms, 1.02 * ladder->float_erms);
+  for (int level = 0; level < ladder->level; ++level) {
+    auto coarser = load_rig(*encode_rig_file(rig, quantization_level(level)));
+    ASSERT_TRUE(coarser);
+    EXPECT_GT(rig_error(*coarser, a)->erms, 1.02 * ladder->float_erms) << "level " << level << " was within budget";
+  }
+  EXPECT_EQ(*encode_rig_file(rig, quantization_level(ladder->level)), ladder->bytes);
+  // Each level is finer than the one before.
+  for (int level = 1; level < kQuantizationLevels; ++level) {
+    const RigQuantization c = quantization_level(level - 1), f = quantization_level(level);
+    EXPECT_LE(f.position_tolerance, c.position_tolerance);
+    EXPECT_GE(f.rotation_bits, c.rotation_bits);
+    EXPECT_GE(f.weight_bits, c.weight_bits);
+  }
 }
 
 }  // namespace

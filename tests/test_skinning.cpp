@@ -204,6 +204,14 @@ TEST(SkinningData, HorseGallopAtThirtyBonesBeatsDemBones) {
               size.file_bytes, size.ratio, size.bpvf, stored_error->erms, r->metrics.erms);
   EXPECT_LT(stored_error->erms, 1.02 * r->metrics.erms);
   EXPECT_GT(size.ratio, 50.0);
+  // What `encode -o` writes: the smallest file on the quantization ladder within 2% of erms.
+  auto smallest = encode_rig_file_smallest_within_budget(r->rig, *a, 0.02);
+  ASSERT_TRUE(smallest) << smallest.message();
+  const SizeMetrics small_size = size_metrics(smallest->bytes.size(), a->frame_count(), a->vertex_count(), a->triangle_count());
+  std::printf("horse-gallop 30 bones, ladder level %d: %zu bytes, ratio %.2f:1, erms %.4f\n", smallest->level,
+              small_size.file_bytes, small_size.ratio, smallest->stored_erms);
+  EXPECT_LE(smallest->stored_erms, 1.02 * r->metrics.erms);
+  EXPECT_GE(small_size.ratio, 60.0);  // issue 6's floor
   RigQuantization lossless;
   lossless.lossless = true;
   auto exact = load_rig(*encode_rig_file(r->rig, lossless));

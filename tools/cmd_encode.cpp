@@ -56,6 +56,10 @@ int run_encode(int argc, char** argv) {
   quant.rotation_bits = int(args->integer("--rotation-bits", quant.rotation_bits, 4, 16));
   quant.weight_bits = int(args->integer("--weight-bits", quant.weight_bits, 1, 16));
   const double budget = args->number("--quant-budget", 0.02, 0.0, 10.0);
+  // Explicit settings are the start of a halving search; without them, the ladder from its
+  // coarsest level gives the smallest file within the budget.
+  const bool custom_quant = args->has("--position-tolerance") || args->has("--translation-tolerance") ||
+                            args->has("--rotation-bits") || args->has("--weight-bits");
   ProgressBar bar(args->has("--quiet"));
   auto progress = [&](std::string_view s, double f) { return bar.update(s, f); };
   auto t0 = std::chrono::steady_clock::now();
@@ -71,10 +75,17 @@ int run_encode(int argc, char** argv) {
   SizeMetrics size;
   BaselineReport baseline;
   double write_s = 0;
-  int tightenings = 0;
+  int tightenings = 0, quant_level = -1;
   if (!output.empty()) {
     auto tw = std::chrono::steady_clock::now();
-    auto file = encode_rig_file_within_budget(rig, *anim, budget, quant);
+    Result<BudgetedRigFile> file = Error{"unset"};
+    if (quant.lossless || custom_quant) {
+      file = encode_rig_file_within_budget(rig, *anim, budget, quant);
+    } else {
+      auto ladder = encode_rig_file_smallest_within_budget(rig, *anim, budget);
+      if (ladder) quant_level = ladder->level, file = static_cast<BudgetedRigFile>(*ladder);
+      else file = ladder.error();
+    }
     if (!file) return fail("encode", output + ": " + file.message());
     if (Status st = write_file_atomic(output, file->bytes); !st) return fail("encode", st.message());
     write_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - tw).count();
@@ -109,6 +120,7 @@ int run_encode(int argc, char** argv) {
         .field("max_err", m.max_err)
         .field("erms_float", result->metrics.erms)
         .field("quantization_tightenings", tightenings)
+        .field("quantization_level", quant_level)
         .field("erms_paper", result->paper_erms)
         .field("erms_before_locality", result->erms_before_locality)
         .field("refine_iterations", result->refine.iterations)

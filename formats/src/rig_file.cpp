@@ -983,6 +983,46 @@ Result<BudgetedRigFile> encode_rig_file_within_budget(const Rig& rig, const Mesh
   }
 }
 
+RigQuantization quantization_level(int level) {
+  // position tolerance, rotation bits, translation tolerance, weight bits. Level 4 was the fixed
+  // default before the ladder; measured on horse-gallop at 30 bones, level 2 is the first within
+  // 2% (+1.87%, 83,997 B) and level 4 adds 1.20% (86,980 B).
+  static constexpr struct {
+    double position;
+    int rotation;
+    double translation;
+    int weight;
+  } kLadder[kQuantizationLevels] = {{4e-4, 10, 3e-4, 6},   {3e-4, 10, 2.5e-4, 7}, {2.5e-4, 10, 2e-4, 7},
+                                    {2e-4, 11, 2e-4, 7},   {2e-4, 12, 2e-4, 8},   {1e-4, 13, 1e-4, 9},
+                                    {5e-5, 14, 5e-5, 10},  {2.5e-5, 15, 2.5e-5, 12}, {1e-5, 16, 1e-5, 14}};
+  const auto& l = kLadder[std::clamp(level, 0, kQuantizationLevels - 1)];
+  RigQuantization q;
+  q.position_tolerance = l.position, q.rotation_bits = l.rotation, q.translation_tolerance = l.translation, q.weight_bits = l.weight;
+  return q;
+}
+
+Result<LadderRigFile> encode_rig_file_smallest_within_budget(const Rig& rig, const MeshAnimation& animation, double budget) {
+  auto reference = rig_error(rig, animation);
+  if (!reference) return reference.error();
+  LadderRigFile out;
+  out.float_erms = reference->erms;
+  for (int level = 0; level < kQuantizationLevels; ++level) {
+    out.quantization = quantization_level(level);
+    out.level = level;
+    out.tightenings = level;
+    auto bytes = encode_rig_file(rig, out.quantization);
+    if (!bytes) return bytes.error();
+    auto stored = load_rig(*bytes);
+    if (!stored) return Error{"the encoded rig does not load back: " + stored.message()};
+    auto e = rig_error(*stored, animation);
+    if (!e) return e.error();
+    out.bytes = std::move(*bytes);
+    out.stored_erms = e->erms;
+    if (out.stored_erms <= (1 + budget) * out.float_erms) break;
+  }
+  return out;
+}
+
 Result<RigFileInfo> inspect_rig_file(std::span<const uint8_t> bytes) {
   auto parsed = parse_container(bytes);
   if (!parsed) return parsed.error();

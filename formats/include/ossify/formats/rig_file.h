@@ -85,11 +85,25 @@ struct BudgetedRigFile {
   std::vector<uint8_t> bytes;
   RigQuantization quantization;  // the settings that met the budget (or the tightest tried)
   double float_erms = 0, stored_erms = 0;
-  int tightenings = 0;
+  int tightenings = 0;  // settings tried after the first
 };
 struct MeshAnimation;
-Result<BudgetedRigFile> encode_rig_file_within_budget(const Rig& rig, const MeshAnimation& animation, double budget = 0.02,
-                                                      const RigQuantization& start = {});
+Result<BudgetedRigFile> encode_rig_file_within_budget(const Rig& rig, const MeshAnimation& animation, double budget,
+                                                      const RigQuantization& start);
+
+// The quantization ladder, coarsest first: level 0 is small and lossy, each level after it finer
+// (tolerances down, bits up); kQuantizationLevels − 1 is finer than any rig needs.
+inline constexpr int kQuantizationLevels = 9;
+RigQuantization quantization_level(int level);
+
+// The smallest file on the ladder within the budget: walks it from level 0 and stops at the first
+// level whose stored rig's erms is within (1 + budget) of the float rig's (or at the last level).
+// `level` in the result says where it stopped.
+struct LadderRigFile : BudgetedRigFile {
+  int level = 0;
+};
+Result<LadderRigFile> encode_rig_file_smallest_within_budget(const Rig& rig, const MeshAnimation& animation,
+                                                             double budget = 0.02);
 
 // Validates the header, section table, checksums and META of `bytes` and describes the file.
 Result<RigFileInfo> inspect_rig_file(std::span<const uint8_t> bytes);
