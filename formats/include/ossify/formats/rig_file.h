@@ -31,7 +31,8 @@ inline constexpr uint32_t kRigFileVersion = 3;
 inline constexpr uint32_t kRigFileOldestVersion = 1;
 
 // How a rig is quantized on its way into the file. Tolerances are relative to d, the diagonal of the
-// rest mesh's bounding box, and bound the error of each stored coordinate.
+// rest mesh's bounding box, and bound the error of each stored coordinate. The defaults are
+// quantization_level(4); `ossify encode -o` picks the level from the error budget instead.
 struct RigQuantization {
   // float32 everywhere and global tracks stored as they are: load_rig returns the rig bit for bit.
   bool lossless = false;
