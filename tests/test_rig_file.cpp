@@ -337,7 +337,7 @@ TEST(RigFile, ErrorBudgetTightensQuantizationUntilItHolds) {
   auto r = encode_rig_file_within_budget(rig, a, 0.02, coarse);
   ASSERT_TRUE(r) << r.message();
   EXPECT_GT(r->tightenings, 0) << "the coarse start should not meet a 2% budget";
-  EXPECT_LE(r->stored_erms, 1.02 * r->float_erms);
+  EXPECT_LE(r->stored.erms, 1.02 * r->float_erms);
   EXPECT_LT(r->quantization.position_tolerance, coarse.position_tolerance);
   // The bytes are the file for the settings reported.
   auto again = encode_rig_file(rig, r->quantization);
@@ -347,7 +347,7 @@ TEST(RigFile, ErrorBudgetTightensQuantizationUntilItHolds) {
   // The ladder: the first level within the budget, and every coarser level was over it.
   auto ladder = encode_rig_file_smallest_within_budget(rig, a, 0.02);
   ASSERT_TRUE(ladder) << ladder.message();
-  EXPECT_LE(ladder->stored_erms, 1.02 * ladder->float_erms);
+  EXPECT_LE(ladder->stored.erms, 1.02 * ladder->float_erms);
   for (int level = 0; level < ladder->level; ++level) {
     auto coarser = load_rig(*encode_rig_file(rig, quantization_level(level)));
     ASSERT_TRUE(coarser);

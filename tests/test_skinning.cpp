@@ -209,8 +209,8 @@ TEST(SkinningData, HorseGallopAtThirtyBonesBeatsDemBones) {
   ASSERT_TRUE(smallest) << smallest.message();
   const SizeMetrics small_size = size_metrics(smallest->bytes.size(), a->frame_count(), a->vertex_count(), a->triangle_count());
   std::printf("horse-gallop 30 bones, ladder level %d: %zu bytes, ratio %.2f:1, erms %.4f\n", smallest->level,
-              small_size.file_bytes, small_size.ratio, smallest->stored_erms);
-  EXPECT_LE(smallest->stored_erms, 1.02 * r->metrics.erms);
+              small_size.file_bytes, small_size.ratio, smallest->stored.erms);
+  EXPECT_LE(smallest->stored.erms, 1.02 * r->metrics.erms);
   EXPECT_GE(small_size.ratio, 60.0);  // issue 6's floor
   RigQuantization lossless;
   lossless.lossless = true;

@@ -92,18 +92,8 @@ inline CommandResult run_cli(const std::string& args) {
   int status = std::system(cmd.c_str());
   CommandResult r;
   r.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : 128;
-  auto slurp = [](const std::string& p) {
-    std::string s;
-    if (FILE* f = std::fopen(p.c_str(), "rb")) {
-      char buf[4096];
-      size_t n;
-      while ((n = std::fread(buf, 1, sizeof buf, f)) > 0) s.append(buf, n);
-      std::fclose(f);
-    }
-    return s;
-  };
-  r.out = slurp(io / "out");
-  r.err = slurp(io / "err");
+  r.out = read_text(io / "out");
+  r.err = read_text(io / "err");
   return r;
 }
 

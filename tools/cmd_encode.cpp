@@ -6,7 +6,6 @@
 #include "ossify/encoder/encode.h"
 #include "ossify/formats/atomic_file.h"
 #include "ossify/formats/rig_file.h"
-#include "ossify/formats/rig_reconstruction.h"
 #include "ossify/formats/vertex_animation_baseline.h"
 #include "progress_bar.h"
 
@@ -89,14 +88,9 @@ int run_encode(int argc, char** argv) {
     if (!file) return fail("encode", output + ": " + file.message());
     if (Status st = write_file_atomic(output, file->bytes); !st) return fail("encode", st.message());
     write_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - tw).count();
-    auto stored = load_rig(file->bytes);
-    if (!stored) return fail("encode", output + ": the written file does not load back: " + stored.message());
-    auto fm = rig_error(*stored, *anim);
-    if (!fm) return fail("encode", output + ": " + fm.message());
-    m = *fm;
+    m = file->stored;  // the written bytes, loaded back and measured by the budget search
     tightenings = file->tightenings;
-    const auto* bytes = &file->bytes;
-    size = size_metrics(bytes->size(), anim->frame_count(), anim->vertex_count(), anim->triangle_count());
+    size = size_metrics(file->bytes.size(), anim->frame_count(), anim->vertex_count(), anim->triangle_count());
     auto b = vertex_animation_baseline(*anim);
     if (b) baseline = *b;
   }

@@ -956,6 +956,24 @@ Result<std::vector<uint8_t>> encode_rig_file(const Rig& rig, const RigQuantizati
   return std::move(w.bytes);
 }
 
+namespace {
+
+// Encodes `rig` with out.quantization, loads the bytes back as the runtime would, and measures
+// them against `animation`: out.bytes and out.stored.
+Status store_and_measure(const Rig& rig, const MeshAnimation& animation, BudgetedRigFile& out) {
+  auto bytes = encode_rig_file(rig, out.quantization);
+  if (!bytes) return bytes.error();
+  auto stored = load_rig(*bytes);
+  if (!stored) return Error{"the encoded rig does not load back: " + stored.message()};
+  auto e = rig_error(*stored, animation);
+  if (!e) return e.error();
+  out.bytes = std::move(*bytes);
+  out.stored = *e;
+  return {};
+}
+
+}  // namespace
+
 Result<BudgetedRigFile> encode_rig_file_within_budget(const Rig& rig, const MeshAnimation& animation, double budget,
                                                       const RigQuantization& start) {
   auto reference = rig_error(rig, animation);
@@ -964,17 +982,10 @@ Result<BudgetedRigFile> encode_rig_file_within_budget(const Rig& rig, const Mesh
   out.float_erms = reference->erms;
   out.quantization = start;
   for (;;) {
-    auto bytes = encode_rig_file(rig, out.quantization);
-    if (!bytes) return bytes.error();
-    auto stored = load_rig(*bytes);
-    if (!stored) return Error{"the encoded rig does not load back: " + stored.message()};
-    auto e = rig_error(*stored, animation);
-    if (!e) return e.error();
-    out.bytes = std::move(*bytes);
-    out.stored_erms = e->erms;
+    if (Status st = store_and_measure(rig, animation, out); !st) return Error{st.message()};
     RigQuantization& q = out.quantization;
     const bool at_limit = q.rotation_bits >= 16 && q.weight_bits >= 16 && q.position_tolerance < 1e-7;
-    if (q.lossless || out.stored_erms <= (1 + budget) * out.float_erms || out.tightenings >= 6 || at_limit) return out;
+    if (q.lossless || out.stored.erms <= (1 + budget) * out.float_erms || out.tightenings >= 6 || at_limit) return out;
     q.position_tolerance /= 2;
     q.translation_tolerance /= 2;
     q.rotation_bits = std::min(16, q.rotation_bits + 1);
@@ -1010,15 +1021,8 @@ Result<LadderRigFile> encode_rig_file_smallest_within_budget(const Rig& rig, con
     out.quantization = quantization_level(level);
     out.level = level;
     out.tightenings = level;
-    auto bytes = encode_rig_file(rig, out.quantization);
-    if (!bytes) return bytes.error();
-    auto stored = load_rig(*bytes);
-    if (!stored) return Error{"the encoded rig does not load back: " + stored.message()};
-    auto e = rig_error(*stored, animation);
-    if (!e) return e.error();
-    out.bytes = std::move(*bytes);
-    out.stored_erms = e->erms;
-    if (out.stored_erms <= (1 + budget) * out.float_erms) break;
+    if (Status st = store_and_measure(rig, animation, out); !st) return Error{st.message()};
+    if (out.stored.erms <= (1 + budget) * out.float_erms) break;
   }
   return out;
 }

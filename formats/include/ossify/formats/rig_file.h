@@ -18,6 +18,7 @@
 #include <string>
 #include <vector>
 
+#include "ossify/formats/metrics.h"
 #include "ossify/formats/result.h"
 #include "ossify/formats/rig.h"
 
@@ -85,7 +86,8 @@ Result<std::vector<uint8_t>> encode_rig_file(const Rig& rig, const RigQuantizati
 struct BudgetedRigFile {
   std::vector<uint8_t> bytes;
   RigQuantization quantization;  // the settings that met the budget (or the tightest tried)
-  double float_erms = 0, stored_erms = 0;
+  double float_erms = 0;
+  ErrorMetrics stored;  // of the file, loaded back, against the animation
   int tightenings = 0;  // settings tried after the first
 };
 struct MeshAnimation;
