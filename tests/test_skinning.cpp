@@ -172,8 +172,8 @@ TEST(SkinningData, CheburashkaAtElevenBones) {
   auto r = encode(*a, o);
   ASSERT_TRUE(r) << r.message();
   expect_valid_skin(r->rig);
-  std::printf("cheburashka 11 bones: erms %.4f (paper pipeline %.4f, before locality %.4f)\n", r->metrics.erms,
-              r->paper_erms, r->erms_before_locality);
+  std::printf("cheburashka 11 bones: erms %.4f (paper pipeline %.4f), %d iterations\n", r->metrics.erms, r->paper_erms,
+              r->refine.iterations);
   // The target is erms < 0.05; the measured figure is recorded in the closing notes.
   EXPECT_LT(r->metrics.erms, 1.5);
   EXPECT_LT(r->metrics.erms, r->paper_erms);
@@ -188,8 +188,8 @@ TEST(SkinningData, HorseGallopAtThirtyBonesBeatsDemBones) {
   auto r = encode(*a, o);
   ASSERT_TRUE(r) << r.message();
   expect_valid_skin(r->rig);
-  std::printf("horse-gallop 30 bones: erms %.4f (paper pipeline %.4f, before locality %.4f), %d iterations\n",
-              r->metrics.erms, r->paper_erms, r->erms_before_locality, r->refine.iterations);
+  std::printf("horse-gallop 30 bones: erms %.4f (paper pipeline %.4f), %d iterations\n", r->metrics.erms,
+              r->paper_erms, r->refine.iterations);
   EXPECT_LE(r->metrics.erms, 1.35);  // Dem Bones' best setting, measured on this machine
 
   // Stored in the default quantization, the rig loses under 2% of its erms; lossless is exact.

@@ -116,7 +116,6 @@ int run_encode(int argc, char** argv) {
         .field("quantization_tightenings", tightenings)
         .field("quantization_level", quant_level)
         .field("erms_paper", result->paper_erms)
-        .field("erms_before_locality", result->erms_before_locality)
         .field("refine_iterations", result->refine.iterations)
         .field("root", size_t(0));
     j.key("parents").begin_array();

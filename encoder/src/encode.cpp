@@ -145,7 +145,6 @@ Result<EncodeResult> encode(const MeshAnimation& input, const EncodeOptions& o, 
     fit.refine.squared_error = {fit.paper_sq};
   }
   out.paper_erms = erms_of(a, fit.paper_sq, diag);
-  out.erms_before_locality = erms_of(a, fit.refine.error_before_locality > 0 ? fit.refine.error_before_locality : fit.refine.squared_error.back(), diag);
   out.refine = fit.refine;
 
   // Skeleton, then the rig in topological order.

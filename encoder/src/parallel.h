@@ -3,6 +3,7 @@
 #pragma once
 
 #include <algorithm>
+#include <atomic>
 #include <cstddef>
 #include <thread>
 #include <vector>
@@ -30,6 +31,23 @@ void parallel_for(size_t count, int threads, Fn&& fn, size_t min_chunk = 64) {
     if (b < e) pool.emplace_back([&fn, b, e] { fn(b, e); });
   }
   fn(size_t(0), std::min(count, per));
+  for (auto& t : pool) t.join();
+}
+
+// Calls fn(index, scratch) for every index in [0, count), handing indices out one at a time
+// from a shared counter so uneven work balances. Each thread has its own default-constructed
+// Scratch. The result does not depend on the schedule as long as fn writes only its index's output.
+template <class Scratch, class Fn>
+void parallel_for_dynamic(size_t count, int threads, Fn&& fn) {
+  threads = std::min<int>(resolve_threads(threads), int(std::max<size_t>(count, 1)));
+  std::atomic<size_t> next{0};
+  auto work = [&] {
+    Scratch scratch;
+    for (size_t n; (n = next.fetch_add(1, std::memory_order_relaxed)) < count;) fn(n, scratch);
+  };
+  std::vector<std::thread> pool;
+  for (int t = 1; t < threads; ++t) pool.emplace_back(work);
+  work();
   for (auto& t : pool) t.join();
 }
 

@@ -40,6 +40,9 @@ double skinning_squared_error(const MeshAnimation& a, const SkinWeights& skin, c
 
 namespace {
 
+// Weight steps that would raise the error in a row before the loop gives up.
+constexpr int kMaxFailedWeightSteps = 4;
+
 // Step (a): every bone's transform in every frame, one bone at a time (Gauss-Seidel), each the
 // exact minimiser given the others. Frames are independent, so they run in parallel.
 void update_transforms(const MeshAnimation& a, const SkinWeights& skin, size_t J, std::vector<RigidTransform>& tr,
@@ -97,42 +100,80 @@ void update_transforms(const MeshAnimation& a, const SkinWeights& skin, size_t J
 
 }  // namespace
 
-Result<RefineReport> refine_rig(const MeshAnimation& a, const std::vector<uint32_t>& labels, size_t J,
+// Each triangle goes to the bone with the most weight over its three vertices, so the locality
+// rule's seeds follow the bones as the refinement moves them. A bone that would lose every
+// triangle keeps its old ones: with no seeds, locality would strip all of its weights.
+std::vector<uint32_t> relabel_triangles(const MeshAnimation& a, const SkinWeights& skin, size_t J,
+                                        const std::vector<uint32_t>& old) {
+  const size_t T = a.triangle_count();
+  std::vector<uint32_t> lab(T);
+  std::vector<size_t> count(J, 0);
+  for (size_t f = 0; f < T; ++f) {
+    uint16_t b[12];
+    double w[12];
+    int n = 0;
+    for (int m = 0; m < 3; ++m) {
+      size_t v = a.triangles[3 * f + size_t(m)];
+      for (int s = 0; s < 4; ++s) {
+        double x = skin.weights[4 * v + size_t(s)];
+        if (x <= 0) continue;
+        uint16_t j = skin.bones[4 * v + size_t(s)];
+        int at = 0;
+        while (at < n && b[at] != j) ++at;
+        if (at == n) b[n] = j, w[n] = 0, ++n;
+        w[at] += x;
+      }
+    }
+    uint32_t best = old[f];
+    double most = -1;
+    for (int c = 0; c < n; ++c)
+      if (w[c] > most || (w[c] == most && b[c] < best)) most = w[c], best = b[c];
+    lab[f] = best;
+    ++count[best];
+  }
+  for (size_t f = 0; f < T; ++f)
+    if (count[old[f]] == 0) lab[f] = old[f];
+  return lab;
+}
+
+Result<RefineReport> refine_rig(const MeshAnimation& a, std::vector<uint32_t>& labels, size_t J,
                                 std::vector<RigidTransform>& tr, SkinWeights& skin, const RefineOptions& o,
                                 const ProgressFn& progress) {
   RefineReport report;
   const int threads = o.skinning.threads;
-  // Locality validation drops weights, so it is not a minimiser: inside the loop the weights are
-  // solved without it (every step then lowers the error), and it runs once at the end.
-  SkinningOptions inner = o.skinning;
-  inner.enforce_locality = false;
   double current = skinning_squared_error(a, skin, tr, J, threads);
   report.squared_error.push_back(current);
+  int failed = 0;
   for (int it = 0; it < o.max_iterations; ++it) {
     if (progress && !progress("refine", double(it) / double(o.max_iterations))) return Error{a.name + ": refinement cancelled"};
-    std::vector<RigidTransform> saved_tr = tr;
-    SkinWeights saved_skin = skin;
+    const std::vector<RigidTransform> saved = tr;
     update_transforms(a, skin, J, tr, threads);
-    skin = solve_skin_weights(a, labels, J, tr, inner);
-    double next = skinning_squared_error(a, skin, tr, J, threads);
-    if (!(next <= current)) {
-      // The support search for at most 4 influences is a heuristic, so guard the monotonicity
-      // explicitly: keep the better state and stop.
-      tr = std::move(saved_tr);
-      skin = std::move(saved_skin);
-      break;
+    std::vector<uint32_t> lab = o.skinning.enforce_locality ? relabel_triangles(a, skin, J, labels) : labels;
+    SkinWeights next_skin = solve_skin_weights(a, lab, J, tr, o.skinning, &skin);
+    double next = skinning_squared_error(a, next_skin, tr, J, threads);
+    if (!(next <= current) && o.skinning.enforce_locality) {
+      // The moved labels can strand weights that the old ones kept valid: try those first.
+      lab = labels;
+      next_skin = solve_skin_weights(a, lab, J, tr, o.skinning, &skin);
+      next = skinning_squared_error(a, next_skin, tr, J, threads);
+    }
+    if (next <= current) {
+      skin = std::move(next_skin);
+      labels = std::move(lab);
+      failed = 0;
+    } else {
+      // Neither the support search for at most 4 influences nor the locality rule is a
+      // minimiser. The transform step alone is (exact Gauss-Seidel per bone), so keep it with the
+      // previous weights; the next weight step starts from new transforms.
+      next = skinning_squared_error(a, skin, tr, J, threads);
+      if (!(next <= current)) tr = saved, next = current;  // rounding on a converged fit
+      ++failed;
     }
     report.squared_error.push_back(next);
     report.iterations = it + 1;
     const double gain = current > 0 ? (current - next) / current : 0.0;
     current = next;
-    if (gain < o.min_relative_improvement) break;
-  }
-  report.error_before_locality = current;
-  if (o.skinning.enforce_locality && report.iterations > 0) {
-    skin = solve_skin_weights(a, labels, J, tr, o.skinning);
-    update_transforms(a, skin, J, tr, threads);
-    report.squared_error.push_back(skinning_squared_error(a, skin, tr, J, threads));
+    if (failed >= kMaxFailedWeightSteps || gain < o.min_relative_improvement) break;
   }
   if (progress) progress("refine", 1.0);
   return report;

@@ -12,7 +12,7 @@ namespace ossify::encoder {
 
 namespace {
 
-double objective(const std::vector<double>& G, const std::vector<double>& h, size_t n, const std::vector<double>& w) {
+double objective(const double* G, const double* h, size_t n, const double* w) {
   double e = 0;
   for (size_t a = 0; a < n; ++a) {
     if (w[a] == 0) continue;
@@ -23,90 +23,115 @@ double objective(const std::vector<double>& G, const std::vector<double>& h, siz
   return e;
 }
 
-// The active set's KKT systems have at most a few dozen unknowns: keep them, and the QR
-// factorisation's workspace, on the stack (heap traffic cost more than the solves).
-using SmallMatrix = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, 32, 32>;
-using SmallVector = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, 32, 1>;
+// The active set's systems have at most a few dozen unknowns: keep them, and the factorisation's
+// workspace, on the stack (heap traffic cost more than the solves).
+constexpr size_t kMaxFree = 32;
+using SmallMatrix = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, kMaxFree, kMaxFree>;
+using SmallVector = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, kMaxFree, 1>;
+
+// Minimises wᵀGw − 2hᵀw on the simplex over the allowed indices, into w (n). Active set: start at
+// the best single index; on the free set P solve the equality-constrained problem exactly (in
+// the constraint's null space); step back to feasibility or free the index that most violates
+// the KKT conditions.
+void simplex_solve(const double* G, const double* h, size_t n, const char* allowed, double* w) {
+  std::fill(w, w + n, 0.0);
+  size_t start = n;
+  double best = 0, trace = 0;
+  for (size_t j = 0; j < n; ++j) {
+    trace += G[j * n + j];
+    if (!allowed[j]) continue;
+    double e = G[j * n + j] - 2 * h[j];
+    if (start == n || e < best) best = e, start = j;
+  }
+  if (start == n) return;
+  w[start] = 1;
+  size_t P[kMaxFree];
+  size_t p = 1;
+  P[0] = start;
+  const double scale = trace / double(n) + 1e-300;
+  const double ridge = 1e-13 * scale;  // two bones with identical motion make G_PP singular
+  const double tol = 1e-12 * scale;
+  double z[kMaxFree];
+  for (int iter = 0; iter < 100; ++iter) {
+    if (p == 1) {
+      z[0] = 1;
+    } else {
+      // Eliminate the constraint with the last free index r: w = e_r + Z y, Z = [I; −1ᵀ]. The
+      // reduced Hessian ZᵀGZ stays well scaled when bones move alike (a KKT or Schur-complement
+      // solve would cancel two huge terms there), and the ridge picks one of the equal fits.
+      const size_t r = P[p - 1];
+      const Eigen::Index m = Eigen::Index(p - 1);
+      SmallMatrix K(m, m);
+      SmallVector rhs(m);
+      for (size_t x = 0; x + 1 < p; ++x) {
+        const size_t ax = P[x];
+        for (size_t y = 0; y + 1 < p; ++y) {
+          const size_t ay = P[y];
+          K(Eigen::Index(x), Eigen::Index(y)) = G[ax * n + ay] - G[ax * n + r] - G[r * n + ay] + G[r * n + r];
+        }
+        K(Eigen::Index(x), Eigen::Index(x)) += 2 * ridge;
+        rhs(Eigen::Index(x)) = (h[ax] - G[ax * n + r]) - (h[r] - G[r * n + r]);
+      }
+      const SmallVector y = K.ldlt().solve(rhs);
+      double rest = 1;
+      for (size_t x = 0; x + 1 < p; ++x) z[x] = y(Eigen::Index(x)), rest -= z[x];
+      z[p - 1] = rest;
+    }
+    bool feasible = true;
+    for (size_t a = 0; a < p; ++a) feasible &= z[a] > 0;
+    if (feasible) {
+      for (size_t a = 0; a < p; ++a) w[P[a]] = z[a];
+      // KKT: with g = G w − h, every free index has g = ν; free the most violating bound index.
+      double nu = 0;
+      for (size_t a = 0; a < p; ++a) {
+        double s = 0;
+        for (size_t b = 0; b < p; ++b) s += G[P[a] * n + P[b]] * w[P[b]];
+        nu += s - h[P[a]];
+      }
+      nu /= double(p);
+      size_t add = n;
+      double most = -tol;
+      for (size_t j = 0; j < n; ++j) {
+        if (!allowed[j] || w[j] > 0) continue;
+        double g = -h[j];
+        for (size_t b = 0; b < p; ++b) g += G[j * n + P[b]] * w[P[b]];
+        if (g - nu < most) most = g - nu, add = j;
+      }
+      if (add == n || p == kMaxFree) break;  // optimal (or far more free bones than a skin keeps)
+      P[p++] = add;
+      continue;
+    }
+    // Step from w toward z until the first free weight reaches zero, and fix it there.
+    double alpha = 1;
+    for (size_t a = 0; a < p; ++a) {
+      double za = z[a], wa = w[P[a]];
+      if (za <= 0) alpha = std::min(alpha, wa / (wa - za));
+    }
+    size_t kept = 0;
+    for (size_t a = 0; a < p; ++a) {
+      double& wa = w[P[a]];
+      wa += alpha * (z[a] - wa);
+      if (wa > 1e-14) P[kept++] = P[a];
+      else wa = 0;
+    }
+    if (kept == 0) {  // cannot happen with Σ w = 1, but never return an empty support
+      std::fill(w, w + n, 0.0);
+      w[start] = 1;
+      P[0] = start, kept = 1;
+    }
+    p = kept;
+  }
+  double s = 0;
+  for (size_t j = 0; j < n; ++j) s += std::max(0.0, w[j]);
+  for (size_t j = 0; j < n; ++j) w[j] = s > 0 ? std::max(0.0, w[j]) / s : 0.0;
+}
 
 }  // namespace
 
 std::vector<double> solve_simplex_least_squares(const std::vector<double>& G, const std::vector<double>& h, size_t n,
                                                 const std::vector<char>& allowed) {
   std::vector<double> w(n, 0.0);
-  // Start at the best allowed vertex of the simplex (a single bone).
-  size_t start = n;
-  double best = 0;
-  for (size_t j = 0; j < n; ++j) {
-    if (!allowed[j]) continue;
-    double e = G[j * n + j] - 2 * h[j];
-    if (start == n || e < best) best = e, start = j;
-  }
-  if (start == n) return w;
-  w[start] = 1;
-  std::vector<size_t> P = {start};
-  double trace = 0;
-  for (size_t j = 0; j < n; ++j) trace += G[j * n + j];
-  const double ridge = 1e-13 * (trace / double(n) + 1e-300);
-  const double tol = 1e-12 * (trace / double(n) + 1e-300);
-  for (int iter = 0; iter < 100; ++iter) {
-    // Equality-constrained minimum on P: [G_PP 1; 1ᵀ 0][z; μ] = [h_P; 1].
-    const size_t p = P.size();
-    if (p + 1 > 32) break;  // far more free bones than any skin keeps; the current w stands
-    SmallMatrix K = SmallMatrix::Zero(Eigen::Index(p + 1), Eigen::Index(p + 1));
-    SmallVector rhs(Eigen::Index(p + 1));
-    for (size_t a = 0; a < p; ++a) {
-      for (size_t b = 0; b < p; ++b) K(Eigen::Index(a), Eigen::Index(b)) = G[P[a] * n + P[b]];
-      K(Eigen::Index(a), Eigen::Index(a)) += ridge;  // two bones with identical motion make G_PP singular
-      K(Eigen::Index(a), Eigen::Index(p)) = K(Eigen::Index(p), Eigen::Index(a)) = 1;
-      rhs(Eigen::Index(a)) = h[P[a]];
-    }
-    rhs(Eigen::Index(p)) = 1;
-    const SmallVector z = K.colPivHouseholderQr().solve(rhs);
-    bool feasible = true;
-    for (size_t a = 0; a < p; ++a) feasible &= z(Eigen::Index(a)) > 0;
-    if (feasible) {
-      for (size_t a = 0; a < p; ++a) w[P[a]] = z(Eigen::Index(a));
-      // KKT: with g = G w − h, every free index has g = ν; add the most violating bound index.
-      std::vector<double> g(n);
-      for (size_t a = 0; a < n; ++a) {
-        double s = 0;
-        for (size_t b = 0; b < n; ++b) s += G[a * n + b] * w[b];
-        g[a] = s - h[a];
-      }
-      double nu = 0;
-      for (size_t a : P) nu += g[a];
-      nu /= double(p);
-      size_t add = n;
-      double most = -tol;
-      for (size_t j = 0; j < n; ++j) {
-        if (!allowed[j] || w[j] > 0) continue;
-        if (g[j] - nu < most) most = g[j] - nu, add = j;
-      }
-      if (add == n) break;
-      P.push_back(add);
-      continue;
-    }
-    // Step from w toward z until the first free weight reaches zero, and fix it there.
-    double alpha = 1;
-    for (size_t a = 0; a < p; ++a) {
-      double za = z(Eigen::Index(a)), wa = w[P[a]];
-      if (za <= 0) alpha = std::min(alpha, wa / (wa - za));
-    }
-    for (size_t a = 0; a < p; ++a) w[P[a]] += alpha * (z(Eigen::Index(a)) - w[P[a]]);
-    std::vector<size_t> keep;
-    for (size_t a : P)
-      if (w[a] > 1e-14) keep.push_back(a);
-      else w[a] = 0;
-    if (keep.empty()) {  // cannot happen with Σ w = 1, but never return an empty support
-      keep.push_back(start);
-      w.assign(n, 0.0);
-      w[start] = 1;
-    }
-    P = keep;
-  }
-  double s = 0;
-  for (double x : w) s += std::max(0.0, x);
-  for (double& x : w) x = s > 0 ? std::max(0.0, x) / s : 0.0;
+  simplex_solve(G.data(), h.data(), n, allowed.data(), w.data());
   return w;
 }
 
@@ -148,67 +173,140 @@ Topology build_topology(const MeshAnimation& a, const std::vector<uint32_t>& lab
   return t;
 }
 
-// Solves one vertex over `cands`, none of which is banned. Writes up to 4 (bone, weight) slots.
-void solve_vertex(const MeshAnimation& a, size_t i, const std::vector<uint32_t>& cands, const std::vector<double>& R,
-                  const std::vector<RigidTransform>& tr, size_t J, int max_inf, uint16_t* out_b, double* out_w) {
-  const size_t F = a.frame_count(), n = cands.size();
-  // Columns y_jk = R_jk v_i + t_jk (n x 3F) and the target b (3F).
-  std::vector<double> Y(n * 3 * F), b(3 * F);
-  const float* v = &a.rest[3 * i];
-  for (size_t k = 0; k < F; ++k) {
-    const float* f = &a.frame(k)[3 * i];
-    for (int c = 0; c < 3; ++c) b[3 * k + size_t(c)] = f[c];
-    for (size_t c = 0; c < n; ++c) detail::apply(&R[9 * (k * J + cands[c])], tr[k * J + cands[c]], v, &Y[(c * F + k) * 3]);
+// What the per-vertex normal equations need from the transforms, summed over frames once per
+// solve so that a vertex's Gram matrix costs O(1) per bone pair instead of O(F):
+//   G_ab(v) = Σ_k (R_ak v + t_ak)·(R_bk v + t_bk) = vᵀ A_ab v + v·(B_ab + B_ba) + c_ab,
+//   A_ab = Σ_k R_akᵀ R_bk (3x3), B_ab = Σ_k R_akᵀ t_bk (3), c_ab = Σ_k t_ak·t_bk.
+// And h_ij = Σ_k v_ikᵀ (R_jk v_i + t_jk) for every bone at once is one matrix product:
+//   H (V x J) = P (V x 12F) Q (12F x J), P_i = [v_ik ⊗ (v_i, 1)]_k, Q_j = [R_jk | t_jk]_k.
+struct BoneMoments {
+  size_t J = 0;
+  std::vector<double> A, B, c;                                  // J x J x 9, J x J x 3, J x J
+  Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic> Q;     // 12F x J
+
+  BoneMoments(const MeshAnimation& a, const std::vector<double>& R, const std::vector<RigidTransform>& tr, size_t bones,
+              int threads)
+      : J(bones), A(J * J * 9, 0.0), B(J * J * 3, 0.0), c(J * J, 0.0), Q(Eigen::Index(12 * a.frame_count()), Eigen::Index(bones)) {
+    const size_t F = a.frame_count();
+    detail::parallel_for(J, threads, [&](size_t jb, size_t je) {
+      for (size_t x = jb; x < je; ++x)
+        for (size_t k = 0; k < F; ++k) {
+          const double* Ra = &R[9 * (k * J + x)];
+          const auto& ta = tr[k * J + x].translation;
+          for (size_t y = 0; y < J; ++y) {
+            const double* Rb = &R[9 * (k * J + y)];
+            const auto& tb = tr[k * J + y].translation;
+            double* Axy = &A[9 * (x * J + y)];
+            for (int r = 0; r < 3; ++r)
+              for (int q = 0; q < 3; ++q) Axy[3 * r + q] += Ra[r] * Rb[q] + Ra[3 + r] * Rb[3 + q] + Ra[6 + r] * Rb[6 + q];
+            double* Bxy = &B[3 * (x * J + y)];
+            for (int r = 0; r < 3; ++r) Bxy[r] += Ra[r] * tb[0] + Ra[3 + r] * tb[1] + Ra[6 + r] * tb[2];
+            c[x * J + y] += ta[0] * tb[0] + ta[1] * tb[1] + ta[2] * tb[2];
+          }
+        }
+    }, 1);
+    for (size_t k = 0; k < F; ++k)
+      for (size_t j = 0; j < J; ++j)
+        for (int r = 0; r < 3; ++r) {
+          for (int q = 0; q < 3; ++q) Q(Eigen::Index(12 * k + 4 * size_t(r) + size_t(q)), Eigen::Index(j)) = R[9 * (k * J + j) + 3 * size_t(r) + size_t(q)];
+          Q(Eigen::Index(12 * k + 4 * size_t(r) + 3), Eigen::Index(j)) = tr[k * J + j].translation[size_t(r)];
+        }
   }
-  std::vector<double> G(n * n), h(n);
+
+  double gram(size_t x, size_t y, const double v[3]) const {
+    const double* M = &A[9 * (x * J + y)];
+    const double* bxy = &B[3 * (x * J + y)];
+    const double* byx = &B[3 * (y * J + x)];
+    double e = c[x * J + y];
+    for (int r = 0; r < 3; ++r)
+      e += v[r] * (M[3 * r] * v[0] + M[3 * r + 1] * v[1] + M[3 * r + 2] * v[2] + bxy[r] + byx[r]);
+    return e;
+  }
+};
+
+// Σ_k ‖Σ_s w_s (R_jk v_i + t_jk) − v_ik‖² − Σ_k ‖v_ik‖² of one vertex's 4 slots: the error up to a
+// constant of the vertex, enough to compare two weight sets.
+double vertex_objective(const BoneMoments& mo, const double v[3], const double* hrow, const uint16_t* b, const double* w) {
+  double e = 0;
+  for (int x = 0; x < 4; ++x) {
+    if (w[x] == 0) continue;
+    double g = 0;
+    for (int y = 0; y < 4; ++y)
+      if (w[y] != 0) g += w[y] * mo.gram(b[x], b[y], v);
+    e += w[x] * (g - 2 * hrow[b[x]]);
+  }
+  return e;
+}
+
+// Per-thread buffers of the vertex solves, so the loop allocates only when a vertex has more
+// candidates than any before it.
+struct VertexScratch {
+  std::vector<double> G, h, w, trial_w, best_w;
+  std::vector<char> allowed;
+  std::vector<size_t> support, pool, order;
+  std::vector<std::pair<double, uint32_t>> fit;
+  std::vector<uint32_t> cands;
+};
+
+// Solves one vertex over `cands` (none banned), with hrow = h_ij for every bone j. Writes up to 4
+// (bone, weight) slots.
+void solve_vertex(const MeshAnimation& a, size_t i, const std::vector<uint32_t>& cands, const BoneMoments& mo,
+                  const double* hrow, int max_inf, VertexScratch& sc, uint16_t* out_b, double* out_w) {
+  const size_t n = cands.size();
+  double v[3] = {a.rest[3 * i], a.rest[3 * i + 1], a.rest[3 * i + 2]};
+  sc.G.resize(n * n);
+  sc.h.resize(n);
   for (size_t x = 0; x < n; ++x) {
-    for (size_t y = x; y < n; ++y) {
-      double s = 0;
-      for (size_t r = 0; r < 3 * F; ++r) s += Y[x * 3 * F + r] * Y[y * 3 * F + r];
-      G[x * n + y] = G[y * n + x] = s;
-    }
-    double s = 0;
-    for (size_t r = 0; r < 3 * F; ++r) s += Y[x * 3 * F + r] * b[r];
-    h[x] = s;
+    for (size_t y = x; y < n; ++y) sc.G[x * n + y] = sc.G[y * n + x] = mo.gram(cands[x], cands[y], v);
+    sc.h[x] = hrow[cands[x]];
   }
-  std::vector<char> allowed(n, 1);
-  std::vector<double> w = solve_simplex_least_squares(G, h, n, allowed);
-  std::vector<size_t> support;
+  const double* G = sc.G.data();
+  const double* h = sc.h.data();
+  sc.allowed.assign(n, 1);
+  sc.w.resize(n);
+  simplex_solve(G, h, n, sc.allowed.data(), sc.w.data());
+  std::vector<double>& w = sc.w;
+  auto& support = sc.support;
+  support.clear();
   for (size_t c = 0; c < n; ++c)
     if (w[c] > 0) support.push_back(c);
   if (support.size() > size_t(max_inf)) {
     // Best support of at most max_inf: start from the largest weights, then swap greedily while
     // the re-solved error drops.
     std::sort(support.begin(), support.end(), [&](size_t x, size_t y) { return w[x] > w[y] || (w[x] == w[y] && x < y); });
-    std::vector<size_t> pool(support.begin() + max_inf, support.end());
+    sc.pool.assign(support.begin() + max_inf, support.end());
+    auto& pool = sc.pool;
     support.resize(size_t(max_inf));
-    auto solve_on = [&](const std::vector<size_t>& s, std::vector<double>& ws) {
-      std::vector<char> al(n, 0);
-      for (size_t c : s) al[c] = 1;
-      ws = solve_simplex_least_squares(G, h, n, al);
-      return objective(G, h, n, ws);
+    sc.trial_w.resize(n);
+    auto solve_on = [&](std::vector<double>& ws) {
+      simplex_solve(G, h, n, sc.allowed.data(), ws.data());
+      return objective(G, h, n, ws.data());
     };
-    std::vector<double> best_w;
-    double best_e = solve_on(support, best_w);
+    std::fill(sc.allowed.begin(), sc.allowed.end(), 0);
+    for (size_t c : support) sc.allowed[c] = 1;
+    sc.best_w.resize(n);
+    double best_e = solve_on(sc.best_w);
     for (int round = 0; round < 8; ++round) {
       bool improved = false;
       for (size_t s = 0; s < support.size(); ++s)
         for (size_t p = 0; p < pool.size(); ++p) {
-          std::vector<size_t> trial = support;
-          trial[s] = pool[p];
-          std::vector<double> tw;
-          double e = solve_on(trial, tw);
+          sc.allowed[support[s]] = 0, sc.allowed[pool[p]] = 1;
+          double e = solve_on(sc.trial_w);
           if (e < best_e - 1e-12 * std::fabs(best_e)) {
             std::swap(support[s], pool[p]);
-            best_e = e, best_w = tw, improved = true;
+            best_e = e, improved = true;
+            std::swap(sc.best_w, sc.trial_w);
+          } else {
+            sc.allowed[pool[p]] = 0, sc.allowed[support[s]] = 1;
           }
         }
       if (!improved) break;
     }
-    w = best_w;
+    std::swap(w, sc.best_w);
   }
   // Largest first, into the 4 slots.
-  std::vector<size_t> order(n);
+  auto& order = sc.order;
+  order.resize(n);
   std::iota(order.begin(), order.end(), size_t(0));
   std::sort(order.begin(), order.end(), [&](size_t x, size_t y) { return w[x] > w[y] || (w[x] == w[y] && cands[x] < cands[y]); });
   for (int s = 0; s < 4; ++s) {
@@ -221,35 +319,28 @@ void solve_vertex(const MeshAnimation& a, size_t i, const std::vector<uint32_t>&
 }  // namespace
 
 SkinWeights solve_skin_weights(const MeshAnimation& a, const std::vector<uint32_t>& labels, size_t J,
-                               const std::vector<RigidTransform>& tr, const SkinningOptions& o) {
+                               const std::vector<RigidTransform>& tr, const SkinningOptions& o, const SkinWeights* previous) {
   const size_t V = a.vertex_count(), F = a.frame_count();
   const int max_inf = std::clamp(o.max_influences, 1, 4);
   Topology topo = build_topology(a, labels, J);
   std::vector<double> R(9 * F * J);
   for (size_t n = 0; n < F * J; ++n) detail::rotation_matrix(tr[n], &R[9 * n]);
+  const BoneMoments mo(a, R, tr, J, o.threads);
 
-  // Single-bone fit error of every bone for every vertex would be V x J x F work; it is cheap
-  // for the bone counts rigs use, and finds bones that the cluster adjacency misses.
+  // The single-bone fit of every bone for every vertex, ‖v_ik‖² aside: G_jj(v) − 2 h_ij. It finds
+  // bones that the cluster adjacency misses.
   std::vector<std::vector<uint32_t>> banned(V);
-  auto candidates = [&](size_t i) {
-    std::vector<uint32_t> c = topo.vertex_bones[i];
+  auto candidates = [&](size_t i, const double* hrow, VertexScratch& sc) {
+    std::vector<uint32_t>& c = sc.cands;
+    c = topo.vertex_bones[i];
     for (uint32_t b : topo.vertex_bones[i]) c.insert(c.end(), topo.bone_neighbours[b].begin(), topo.bone_neighbours[b].end());
     if (o.extra_best_fit > 0 && J > 1) {
-      std::vector<std::pair<double, uint32_t>> fit(J);
-      const float* v = &a.rest[3 * i];
-      for (size_t j = 0; j < J; ++j) {
-        double e = 0;
-        for (size_t k = 0; k < F; ++k) {
-          double y[3];
-          detail::apply(&R[9 * (k * J + j)], tr[k * J + j], v, y);
-          const float* f = &a.frame(k)[3 * i];
-          for (int d = 0; d < 3; ++d) e += (y[d] - f[d]) * (y[d] - f[d]);
-        }
-        fit[j] = {e, uint32_t(j)};
-      }
+      sc.fit.resize(J);
+      const double v[3] = {a.rest[3 * i], a.rest[3 * i + 1], a.rest[3 * i + 2]};
+      for (size_t j = 0; j < J; ++j) sc.fit[j] = {mo.gram(j, j, v) - 2 * hrow[j], uint32_t(j)};
       size_t extra = std::min<size_t>(size_t(o.extra_best_fit), J);
-      std::partial_sort(fit.begin(), fit.begin() + long(extra), fit.end());
-      for (size_t e = 0; e < extra; ++e) c.push_back(fit[e].second);
+      std::partial_sort(sc.fit.begin(), sc.fit.begin() + long(extra), sc.fit.end());
+      for (size_t e = 0; e < extra; ++e) c.push_back(sc.fit[e].second);
     }
     std::sort(c.begin(), c.end());
     c.erase(std::unique(c.begin(), c.end()), c.end());
@@ -263,13 +354,44 @@ SkinWeights solve_skin_weights(const MeshAnimation& a, const std::vector<uint32_
   SkinWeights s;
   s.bones.assign(V * 4, 0);
   s.weights.assign(V * 4, 0.0);
+  constexpr size_t kBlock = 32;  // vertices per H block: P is kBlock x 12F
   auto solve_range = [&](const std::vector<uint32_t>& which) {
-    detail::parallel_for(which.size(), o.threads, [&](size_t b, size_t e) {
+    const size_t blocks = (which.size() + kBlock - 1) / kBlock;
+    detail::parallel_for_dynamic<VertexScratch>(blocks, o.threads, [&](size_t blk, VertexScratch& sc) {
+      const size_t b = blk * kBlock, e = std::min(which.size(), b + kBlock);
+      Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> P(Eigen::Index(e - b), Eigen::Index(12 * F));
       for (size_t n = b; n < e; ++n) {
-        size_t i = which[n];
-        solve_vertex(a, i, candidates(i), R, tr, J, max_inf, &s.bones[4 * i], &s.weights[4 * i]);
+        const size_t i = which[n];
+        const float* v = &a.rest[3 * i];
+        double* row = P.row(Eigen::Index(n - b)).data();
+        for (size_t k = 0; k < F; ++k) {
+          const float* f = &a.frame(k)[3 * i];
+          for (int r = 0; r < 3; ++r) {
+            double* out = row + 12 * k + 4 * size_t(r);
+            out[0] = double(f[r]) * v[0], out[1] = double(f[r]) * v[1], out[2] = double(f[r]) * v[2], out[3] = f[r];
+          }
+        }
       }
-    }, 16);
+      const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> H = P * mo.Q;
+      for (size_t n = b; n < e; ++n) {
+        const size_t i = which[n];
+        const double* hrow = H.row(Eigen::Index(n - b)).data();
+        solve_vertex(a, i, candidates(i, hrow, sc), mo, hrow, max_inf, sc, &s.bones[4 * i], &s.weights[4 * i]);
+        if (!previous) continue;
+        // The support search is a heuristic: never return worse weights than the caller's, unless
+        // locality has banned one of their bones.
+        const uint16_t* pb = &previous->bones[4 * i];
+        const double* pw = &previous->weights[4 * i];
+        bool usable = true;
+        for (int k = 0; k < 4; ++k)
+          if (pw[k] > 0) usable &= !std::binary_search(banned[i].begin(), banned[i].end(), uint32_t(pb[k]));
+        const double v[3] = {a.rest[3 * i], a.rest[3 * i + 1], a.rest[3 * i + 2]};
+        if (usable && vertex_objective(mo, v, hrow, pb, pw) < vertex_objective(mo, v, hrow, &s.bones[4 * i], &s.weights[4 * i])) {
+          std::copy(pb, pb + 4, &s.bones[4 * i]);
+          std::copy(pw, pw + 4, &s.weights[4 * i]);
+        }
+      }
+    });
   };
   std::vector<uint32_t> all(V);
   std::iota(all.begin(), all.end(), 0u);

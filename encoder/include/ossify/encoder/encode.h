@@ -38,7 +38,6 @@ struct EncodeResult {
   Rig rig;
   ErrorMetrics metrics;            // of the rig as built (float tracks), over every input frame
   double paper_erms = 0;           // erms before refinement (the paper's pipeline)
-  double erms_before_locality = 0; // erms after refinement without the locality pass
   EncodeTimings time;
   RefineReport refine;
   int lloyd_moves = 0;

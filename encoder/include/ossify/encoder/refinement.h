@@ -20,10 +20,8 @@ struct RefineOptions {
 };
 
 struct RefineReport {
-  // Σ_k Σ_i ‖v − v′‖² before the first and after every iteration; with locality enforced, the last
-  // entry is after the final locality pass (which may raise it slightly).
+  // Σ_k Σ_i ‖v − v′‖² before the first and after every iteration: never increasing.
   std::vector<double> squared_error;
-  double error_before_locality = 0;
   int iterations = 0;
 };
 
@@ -31,10 +29,15 @@ struct RefineReport {
 double skinning_squared_error(const MeshAnimation& animation, const SkinWeights& skin,
                               const std::vector<RigidTransform>& transforms, size_t bone_count, int threads = 0);
 
-// Refines `transforms` (F x J) and `skin` in place. The error never increases across an
-// iteration: one that would raise it is undone and ends the loop. With locality enforced, a final
-// pass validates the weights and refits the transforms to them. Errors: cancelled via `progress`.
-Result<RefineReport> refine_rig(const MeshAnimation& animation, const std::vector<uint32_t>& labels, size_t bone_count,
+// Refines `transforms` (F x J), `skin` and `labels` (T) in place. Each iteration fits the
+// transforms to the weights, moves every triangle to the bone that carries most of its weight
+// (the locality rule's seeds follow the bones), and re-solves the weights with locality enforced
+// (when it is on). A vertex keeps its previous weights where the new solve fits it worse. The
+// error never increases across an iteration: a weight step that would raise it is retried with
+// the old labels, then dropped (the transform step alone is an exact minimiser); after
+// kMaxFailedWeightSteps in a row, or a relative gain below `min_relative_improvement`, it stops.
+// Errors: cancelled via `progress`.
+Result<RefineReport> refine_rig(const MeshAnimation& animation, std::vector<uint32_t>& labels, size_t bone_count,
                                 std::vector<RigidTransform>& transforms, SkinWeights& skin, const RefineOptions& options,
                                 const ProgressFn& progress = {});
 

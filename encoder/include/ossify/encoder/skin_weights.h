@@ -31,7 +31,8 @@ struct SkinWeights {
 // best support). Candidates: the bones of the vertex's triangles (`labels`, T), their neighbours in
 // the cluster adjacency, and the best single-bone fits. `transforms` is F x J, frame-major.
 SkinWeights solve_skin_weights(const MeshAnimation& animation, const std::vector<uint32_t>& labels, size_t bone_count,
-                               const std::vector<RigidTransform>& transforms, const SkinningOptions& options);
+                               const std::vector<RigidTransform>& transforms, const SkinningOptions& options,
+                               const SkinWeights* previous = nullptr);
 
 // The exact constrained solver for one vertex, exposed for tests: minimises wᵀ G w − 2 hᵀ w over
 // the probability simplex restricted to the indices with allowed[j] true. G is n x n row-major,
