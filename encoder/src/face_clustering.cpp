@@ -1,6 +1,10 @@
 #include "ossify/encoder/face_clustering.h"
 
+#include <sys/mman.h>
+
 #include <algorithm>
+#include <cstdlib>
+#include <new>
 #include <memory>
 #include <cmath>
 #include <numeric>
@@ -26,9 +30,78 @@ std::array<double, 3> centroid(std::span<const float> p) {
 
 // Per-triangle, per-frame records (T x F, triangle-major), computed on frames centred at their
 // vertex centroid so that the centring inside each record does not cancel large offsets.
-std::unique_ptr<RigidRecord[]> triangle_records(const MeshAnimation& a, int threads) {
+// T x F records are large (horse-gallop: 110 MB), and their first-touch page faults can cost more
+// than computing them: ask for transparent huge pages (advisory; measured 15 ms against 130 ms for
+// the records of horse-gallop when the kernel has them to give).
+struct RecordArray {
+  RigidRecord* data = nullptr;
+  explicit RecordArray(size_t count) {
+    constexpr size_t kHuge = size_t(2) << 20;
+    const size_t bytes = std::max(kHuge, (count * sizeof(RigidRecord) + kHuge - 1) / kHuge * kHuge);
+    void* p = std::aligned_alloc(kHuge, bytes);
+    if (!p) throw std::bad_alloc();
+#ifdef MADV_HUGEPAGE
+    madvise(p, bytes, MADV_HUGEPAGE);
+#endif
+    data = static_cast<RigidRecord*>(p);  // RigidRecord is trivial: every element is written before use
+  }
+  RecordArray(const RecordArray&) = delete;
+  RecordArray& operator=(const RecordArray&) = delete;
+  ~RecordArray() { reset(); }
+  void reset() {
+    std::free(data);
+    data = nullptr;
+  }
+  RigidRecord& operator[](size_t n) { return data[n]; }
+};
+
+// A transform fitted on frames centred at c0 (rest) and ck (frame k), in scene coordinates:
+// pk = R (p0' + c0) + T' + ck  =>  T = T' + ck − R c0.
+RigidTransform uncentred(RigidTransform tr, const std::array<double, 3>& c0, const std::array<double, 3>& ck) {
+  double R[9];
+  detail::rotation_matrix(tr, R);
+  for (int d = 0; d < 3; ++d)
+    tr.translation[size_t(d)] += ck[size_t(d)] - (R[3 * d] * c0[0] + R[3 * d + 1] * c0[1] + R[3 * d + 2] * c0[2]);
+  return tr;
+}
+
+// triangle_record(a, b) with the rest-pose half (area, ∫p⁰, Σ a_m, ∫|p⁰|²) computed once per
+// triangle instead of once per frame.
+struct RestTriangle {
+  double a[3][3], sa[3], area, s, qa;
+  explicit RestTriangle(const double r[3][3]) {
+    double e1[3], e2[3];
+    for (int c = 0; c < 3; ++c) e1[c] = r[1][c] - r[0][c], e2[c] = r[2][c] - r[0][c];
+    const double cx = e1[1] * e2[2] - e1[2] * e2[1], cy = e1[2] * e2[0] - e1[0] * e2[2], cz = e1[0] * e2[1] - e1[1] * e2[0];
+    area = 0.5 * std::sqrt(cx * cx + cy * cy + cz * cz);
+    if (!(area > 0)) area = 0;
+    s = area / 12.0;
+    qa = 0;
+    for (int m = 0; m < 3; ++m)
+      for (int c = 0; c < 3; ++c) a[m][c] = r[m][c], qa += r[m][c] * r[m][c];
+    for (int c = 0; c < 3; ++c) sa[c] = r[0][c] + r[1][c] + r[2][c], qa += sa[c] * sa[c];
+  }
+  RigidRecord record(const double b[3][3]) const {
+    RigidRecord rec{};
+    if (area == 0) return rec;
+    double sb[3], qb = 0;
+    for (int c = 0; c < 3; ++c) sb[c] = b[0][c] + b[1][c] + b[2][c];
+    rec.area = area;
+    for (int c = 0; c < 3; ++c) rec.p0[c] = area * sa[c] / 3.0, rec.pk[c] = area * sb[c] / 3.0;
+    for (int x = 0; x < 3; ++x)
+      for (int y = 0; y < 3; ++y) rec.m[3 * x + y] = s * (a[0][x] * b[0][y] + a[1][x] * b[1][y] + a[2][x] * b[2][y] + sa[x] * sb[y]);
+    for (int m = 0; m < 3; ++m)
+      for (int c = 0; c < 3; ++c) qb += b[m][c] * b[m][c];
+    for (int c = 0; c < 3; ++c) qb += sb[c] * sb[c];
+    rec.q = s * (qa + qb);
+    return rec;
+  }
+};
+
+// Also writes each triangle's own rigid error summed over frames (T): a triangle that stretches
+// is not rigid by itself.
+void triangle_records(const MeshAnimation& a, int threads, RecordArray& rec, std::vector<double>& error) {
   const size_t T = a.triangle_count(), F = a.frame_count();
-  std::unique_ptr<RigidRecord[]> rec(new RigidRecord[T * F]);  // every element is written below
   const auto c0 = centroid(a.rest);
   std::vector<std::array<double, 3>> ck(F);
   for (size_t k = 0; k < F; ++k) ck[k] = centroid(a.frame(k));
@@ -37,16 +110,19 @@ std::unique_ptr<RigidRecord[]> triangle_records(const MeshAnimation& a, int thre
       double ra[3][3];
       for (int m = 0; m < 3; ++m)
         for (int d = 0; d < 3; ++d) ra[m][d] = a.rest[3 * a.triangles[3 * t + size_t(m)] + size_t(d)] - c0[size_t(d)];
+      const RestTriangle rest(ra);
       for (size_t k = 0; k < F; ++k) {
         const float* f = a.frame(k).data();
         double rb[3][3];
         for (int m = 0; m < 3; ++m)
           for (int d = 0; d < 3; ++d) rb[m][d] = f[3 * a.triangles[3 * t + size_t(m)] + size_t(d)] - ck[k][size_t(d)];
-        rec[t * F + k] = triangle_record(ra, rb);
+        rec[t * F + k] = rest.record(rb);
       }
+      double own = 0;
+      for (size_t k = 0; k < F; ++k) own += rigid_error(rec[t * F + k]);
+      error[t] = own;
     }
   });
-  return rec;
 }
 
 // Triangle pairs that share a mesh edge, each pair once with t0 < t1, in a deterministic order.
@@ -77,11 +153,16 @@ std::vector<std::pair<uint32_t, uint32_t>> dual_edges(const std::vector<uint32_t
   return edges;
 }
 
+// Frames of a merge cost evaluated per step of the lazy evaluation.
+constexpr size_t kFramesPerEvaluation = 8;
+
 struct Candidate {
   double cost;
   uint32_t a, b;         // a < b
   uint32_t va, vb;       // versions of a and b when the cost was computed
-  bool exact;            // false: `cost` is only the lower bound E(a) + E(b), not yet evaluated
+  bool exact;            // false: `cost` is only a lower bound, not yet fully evaluated
+  uint32_t done = 0;     // frames of E(a ∪ b) evaluated so far (summed in `partial`)
+  double partial = 0;
   bool operator>(const Candidate& o) const {
     if (cost != o.cost) return cost > o.cost;
     if (exact != o.exact) return exact;  // evaluate bounds before accepting an equal exact cost
@@ -180,14 +261,15 @@ Result<ClusteringResult> cluster_faces(const MeshAnimation& a, const ClusteringO
   if (options.target_clusters < 1) return Error{"clustering: the bone count must be at least 1"};
   const size_t target = std::min<size_t>(size_t(options.target_clusters), T);
 
-  std::unique_ptr<RigidRecord[]> rec = triangle_records(a, options.threads);
-  auto cluster_rec = [&](uint32_t c) { return &rec[size_t(c) * F]; };
+  RecordArray rec(T * F);
   std::vector<double> error(T, 0.0);
-  auto merged_cost = [&](uint32_t x, uint32_t y) {
+  triangle_records(a, options.threads, rec, error);
+  auto cluster_rec = [&](uint32_t c) { return &rec[size_t(c) * F]; };
+  auto merged_cost = [&](uint32_t x, uint32_t y, size_t kb = 0, size_t ke = size_t(-1)) {
     const RigidRecord* rx = cluster_rec(x);
     const RigidRecord* ry = cluster_rec(y);
     double e = 0;
-    for (size_t k = 0; k < F; ++k) {
+    for (size_t k = kb; k < std::min(ke, F); ++k) {
       RigidRecord m = rx[k];
       m += ry[k];
       e += rigid_error(m);
@@ -197,15 +279,6 @@ Result<ClusteringResult> cluster_faces(const MeshAnimation& a, const ClusteringO
   auto cost_of = [&](uint32_t x, uint32_t y, double merged) {
     return options.cost == MergeCost::kMergedError ? merged : merged - error[x] - error[y];
   };
-  // Single triangles are rigid by themselves: their error is 0 (up to round-off).
-  detail::parallel_for(T, options.threads, [&](size_t b, size_t e) {
-    for (size_t t = b; t < e; ++t) {
-      double s = 0;
-      for (size_t k = 0; k < F; ++k) s += rigid_error(rec[t * F + k]);
-      error[t] = s;
-    }
-  });
-
   std::vector<std::vector<uint32_t>> nbr(T);
   const auto edges = dual_edges(a.triangles);
   for (auto [x, y] : edges) nbr[x].push_back(y), nbr[y].push_back(x);
@@ -271,9 +344,24 @@ Result<ClusteringResult> cluster_faces(const MeshAnimation& a, const ClusteringO
     heap.pop();
     if (!alive[c.a] || !alive[c.b] || version[c.a] != c.va || version[c.b] != c.vb) continue;
     if (!c.exact) {
-      // Lazy evaluation: the bound reached the top, so now the exact cost is worth computing.
-      c.cost = cost_of(c.a, c.b, merged_cost(c.a, c.b));
-      c.exact = true;
+      // Lazy evaluation: the bound reached the top, so now the cost is worth computing. With the
+      // merged error as the cost, every frame's error is >= 0, so a partial sum over the first
+      // frames is itself a bound: evaluate a few frames at a time, and stop as soon as the bound
+      // passes the next candidate's.
+      const size_t chunk = options.cost == MergeCost::kMergedError ? kFramesPerEvaluation : F;
+      const double floor = error[c.a] + error[c.b];
+      while (true) {
+        const size_t ke = std::min(F, size_t(c.done) + chunk);
+        c.partial += merged_cost(c.a, c.b, c.done, ke);
+        c.done = uint32_t(ke);
+        if (c.done == F) {
+          c.cost = cost_of(c.a, c.b, c.partial);
+          c.exact = true;
+          break;
+        }
+        c.cost = std::max(c.partial, floor);
+        if (!heap.empty() && c.cost > heap.top().cost) break;
+      }
       heap.push(c);
       continue;
     }
@@ -314,22 +402,39 @@ Result<ClusteringResult> cluster_faces(const MeshAnimation& a, const ClusteringO
 
   result.labels = labels_after(result.hierarchy, result.hierarchy.size(), T);
   const size_t J = size_t(*std::max_element(result.labels.begin(), result.labels.end())) + 1;
-  result.transforms = fit_cluster_transforms(a, result.labels, J, options.threads);
+  // Every surviving cluster id is the first triangle it started from, so triangle c's label names
+  // the records that the merges summed at c. Copy them out (J x F, bone-major).
+  std::vector<RigidRecord> crec(J * F);
+  for (uint32_t c = 0; c < T; ++c)
+    if (alive[c]) std::copy(cluster_rec(c), cluster_rec(c) + F, &crec[size_t(result.labels[c]) * F]);
+  rec.reset();
+  const auto c0 = centroid(a.rest);
+  std::vector<std::array<double, 3>> ck(F);
+  for (size_t k = 0; k < F; ++k) ck[k] = centroid(a.frame(k));
+  // Transforms and the total error straight from the records: J x F small solves instead of T x F
+  // triangle integrals.
+  auto fit_from_records = [&] {
+    result.transforms.assign(F * J, RigidTransform{});
+    detail::parallel_for(J, options.threads, [&](size_t jb, size_t je) {
+      for (size_t j = jb; j < je; ++j)
+        for (size_t k = 0; k < F; ++k) result.transforms[k * J + j] = uncentred(rigid_transform(crec[j * F + k]), c0, ck[k]);
+    }, 1);
+  };
+  auto records_error = [&] {
+    std::vector<double> e(J, 0.0);
+    detail::parallel_for(J, options.threads, [&](size_t jb, size_t je) {
+      for (size_t j = jb; j < je; ++j)
+        for (size_t k = 0; k < F; ++k) e[j] += rigid_error(crec[j * F + k]);
+    }, 1);
+    return e;
+  };
+  fit_from_records();
+  std::vector<double> cluster_error = records_error();
+  double current = std::accumulate(cluster_error.begin(), cluster_error.end(), 0.0);
+  result.error_before_lloyd = current;
 
   // Lloyd sweeps: Jacobi-style (every move decided from the same transforms), so the result does
-  // not depend on the thread count.
-  std::vector<double> tri_err(T);
-  auto total_error = [&] {
-    detail::parallel_for(T, options.threads, [&](size_t b, size_t e) {
-      for (size_t t = b; t < e; ++t) tri_err[t] = triangle_error(a, t, result.transforms, J, result.labels[t]);
-    });
-    double s = 0;
-    for (double x : tri_err) s += x;
-    return s;
-  };
-  result.error_before_lloyd = total_error();
-  double current = result.error_before_lloyd;
-  // Triangle adjacency (CSR) from the dual edges.
+  // not depend on the thread count. Only triangles on a cluster boundary can move.
   std::vector<uint32_t> adj_begin(T + 1, 0), adj;
   for (auto [x, y] : edges) ++adj_begin[x + 1], ++adj_begin[y + 1];
   for (size_t t = 0; t < T; ++t) adj_begin[t + 1] += adj_begin[t];
@@ -338,13 +443,35 @@ Result<ClusteringResult> cluster_faces(const MeshAnimation& a, const ClusteringO
     std::vector<uint32_t> fill(adj_begin.begin(), adj_begin.end() - 1);
     for (auto [x, y] : edges) adj[fill[x]++] = y, adj[fill[y]++] = x;
   }
+  // Adds (sign +1) or removes (-1) triangle t's records to cluster j's.
+  auto move_records = [&](size_t t, uint32_t j, double sign) {
+    double ra[3][3];
+    for (int m = 0; m < 3; ++m)
+      for (int d = 0; d < 3; ++d) ra[m][d] = a.rest[3 * a.triangles[3 * t + size_t(m)] + size_t(d)] - c0[size_t(d)];
+    const RestTriangle rest(ra);
+    for (size_t k = 0; k < F; ++k) {
+      const float* f = a.frame(k).data();
+      double rb[3][3];
+      for (int m = 0; m < 3; ++m)
+        for (int d = 0; d < 3; ++d) rb[m][d] = f[3 * a.triangles[3 * t + size_t(m)] + size_t(d)] - ck[k][size_t(d)];
+      crec[size_t(j) * F + k].add_scaled(rest.record(rb), sign);
+    }
+  };
   for (int sweep = 0; sweep < options.lloyd_sweeps; ++sweep) {
+    std::vector<uint32_t> boundary;
+    for (size_t t = 0; t < T; ++t)
+      for (uint32_t n = adj_begin[t]; n < adj_begin[t + 1]; ++n)
+        if (result.labels[adj[n]] != result.labels[t]) {
+          boundary.push_back(uint32_t(t));
+          break;
+        }
     std::vector<uint32_t> next = result.labels;
-    detail::parallel_for(T, options.threads, [&](size_t b, size_t e) {
-      for (size_t t = b; t < e; ++t) {
-        double best = tri_err[t];
-        for (uint32_t n = adj_begin[t]; n < adj_begin[t + 1]; ++n) {
-          uint32_t c = result.labels[adj[n]];
+    detail::parallel_for(boundary.size(), options.threads, [&](size_t b, size_t e) {
+      for (size_t n = b; n < e; ++n) {
+        const size_t t = boundary[n];
+        double best = triangle_error(a, t, result.transforms, J, result.labels[t]);
+        for (uint32_t x = adj_begin[t]; x < adj_begin[t + 1]; ++x) {
+          uint32_t c = result.labels[adj[x]];
           if (c == next[t]) continue;
           double err = triangle_error(a, t, result.transforms, J, c);
           // A clear margin avoids flip-flopping between equally good clusters.
@@ -357,25 +484,27 @@ Result<ClusteringResult> cluster_faces(const MeshAnimation& a, const ClusteringO
     for (uint32_t l : next) ++count[l];
     for (size_t t = 0; t < T; ++t)
       if (count[result.labels[t]] == 0) next[t] = result.labels[t], ++count[next[t]];
-    size_t moved = 0;
-    for (size_t t = 0; t < T; ++t) moved += next[t] != result.labels[t];
-    if (moved == 0) break;
-    std::vector<uint32_t> previous = result.labels;
-    std::vector<RigidTransform> previous_transforms = result.transforms;
-    result.labels = next;
-    result.transforms = fit_cluster_transforms(a, result.labels, J, options.threads);
-    double err = total_error();
-    if (!(err < current)) {  // keep the error non-increasing
-      result.labels = previous;
-      result.transforms = previous_transforms;
-      total_error();
+    std::vector<uint32_t> moved;
+    for (size_t t = 0; t < T; ++t)
+      if (next[t] != result.labels[t]) moved.push_back(uint32_t(t));
+    if (moved.empty()) break;
+    const std::vector<RigidRecord> saved_records = crec;
+    const std::vector<RigidTransform> saved_transforms = result.transforms;
+    for (uint32_t t : moved) move_records(t, result.labels[t], -1.0), move_records(t, next[t], +1.0);
+    fit_from_records();
+    std::vector<double> err = records_error();
+    const double total = std::accumulate(err.begin(), err.end(), 0.0);
+    if (!(total < current)) {  // keep the error non-increasing
+      crec = saved_records;
+      result.transforms = saved_transforms;
       break;
     }
-    current = err;
-    result.lloyd_moves += int(moved);
+    current = total;
+    cluster_error = std::move(err);
+    result.labels = std::move(next);
+    result.lloyd_moves += int(moved.size());
   }
-  result.errors.assign(J, 0.0);
-  for (size_t t = 0; t < T; ++t) result.errors[result.labels[t]] += tri_err[t];
+  result.errors = std::move(cluster_error);
   return result;
 }
 

@@ -86,7 +86,9 @@ double horn_lambda_max(const double s[9], double upper_bound) {
     if (!(df > 0)) break;  // at (or numerically past) a multiple root: the current value is it
     const double step = f / df;
     lambda -= step;
-    if (std::fabs(step) <= 1e-15 * std::fabs(lambda)) break;
+    // Convergence is quadratic at a simple root: after a step of 1e-8 relative, the next one
+    // would be below the rounding of λ.
+    if (std::fabs(step) <= 1e-8 * std::fabs(lambda)) break;
   }
   return lambda;
 }

@@ -18,6 +18,15 @@ struct RigidRecord {
   double m[9];   // ∫ p0 pkᵀ, row-major: m[3a+b] = ∫ p0_a pk_b
   double q;      // ∫ (|p0|² + |pk|²)
 
+  // this += sign * o; sign -1 takes a part back out of a sum.
+  RigidRecord& add_scaled(const RigidRecord& o, double sign) {
+    area += sign * o.area;
+    for (int c = 0; c < 3; ++c) p0[c] += sign * o.p0[c], pk[c] += sign * o.pk[c];
+    for (int c = 0; c < 9; ++c) m[c] += sign * o.m[c];
+    q += sign * o.q;
+    return *this;
+  }
+
   RigidRecord& operator+=(const RigidRecord& o) {
     area += o.area;
     for (int c = 0; c < 3; ++c) p0[c] += o.p0[c], pk[c] += o.pk[c];
