@@ -4,6 +4,7 @@ add_library(ossify_encoder STATIC
   src/rigid_record.cpp
   src/face_clustering.cpp
   src/skin_weights.cpp
+  src/row_product.cpp
   src/refinement.cpp
   src/skeleton.cpp
   src/skeleton_evaluation.cpp

@@ -6,6 +6,7 @@
 #include <numeric>
 
 #include "parallel.h"
+#include "row_product.h"
 #include "transform_math.h"
 
 namespace ossify::encoder {
@@ -182,11 +183,14 @@ Topology build_topology(const MeshAnimation& a, const std::vector<uint32_t>& lab
 struct BoneMoments {
   size_t J = 0;
   std::vector<double> A, B, c;                                  // J x J x 9, J x J x 3, J x J
-  Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic> Q;     // 12F x J
+  size_t Jp = 0;                                                // J padded for row_product
+  std::vector<double> Q;                                        // 12F x Jp, row-major
 
   BoneMoments(const MeshAnimation& a, const std::vector<double>& R, const std::vector<RigidTransform>& tr, size_t bones,
               int threads)
-      : J(bones), A(J * J * 9, 0.0), B(J * J * 3, 0.0), c(J * J, 0.0), Q(Eigen::Index(12 * a.frame_count()), Eigen::Index(bones)) {
+      : J(bones), A(J * J * 9, 0.0), B(J * J * 3, 0.0), c(J * J, 0.0),
+        Jp((bones + detail::kRowProductPad - 1) / detail::kRowProductPad * detail::kRowProductPad),
+        Q(12 * a.frame_count() * Jp, 0.0) {
     const size_t F = a.frame_count();
     detail::parallel_for(J, threads, [&](size_t jb, size_t je) {
       for (size_t x = jb; x < je; ++x)
@@ -208,8 +212,8 @@ struct BoneMoments {
     for (size_t k = 0; k < F; ++k)
       for (size_t j = 0; j < J; ++j)
         for (int r = 0; r < 3; ++r) {
-          for (int q = 0; q < 3; ++q) Q(Eigen::Index(12 * k + 4 * size_t(r) + size_t(q)), Eigen::Index(j)) = R[9 * (k * J + j) + 3 * size_t(r) + size_t(q)];
-          Q(Eigen::Index(12 * k + 4 * size_t(r) + 3), Eigen::Index(j)) = tr[k * J + j].translation[size_t(r)];
+          for (int q = 0; q < 3; ++q) Q[(12 * k + 4 * size_t(r) + size_t(q)) * Jp + j] = R[9 * (k * J + j) + 3 * size_t(r) + size_t(q)];
+          Q[(12 * k + 4 * size_t(r) + 3) * Jp + j] = tr[k * J + j].translation[size_t(r)];
         }
   }
 
@@ -241,7 +245,7 @@ double vertex_objective(const BoneMoments& mo, const double v[3], const double* 
 // Per-thread buffers of the vertex solves, so the loop allocates only when a vertex has more
 // candidates than any before it.
 struct VertexScratch {
-  std::vector<double> G, h, w, trial_w, best_w;
+  std::vector<double> G, h, w, trial_w, best_w, P, H;
   std::vector<char> allowed;
   std::vector<size_t> support, pool, order;
   std::vector<std::pair<double, uint32_t>> fit;
@@ -359,11 +363,12 @@ SkinWeights solve_skin_weights(const MeshAnimation& a, const std::vector<uint32_
     const size_t blocks = (which.size() + kBlock - 1) / kBlock;
     detail::parallel_for_dynamic<VertexScratch>(blocks, o.threads, [&](size_t blk, VertexScratch& sc) {
       const size_t b = blk * kBlock, e = std::min(which.size(), b + kBlock);
-      Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> P(Eigen::Index(e - b), Eigen::Index(12 * F));
+      sc.P.resize((e - b) * 12 * F);
+      sc.H.resize((e - b) * mo.Jp);
       for (size_t n = b; n < e; ++n) {
         const size_t i = which[n];
         const float* v = &a.rest[3 * i];
-        double* row = P.row(Eigen::Index(n - b)).data();
+        double* row = &sc.P[(n - b) * 12 * F];
         for (size_t k = 0; k < F; ++k) {
           const float* f = &a.frame(k)[3 * i];
           for (int r = 0; r < 3; ++r) {
@@ -372,10 +377,10 @@ SkinWeights solve_skin_weights(const MeshAnimation& a, const std::vector<uint32_
           }
         }
       }
-      const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> H = P * mo.Q;
+      detail::row_product(sc.P.data(), e - b, 12 * F, mo.Q.data(), mo.Jp, sc.H.data());
       for (size_t n = b; n < e; ++n) {
         const size_t i = which[n];
-        const double* hrow = H.row(Eigen::Index(n - b)).data();
+        const double* hrow = &sc.H[(n - b) * mo.Jp];
         solve_vertex(a, i, candidates(i, hrow, sc), mo, hrow, max_inf, sc, &s.bones[4 * i], &s.weights[4 * i]);
         if (!previous) continue;
         // The support search is a heuristic: never return worse weights than the caller's, unless
@@ -408,25 +413,43 @@ SkinWeights solve_skin_weights(const MeshAnimation& a, const std::vector<uint32_
   std::vector<std::vector<uint32_t>> seeds(J);
   for (size_t f = 0; f < a.triangle_count(); ++f)
     for (int m = 0; m < 3; ++m) seeds[labels[f]].push_back(a.triangles[3 * f + size_t(m)]);
-  for (int round = 0; round < 8; ++round) {
-    std::vector<char> invalid(V * 4, 0);
-    std::vector<char> reached(V);
-    for (uint32_t j = 0; j < J; ++j) {
-      std::fill(reached.begin(), reached.end(), 0);
-      std::vector<uint32_t> stack;
+  for (auto& sd : seeds) {
+    std::sort(sd.begin(), sd.end());
+    sd.erase(std::unique(sd.begin(), sd.end()), sd.end());
+  }
+  // Only bones whose set of carrying vertices changed need a new flood: all of them at first,
+  // then the old and new bones of the vertices that were re-solved.
+  std::vector<uint32_t> dirty(J);
+  std::iota(dirty.begin(), dirty.end(), 0u);
+  std::vector<char> invalid(V * 4, 0);
+  struct FloodScratch {
+    std::vector<uint32_t> mark, stack;
+  };
+  for (int round = 0; round < 8 && !dirty.empty(); ++round) {
+    std::vector<std::vector<uint32_t>> slots(J);  // (4 i + slot) of every weight on a dirty bone
+    std::vector<char> is_dirty(J, 0);
+    for (uint32_t j : dirty) is_dirty[j] = 1;
+    for (size_t n = 0; n < 4 * V; ++n)
+      if (s.weights[n] > 0 && is_dirty[s.bones[n]]) slots[s.bones[n]].push_back(uint32_t(n));
+    std::fill(invalid.begin(), invalid.end(), 0);
+    // Bones are independent, and each writes only the flags of its own slots.
+    detail::parallel_for_dynamic<FloodScratch>(dirty.size(), o.threads, [&](size_t d, FloodScratch& fs) {
+      const uint32_t j = dirty[d], stamp = j + 1;
+      if (fs.mark.size() != V) fs.mark.assign(V, 0);
+      fs.stack.clear();
       for (uint32_t v : seeds[j])
-        if (!reached[v] && weight_of(v, j)) reached[v] = 1, stack.push_back(v);
-      while (!stack.empty()) {
-        uint32_t v = stack.back();
-        stack.pop_back();
+        if (fs.mark[v] != stamp && weight_of(v, j)) fs.mark[v] = stamp, fs.stack.push_back(v);
+      while (!fs.stack.empty()) {
+        uint32_t v = fs.stack.back();
+        fs.stack.pop_back();
         for (uint32_t u : topo.vertex_adj[v])
-          if (!reached[u] && weight_of(u, j)) reached[u] = 1, stack.push_back(u);
+          if (fs.mark[u] != stamp && weight_of(u, j)) fs.mark[u] = stamp, fs.stack.push_back(u);
       }
-      for (size_t i = 0; i < V; ++i)
-        for (int k = 0; k < 4; ++k)
-          if (s.weights[4 * i + size_t(k)] > 0 && s.bones[4 * i + size_t(k)] == j && !reached[i]) invalid[4 * i + size_t(k)] = 1;
-    }
+      for (uint32_t n : slots[j])
+        if (fs.mark[n / 4] != stamp) invalid[n] = 1;
+    });
     std::vector<uint32_t> redo;
+    std::vector<char> touched(J, 0);
     for (size_t i = 0; i < V; ++i) {
       bool any = false;
       for (int k = 0; k < 4; ++k)
@@ -436,11 +459,20 @@ SkinWeights solve_skin_weights(const MeshAnimation& a, const std::vector<uint32_
           ++s.locality_dropped;
           any = true;
         }
-      if (any) redo.push_back(uint32_t(i));
+      if (!any) continue;
+      redo.push_back(uint32_t(i));
+      for (int k = 0; k < 4; ++k)
+        if (s.weights[4 * i + size_t(k)] > 0) touched[s.bones[4 * i + size_t(k)]] = 1;
     }
     if (redo.empty()) break;
     s.locality_rounds = round + 1;
     solve_range(redo);
+    for (uint32_t i : redo)
+      for (int k = 0; k < 4; ++k)
+        if (s.weights[4 * i + size_t(k)] > 0) touched[s.bones[4 * i + size_t(k)]] = 1;
+    dirty.clear();
+    for (uint32_t j = 0; j < J; ++j)
+      if (touched[j]) dirty.push_back(j);
   }
   return s;
 }
