@@ -45,51 +45,78 @@ constexpr int kMaxFailedWeightSteps = 4;
 
 // Step (a): every bone's transform in every frame, one bone at a time (Gauss-Seidel), each the
 // exact minimiser given the others. Frames are independent, so they run in parallel.
+//
+// Bone j's fit is the weighted Horn problem min Σ_i ‖w_i (R v_i + t) − r_i‖², with r_i the
+// residual e_i = v_ik − recon_i plus the bone's own share w_i (R_old v_i + t_old). Its record
+// splits into sums over the residual (Σ w v eᵀ, Σ w e: 12 numbers per member) and frame-free sums
+// of the rest pose (Σ w², Σ w² v, Σ w² v vᵀ), so no member needs its old position re-evaluated.
 void update_transforms(const MeshAnimation& a, const SkinWeights& skin, size_t J, std::vector<RigidTransform>& tr,
                        int threads) {
   const size_t V = a.vertex_count(), F = a.frame_count();
-  // Per bone: the vertices that carry it and their weight.
   std::vector<std::vector<std::pair<uint32_t, double>>> members(J);
   for (size_t i = 0; i < V; ++i)
     for (int s = 0; s < 4; ++s)
       if (skin.weights[4 * i + size_t(s)] > 0) members[skin.bones[4 * i + size_t(s)]].push_back({uint32_t(i), skin.weights[4 * i + size_t(s)]});
+  struct RestSums {
+    double w2 = 0, v[3] = {0, 0, 0}, vv[9] = {0, 0, 0, 0, 0, 0, 0, 0, 0};
+  };
+  std::vector<RestSums> rest(J);
+  for (size_t j = 0; j < J; ++j)
+    for (auto [i, w] : members[j]) {
+      const float* v = &a.rest[3 * i];
+      const double w2 = w * w;
+      rest[j].w2 += w2;
+      for (int x = 0; x < 3; ++x) {
+        rest[j].v[x] += w2 * v[x];
+        for (int y = 0; y < 3; ++y) rest[j].vv[3 * x + y] += w2 * double(v[x]) * v[y];
+      }
+    }
   detail::parallel_for(F, threads, [&](size_t kb, size_t ke) {
-    std::vector<double> recon(3 * V), R(9 * J);
+    std::vector<double> e(3 * V), R(9 * J);
     for (size_t k = kb; k < ke; ++k) {
       for (size_t j = 0; j < J; ++j) detail::rotation_matrix(tr[k * J + j], &R[9 * j]);
-      std::fill(recon.begin(), recon.end(), 0.0);
+      const float* f = a.frame(k).data();
+      for (size_t n = 0; n < 3 * V; ++n) e[n] = f[n];
       for (size_t j = 0; j < J; ++j)
         for (auto [i, w] : members[j]) {
           double y[3];
           detail::apply(&R[9 * j], tr[k * J + j], &a.rest[3 * i], y);
-          for (int c = 0; c < 3; ++c) recon[3 * i + size_t(c)] += w * y[c];
+          for (int c = 0; c < 3; ++c) e[3 * i + size_t(c)] -= w * y[c];
         }
-      const float* f = a.frame(k).data();
       for (size_t j = 0; j < J; ++j) {
         if (members[j].empty()) continue;
-        // min Σ_i ‖w (R v + t) − r‖², r = v_ik − (recon − w (R_old v + t_old)), as a weighted
-        // point record: mass w², source v, target r / w (written without the division).
-        RigidRecord rec{};
+        double we[3] = {0, 0, 0}, wve[9] = {0, 0, 0, 0, 0, 0, 0, 0, 0};
         for (auto [i, w] : members[j]) {
           const float* v = &a.rest[3 * i];
-          double old[3], r[3];
-          detail::apply(&R[9 * j], tr[k * J + j], v, old);
-          for (int c = 0; c < 3; ++c) r[c] = f[3 * i + size_t(c)] - recon[3 * i + size_t(c)] + w * old[c];
-          const double w2 = w * w;
-          rec.area += w2;
-          for (int c = 0; c < 3; ++c) rec.p0[c] += w2 * v[c], rec.pk[c] += w * r[c];
-          for (int x = 0; x < 3; ++x)
-            for (int y = 0; y < 3; ++y) rec.m[3 * x + y] += w * double(v[x]) * r[y];
-          rec.q += w2 * (double(v[0]) * v[0] + double(v[1]) * v[1] + double(v[2]) * v[2]) + r[0] * r[0] + r[1] * r[1] + r[2] * r[2];
+          const double* ei = &e[3 * i];
+          for (int c = 0; c < 3; ++c) we[c] += w * ei[c];
+          for (int x = 0; x < 3; ++x) {
+            const double wv = w * v[x];
+            for (int y = 0; y < 3; ++y) wve[3 * x + y] += wv * ei[y];
+          }
         }
-        RigidTransform fresh = rigid_transform(rec);
-        double Rn[9];
+        const double* Ro = &R[9 * j];
+        const auto& to = tr[k * J + j].translation;
+        const RestSums& rs = rest[j];
+        RigidRecord rec{};  // q is not needed for the transform
+        rec.area = rs.w2;
+        for (int c = 0; c < 3; ++c) {
+          rec.p0[c] = rs.v[c];
+          rec.pk[c] = we[c] + Ro[3 * c] * rs.v[0] + Ro[3 * c + 1] * rs.v[1] + Ro[3 * c + 2] * rs.v[2] + rs.w2 * to[size_t(c)];
+        }
+        for (int x = 0; x < 3; ++x)
+          for (int y = 0; y < 3; ++y)
+            rec.m[3 * x + y] = wve[3 * x + y] + rs.vv[3 * x] * Ro[3 * y] + rs.vv[3 * x + 1] * Ro[3 * y + 1] +
+                               rs.vv[3 * x + 2] * Ro[3 * y + 2] + rs.v[x] * to[size_t(y)];
+        const RigidTransform fresh = rigid_transform(rec);
+        double Rn[9], dR[9], dt[3];
         detail::rotation_matrix(fresh, Rn);
+        for (int c = 0; c < 9; ++c) dR[c] = Rn[c] - Ro[c];
+        for (int c = 0; c < 3; ++c) dt[c] = fresh.translation[size_t(c)] - to[size_t(c)];
         for (auto [i, w] : members[j]) {
-          double old[3], now[3];
-          detail::apply(&R[9 * j], tr[k * J + j], &a.rest[3 * i], old);
-          detail::apply(Rn, fresh, &a.rest[3 * i], now);
-          for (int c = 0; c < 3; ++c) recon[3 * i + size_t(c)] += w * (now[c] - old[c]);
+          const float* v = &a.rest[3 * i];
+          for (int c = 0; c < 3; ++c)
+            e[3 * i + size_t(c)] -= w * (dR[3 * c] * v[0] + dR[3 * c + 1] * v[1] + dR[3 * c + 2] * v[2] + dt[c]);
         }
         tr[k * J + j] = fresh;
         std::copy(Rn, Rn + 9, &R[9 * j]);
