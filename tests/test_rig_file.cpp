@@ -353,7 +353,10 @@ TEST(RigFile, ErrorBudgetTightensQuantizationUntilItHolds) {
     ASSERT_TRUE(coarser);
     EXPECT_GT(rig_error(*coarser, a)->erms, 1.02 * ladder->float_erms) << "level " << level << " was within budget";
   }
-  EXPECT_EQ(*encode_rig_file(rig, quantization_level(ladder->level)), ladder->bytes);
+  // The single-quantity search after the ladder only ever keeps a smaller file, and the bytes are
+  // the file for the settings reported.
+  EXPECT_LE(ladder->bytes.size(), encode_rig_file(rig, quantization_level(ladder->level))->size());
+  EXPECT_EQ(*encode_rig_file(rig, ladder->quantization), ladder->bytes);
   // Each level is finer than the one before.
   for (int level = 1; level < kQuantizationLevels; ++level) {
     const RigQuantization c = quantization_level(level - 1), f = quantization_level(level);

@@ -99,6 +99,32 @@ TEST(Skinning, RefinementNeverIncreasesTheError) {
   EXPECT_LT(r->metrics.erms, r->paper_erms);
 }
 
+TEST(Skinning, ThoroughRefinementNeverIncreasesTheErrorWithinAPhase) {
+  MeshAnimation a = test::jointed_tube(4, 12);
+  for (size_t k = 0; k < a.frame_count(); ++k)
+    for (size_t i = 0; i < a.vertex_count(); ++i) a.frame(k)[3 * i + 2] *= 1.0f + 0.2f * std::sin(float(k) + a.rest[3 * i]);
+  EncodeOptions o;
+  o.bones = 3;
+  o.thorough_refine = true;
+  auto r = encode(a, o);
+  ASSERT_TRUE(r) << r.message();
+  expect_valid_skin(r->rig);
+  for (const auto* e : {&r->refine.unconstrained_error, &r->refine.squared_error}) {
+    ASSERT_GE(e->size(), 2u);
+    for (size_t n = 1; n < e->size(); ++n) EXPECT_LE((*e)[n], (*e)[n - 1]) << "iteration " << n;
+  }
+  EXPECT_GT(r->refine.unconstrained_iterations, 0);
+  EXPECT_LT(r->metrics.erms, r->paper_erms);
+  // The same at any thread count.
+  o.threads = 1;
+  auto one = encode(a, o);
+  o.threads = 2;
+  auto two = encode(a, o);
+  ASSERT_TRUE(one && two);
+  EXPECT_EQ(one->rig.skin_weights, two->rig.skin_weights);
+  EXPECT_EQ(one->rig.rotations, two->rig.rotations);
+}
+
 TEST(Skinning, DeterministicAtAnyThreadCount) {
   MeshAnimation a = test::jointed_tube(4, 8);
   EncodeOptions o;
@@ -227,6 +253,21 @@ TEST(SkinningData, HorseGallopAtThirtyBonesBeatsDemBones) {
       EXPECT_GE(r->rig.joints[3 * j + size_t(c)], lo[c]) << "bone " << j;
       EXPECT_LE(r->rig.joints[3 * j + size_t(c)], hi[c]) << "bone " << j;
     }
+}
+
+TEST(SkinningData, HorseGallopThoroughReachesOneErms) {
+  OSSIFY_REQUIRE_DATA(dir, "horse-gallop", true);
+  auto a = load_mesh_animation(dir);
+  ASSERT_TRUE(a) << a.message();
+  EncodeOptions o;
+  o.bones = 30;
+  o.thorough_refine = true;
+  auto r = encode(*a, o);
+  ASSERT_TRUE(r) << r.message();
+  expect_valid_skin(r->rig);
+  std::printf("horse-gallop 30 bones, thorough: erms %.4f, %d + %d iterations\n", r->metrics.erms,
+              r->refine.unconstrained_iterations, r->refine.iterations);
+  EXPECT_LE(r->metrics.erms, 1.0);  // issue 4's target (Dem Bones' best: 1.35)
 }
 
 TEST(SkinningData, CesiumManIsWeldedAndFitsWell) {

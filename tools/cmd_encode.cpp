@@ -15,7 +15,7 @@ int run_encode(int argc, char** argv) {
   std::set<std::string> values = kInputOptions;
   values.insert({"--bones", "--tolerance", "--max-influences", "--refine", "--threads", "--stop-after", "-o",
                  "--position-tolerance", "--rotation-bits", "--translation-tolerance", "--weight-bits", "--quant-budget"});
-  auto args = parse_or_report("encode", argc, argv, values, {"--weld", "--no-locality", "--lossless"});
+  auto args = parse_or_report("encode", argc, argv, values, {"--weld", "--no-locality", "--lossless", "--thorough"});
   if (!args) return 2;
   if (args->positional().size() != 1) {
     std::fprintf(stderr, "ossify encode: expected one INPUT\n");
@@ -33,6 +33,7 @@ int run_encode(int argc, char** argv) {
   eo.refine_iterations = int(args->integer("--refine", 40, 0, 10000));
   eo.threads = int(args->integer("--threads", 0, 0, 256));
   eo.enforce_locality = !args->has("--no-locality");
+  eo.thorough_refine = args->has("--thorough");
   const std::string stop = args->get("--stop-after");
   if (!stop.empty() && stop != "clustering") {
     std::fprintf(stderr, "ossify encode: --stop-after takes 'clustering'\n");

@@ -46,6 +46,7 @@ Result<Fit> fit_bones(const MeshAnimation& a, std::vector<uint32_t> labels, size
   t = std::chrono::steady_clock::now();
   RefineOptions ro;
   ro.max_iterations = o.refine_iterations;
+  ro.thorough = o.thorough_refine;
   ro.skinning = so;
   auto rep = refine_rig(a, f.labels, J, f.transforms, f.skin, ro, progress);
   if (!rep) return rep.error();
@@ -166,8 +167,9 @@ Result<EncodeResult> encode(const MeshAnimation& input, const EncodeOptions& o, 
   rig.source_name = a.name;
   {
     char settings[160];
-    std::snprintf(settings, sizeof settings, "ossify encode bones=%zu max_influences=%d refine=%d locality=%s", J,
-                  o.max_influences, o.refine_iterations, o.enforce_locality ? "on" : "off");
+    std::snprintf(settings, sizeof settings, "ossify encode bones=%zu max_influences=%d refine=%d locality=%s%s", J,
+                  o.max_influences, o.refine_iterations, o.enforce_locality ? "on" : "off",
+                  o.thorough_refine ? " thorough" : "");
     rig.encoder_settings = settings;
   }
   rig.skin_bones.resize(4 * V);

@@ -40,9 +40,6 @@ double skinning_squared_error(const MeshAnimation& a, const SkinWeights& skin, c
 
 namespace {
 
-// Weight steps that would raise the error in a row before the loop gives up.
-constexpr int kMaxFailedWeightSteps = 4;
-
 // Step (a): every bone's transform in every frame, one bone at a time (Gauss-Seidel), each the
 // exact minimiser given the others. Frames are independent, so they run in parallel.
 //
@@ -163,25 +160,32 @@ std::vector<uint32_t> relabel_triangles(const MeshAnimation& a, const SkinWeight
   return lab;
 }
 
-Result<RefineReport> refine_rig(const MeshAnimation& a, std::vector<uint32_t>& labels, size_t J,
-                                std::vector<RigidTransform>& tr, SkinWeights& skin, const RefineOptions& o,
-                                const ProgressFn& progress) {
-  RefineReport report;
-  const int threads = o.skinning.threads;
-  double current = skinning_squared_error(a, skin, tr, J, threads);
-  report.squared_error.push_back(current);
-  int failed = 0;
-  for (int it = 0; it < o.max_iterations; ++it) {
-    if (progress && !progress("refine", double(it) / double(o.max_iterations))) return Error{a.name + ": refinement cancelled"};
+namespace {
+
+// Weight steps that would raise the error in a row before a loop without the support-keeping
+// fallback gives up.
+constexpr int kMaxFailedWeightSteps = 4;
+
+// One alternation loop from the current state: (a) the transforms, then (b) the weights, with
+// locality if `so` enforces it. Appends the error after each iteration to `trace`.
+Result<int> alternate(const MeshAnimation& a, std::vector<uint32_t>& labels, size_t J, std::vector<RigidTransform>& tr,
+                      SkinWeights& skin, const SkinningOptions& so, int max_iterations, double min_gain, bool support_fallback,
+                      double& current, std::vector<double>& trace, const ProgressFn& progress, double progress_from,
+                      double progress_span) {
+  const int threads = so.threads;
+  int iterations = 0, failed = 0;
+  for (int it = 0; it < max_iterations; ++it) {
+    if (progress && !progress("refine", progress_from + progress_span * double(it) / double(max_iterations)))
+      return Error{a.name + ": refinement cancelled"};
     const std::vector<RigidTransform> saved = tr;
     update_transforms(a, skin, J, tr, threads);
-    std::vector<uint32_t> lab = o.skinning.enforce_locality ? relabel_triangles(a, skin, J, labels) : labels;
-    SkinWeights next_skin = solve_skin_weights(a, lab, J, tr, o.skinning, &skin);
+    std::vector<uint32_t> lab = so.enforce_locality ? relabel_triangles(a, skin, J, labels) : labels;
+    SkinWeights next_skin = solve_skin_weights(a, lab, J, tr, so, &skin);
     double next = skinning_squared_error(a, next_skin, tr, J, threads);
-    if (!(next <= current) && o.skinning.enforce_locality) {
-      // The moved labels can strand weights that the old ones kept valid: try those first.
+    if (!(next <= current) && so.enforce_locality) {
+      // The moved labels can strand weights that the old ones kept valid: try those.
       lab = labels;
-      next_skin = solve_skin_weights(a, lab, J, tr, o.skinning, &skin);
+      next_skin = solve_skin_weights(a, lab, J, tr, so, &skin);
       next = skinning_squared_error(a, next_skin, tr, J, threads);
     }
     if (next <= current) {
@@ -190,18 +194,72 @@ Result<RefineReport> refine_rig(const MeshAnimation& a, std::vector<uint32_t>& l
       failed = 0;
     } else {
       // Neither the support search for at most 4 influences nor the locality rule is a
-      // minimiser. The transform step alone is (exact Gauss-Seidel per bone), so keep it with the
-      // previous weights; the next weight step starts from new transforms.
+      // minimiser, but the transform step is (exact Gauss-Seidel per bone), and so is a weight
+      // step that keeps every vertex's bones (which cannot break locality): keep the first, and
+      // with `support_fallback` take the second too.
+      if (support_fallback) refit_weights_on_support(a, J, tr, skin, threads);
+      ++failed;
       next = skinning_squared_error(a, skin, tr, J, threads);
       if (!(next <= current)) tr = saved, next = current;  // rounding on a converged fit
-      ++failed;
     }
-    report.squared_error.push_back(next);
-    report.iterations = it + 1;
+    trace.push_back(next);
+    iterations = it + 1;
     const double gain = current > 0 ? (current - next) / current : 0.0;
     current = next;
-    if (failed >= kMaxFailedWeightSteps || gain < o.min_relative_improvement) break;
+    // A failed step's small gain says little about the next full step, unless failures repeat.
+    if (support_fallback ? gain < min_gain : (failed >= kMaxFailedWeightSteps || (failed == 0 && gain < min_gain))) break;
   }
+  return iterations;
+}
+
+}  // namespace
+
+Result<RefineReport> refine_rig(const MeshAnimation& a, std::vector<uint32_t>& labels, size_t J,
+                                std::vector<RigidTransform>& tr, SkinWeights& skin, const RefineOptions& o,
+                                const ProgressFn& progress) {
+  RefineReport report;
+  const int threads = o.skinning.threads;
+  double current = skinning_squared_error(a, skin, tr, J, threads);
+  report.squared_error.push_back(current);
+  if (o.max_iterations == 0) return report;
+  const bool local = o.skinning.enforce_locality;
+  if (!local || o.thorough) {
+    // Phase 1, without locality: the bones settle where the unconstrained fit wants them.
+    SkinningOptions free = o.skinning;
+    free.enforce_locality = false;
+    std::vector<uint32_t> free_labels = labels;
+    std::vector<RigidTransform> free_tr = tr;
+    SkinWeights free_skin = skin;
+    double free_error = current;
+    report.unconstrained_error.push_back(free_error);
+    auto n = alternate(a, free_labels, J, free_tr, free_skin, free, o.max_iterations, o.min_relative_improvement,
+                       o.thorough, free_error, report.unconstrained_error, progress, 0.0, local ? 0.5 : 1.0);
+    if (!n) return n.error();
+    report.unconstrained_iterations = *n;
+    if (!local) {
+      labels = std::move(free_labels), tr = std::move(free_tr), skin = std::move(free_skin);
+      report.squared_error = report.unconstrained_error;
+      report.iterations = *n;
+      if (progress) progress("refine", 1.0);
+      return report;
+    }
+    // Project onto the locality rule (validate the weights, refit the transforms), and start the
+    // second phase from whichever of that and the input state fits better.
+    SkinWeights projected = solve_skin_weights(a, free_labels, J, free_tr, o.skinning, &free_skin);
+    update_transforms(a, projected, J, free_tr, threads);
+    const double projected_error = skinning_squared_error(a, projected, free_tr, J, threads);
+    if (projected_error < current) {
+      labels = std::move(free_labels), tr = std::move(free_tr), skin = std::move(projected);
+      current = projected_error;
+      report.squared_error.push_back(current);
+    }
+  }
+  // Phase 2, with locality inside the loop, so that the transforms adapt to the valid weights.
+  const double from = o.thorough ? 0.5 : 0.0;
+  auto n = alternate(a, labels, J, tr, skin, o.skinning, o.max_iterations, o.min_relative_improvement, o.thorough, current,
+                     report.squared_error, progress, from, 1.0 - from);
+  if (!n) return n.error();
+  report.iterations = *n;
   if (progress) progress("refine", 1.0);
   return report;
 }

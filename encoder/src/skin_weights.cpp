@@ -129,6 +129,51 @@ void simplex_solve(const double* G, const double* h, size_t n, const char* allow
 
 }  // namespace
 
+void refit_weights_on_support(const MeshAnimation& a, size_t J, const std::vector<RigidTransform>& tr, SkinWeights& skin,
+                              int threads) {
+  const size_t V = a.vertex_count(), F = a.frame_count();
+  std::vector<double> R(9 * F * J);
+  for (size_t n = 0; n < F * J; ++n) detail::rotation_matrix(tr[n], &R[9 * n]);
+  detail::parallel_for(V, threads, [&](size_t b, size_t e) {
+    for (size_t i = b; i < e; ++i) {
+      uint16_t* bones = &skin.bones[4 * i];
+      double* w = &skin.weights[4 * i];
+      int n = 0;
+      while (n < 4 && w[n] > 0) ++n;  // slots are filled largest first
+      if (n < 2) continue;
+      const float* v = &a.rest[3 * i];
+      double G[16] = {}, h[4] = {}, y[4][3];
+      for (size_t k = 0; k < F; ++k) {
+        const float* f = &a.frame(k)[3 * i];
+        for (int s = 0; s < n; ++s) detail::apply(&R[9 * (k * J + bones[s])], tr[k * J + bones[s]], v, y[s]);
+        for (int x = 0; x < n; ++x) {
+          for (int z = x; z < n; ++z) G[4 * x + z] += y[x][0] * y[z][0] + y[x][1] * y[z][1] + y[x][2] * y[z][2];
+          h[x] += y[x][0] * f[0] + y[x][1] * f[1] + y[x][2] * f[2];
+        }
+      }
+      double Gn[16], hn[4], wn[4], wo[4];
+      for (int x = 0; x < n; ++x) {
+        for (int z = 0; z < n; ++z) Gn[x * n + z] = x <= z ? G[4 * x + z] : G[4 * z + x];
+        hn[x] = h[x], wo[x] = w[x];
+      }
+      const char allowed[4] = {1, 1, 1, 1};
+      simplex_solve(Gn, hn, size_t(n), allowed, wn);
+      bool same_support = true;
+      for (int x = 0; x < n; ++x) same_support &= wn[x] > 0;
+      if (same_support && objective(Gn, hn, size_t(n), wn) < objective(Gn, hn, size_t(n), wo))
+        for (int x = 0; x < n; ++x) w[x] = wn[x];
+    }
+  });
+  // Keep the slots largest first.
+  for (size_t i = 0; i < V; ++i) {
+    uint16_t* bones = &skin.bones[4 * i];
+    double* w = &skin.weights[4 * i];
+    for (int x = 1; x < 4; ++x)
+      for (int z = x; z > 0 && (w[z] > w[z - 1] || (w[z] == w[z - 1] && w[z] > 0 && bones[z] < bones[z - 1])); --z)
+        std::swap(w[z], w[z - 1]), std::swap(bones[z], bones[z - 1]);
+  }
+}
+
 std::vector<double> solve_simplex_least_squares(const std::vector<double>& G, const std::vector<double>& h, size_t n,
                                                 const std::vector<char>& allowed) {
   std::vector<double> w(n, 0.0);

@@ -446,6 +446,14 @@ std::vector<uint8_t> encode_triangles(const Rig& rig, const RigQuantization& q) 
   return w.bytes;
 }
 
+// Row-major rotation of a unit quaternion stored (x, y, z, w).
+void quat_to_matrix(const float* q, float R[9]) {
+  const float x = q[0], y = q[1], z = q[2], w = q[3];
+  R[0] = 1 - 2 * (y * y + z * z), R[1] = 2 * (x * y - w * z), R[2] = 2 * (x * z + w * y);
+  R[3] = 2 * (x * y + w * z), R[4] = 1 - 2 * (x * x + z * z), R[5] = 2 * (y * z - w * x);
+  R[6] = 2 * (x * z - w * y), R[7] = 2 * (y * z + w * x), R[8] = 1 - 2 * (x * x + y * y);
+}
+
 // `order` lists the vertices in storage order (the positions' traversal order from version 3 on,
 // which keeps mesh neighbours, and so equal bone sets, adjacent for the vertex codec).
 std::vector<uint8_t> encode_skin(const Rig& rig, const RigQuantization& q, std::span<const uint32_t> order) {
@@ -463,6 +471,9 @@ std::vector<uint8_t> encode_skin(const Rig& rig, const RigQuantization& q, std::
   std::vector<uint8_t> bones8(width == 1 ? 4 * V : 0, uint8_t(sentinel));
   std::vector<uint16_t> bones16(width == 2 ? 4 * V : 0, uint16_t(sentinel));
   std::vector<uint16_t> weights(4 * V, 0);
+  const size_t F = rig.frame_count();
+  std::vector<float> motion(9 * F * J);  // row-major rotation of every (k, j)
+  for (size_t e = 0; e < F * J; ++e) quat_to_matrix(&rig.rotations[4 * e], &motion[9 * e]);
   for (size_t slot = 0; slot < V; ++slot) {
     const size_t i = order[slot];
     // Influences sorted by bone index, so that neighbours with the same bones store the same bytes.
@@ -493,6 +504,43 @@ std::vector<uint8_t> encode_skin(const Rig& rig, const RigQuantization& q, std::
     }
     sort_small(frac, n);
     for (int s = 0; total < max_q; ++s, ++total) ++qs[size_t(frac[size_t(s % n)].second)];
+    if (n > 1 && F > 0) {
+      // Of the roundings that take each weight down or up and keep the sum, the one whose error in
+      // the vertex's motion, δᵀ G δ with G_ab = Σ_k y_ak·y_bk and y_jk = R_jk v + t_jk, is least
+      // (largest-remainder rounding is one of them).
+      double G[16] = {};
+      const float* v = &rig.rest_positions[3 * i];
+      for (size_t k = 0; k < F; ++k) {
+        double y[4][3];
+        for (int a = 0; a < n; ++a) {
+          const size_t e = k * J + inf[size_t(a)].first;
+          const float* R = &motion[9 * e];
+          const float* t = &rig.translations[3 * e];
+          for (int c = 0; c < 3; ++c) y[a][c] = double(R[3 * c]) * v[0] + double(R[3 * c + 1]) * v[1] + double(R[3 * c + 2]) * v[2] + t[c];
+        }
+        for (int a = 0; a < n; ++a)
+          for (int b = a; b < n; ++b) G[4 * a + b] += y[a][0] * y[b][0] + y[a][1] * y[b][1] + y[a][2] * y[b][2];
+      }
+      for (int a = 0; a < n; ++a)
+        for (int b = 0; b < a; ++b) G[4 * a + b] = G[4 * b + a];
+      std::array<double, 4> x{};
+      for (int s = 0; s < n; ++s) x[size_t(s)] = inf[size_t(s)].second / sum * max_q;
+      double best = -1;
+      std::array<uint32_t, 4> chosen = qs;
+      for (uint32_t mask = 0; mask < (1u << n); ++mask) {
+        std::array<uint32_t, 4> c{};
+        uint32_t t = 0;
+        for (int s = 0; s < n; ++s) c[size_t(s)] = uint32_t(std::floor(x[size_t(s)])) + ((mask >> s) & 1u), t += c[size_t(s)];
+        if (t != max_q) continue;
+        std::array<double, 4> d{};
+        for (int s = 0; s < n; ++s) d[size_t(s)] = (double(c[size_t(s)]) - x[size_t(s)]) / max_q;
+        double e = 0;
+        for (int a = 0; a < n; ++a)
+          for (int b = 0; b < n; ++b) e += d[size_t(a)] * G[4 * a + b] * d[size_t(b)];
+        if (best < 0 || e < best) best = e, chosen = c;
+      }
+      qs = chosen;
+    }
     int m = 0;
     for (int s = 0; s < n; ++s)
       if (qs[size_t(s)] > 0) inf[size_t(m)] = inf[size_t(s)], qs[size_t(m)] = qs[size_t(s)], ++m;
@@ -1017,12 +1065,56 @@ Result<LadderRigFile> encode_rig_file_smallest_within_budget(const Rig& rig, con
   if (!reference) return reference.error();
   LadderRigFile out;
   out.float_erms = reference->erms;
+  const double limit = (1 + budget) * out.float_erms;
   for (int level = 0; level < kQuantizationLevels; ++level) {
     out.quantization = quantization_level(level);
     out.level = level;
     out.tightenings = level;
     if (Status st = store_and_measure(rig, animation, out); !st) return Error{st.message()};
-    if (out.stored.erms <= (1 + budget) * out.float_erms) break;
+    if (out.stored.erms <= limit) break;
+  }
+  if (!(out.stored.erms <= limit)) return out;
+  // The ladder moves every quantity together; the level below may fail the budget for one of
+  // them only: try it with each quantity in turn taken from the passing level.
+  if (out.level > 0) {
+    const RigQuantization below = quantization_level(out.level - 1), pass = out.quantization;
+    const LadderRigFile passing = out;
+    for (int which = 0; which < 4; ++which) {
+      LadderRigFile trial = passing;
+      trial.quantization = below;
+      switch (which) {
+        case 0: trial.quantization.weight_bits = pass.weight_bits; break;
+        case 1: trial.quantization.rotation_bits = pass.rotation_bits; break;
+        case 2: trial.quantization.position_tolerance = pass.position_tolerance; break;
+        default: trial.quantization.translation_tolerance = pass.translation_tolerance; break;
+      }
+      if (Status st = store_and_measure(rig, animation, trial); !st) return Error{st.message()};
+      if (trial.stored.erms <= limit && trial.bytes.size() < out.bytes.size()) out = std::move(trial), out.loosenings = 1;
+    }
+  }
+  // Then loosen one quantity at a time, a step coarser, while the file shrinks and stays within
+  // the budget.
+  auto coarser = [](RigQuantization q, int which) {
+    switch (which) {
+      case 0: q.weight_bits = std::max(4, q.weight_bits - 1); break;
+      case 1: q.rotation_bits = std::max(8, q.rotation_bits - 1); break;
+      case 2: q.position_tolerance *= 1.25; break;
+      default: q.translation_tolerance *= 1.25; break;
+    }
+    return q;
+  };
+  for (bool improved = true; improved;) {
+    improved = false;
+    for (int which = 0; which < 4; ++which) {
+      LadderRigFile trial = out;
+      trial.quantization = coarser(out.quantization, which);
+      if (Status st = store_and_measure(rig, animation, trial); !st) return Error{st.message()};
+      if (trial.stored.erms <= limit && trial.bytes.size() < out.bytes.size()) {
+        out = std::move(trial);
+        ++out.loosenings;
+        improved = true;
+      }
+    }
   }
   return out;
 }

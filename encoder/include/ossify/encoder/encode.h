@@ -24,6 +24,7 @@ struct EncodeOptions {
   int max_influences = 4;
   int refine_iterations = 40; // 0: the paper's pipeline alone
   bool enforce_locality = true;
+  bool thorough_refine = false;  // RefineOptions::thorough
   bool stop_after_clustering = false;  // rig has bones and one rigid bone per triangle's vertices
   int threads = 0;
   ClusteringOptions clustering;  // target_clusters and threads are set from the fields above

@@ -14,28 +14,46 @@
 namespace ossify::encoder {
 
 struct RefineOptions {
-  int max_iterations = 40;            // 0 gives the paper's pipeline alone
+  int max_iterations = 40;            // per phase; 0 gives the paper's pipeline alone
+  // The thorough schedule: with locality enforced, first settle the bones without it (phase 1
+  // below); in both phases a failed weight step falls back to one that keeps every vertex's
+  // bones, and only the relative gain ends a phase. It fits better (horse-gallop 30 bones: erms
+  // 0.947 against 1.049, in about 1.5x the time), but its spread weights store less well within
+  // the 2% quantization budget (59.1:1 against 60.6:1), and on CesiumMan its weights give a
+  // worse tree (67% of the true edges against 82%), so it is off by default.
+  bool thorough = false;
   double min_relative_improvement = 1e-3;
   SkinningOptions skinning;
 };
 
 struct RefineReport {
-  // Σ_k Σ_i ‖v − v′‖² before the first and after every iteration: never increasing.
+  // Σ_k Σ_i ‖v − v′‖² of the returned kind of rig: the input state, then (with locality) the
+  // projected first-phase state where it was better, then every iteration. Never increasing.
   std::vector<double> squared_error;
   int iterations = 0;
+  // The first phase, without locality: its own error sequence (never increasing) and length.
+  std::vector<double> unconstrained_error;
+  int unconstrained_iterations = 0;
 };
 
 // Σ_k Σ_i ‖Σ_s w_is (R_jk v_i + t_jk) − v_ik‖² for a skin and F x J transforms.
 double skinning_squared_error(const MeshAnimation& animation, const SkinWeights& skin,
                               const std::vector<RigidTransform>& transforms, size_t bone_count, int threads = 0);
 
-// Refines `transforms` (F x J), `skin` and `labels` (T) in place. Each iteration fits the
-// transforms to the weights, moves every triangle to the bone that carries most of its weight
-// (the locality rule's seeds follow the bones), and re-solves the weights with locality enforced
-// (when it is on). A vertex keeps its previous weights where the new solve fits it worse. The
-// error never increases across an iteration: a weight step that would raise it is retried with
-// the old labels, then dropped (the transform step alone is an exact minimiser); after
-// kMaxFailedWeightSteps in a row, or a relative gain below `min_relative_improvement`, it stops.
+// Refines `transforms` (F x J), `skin` and `labels` (T) in place, in two phases of alternation:
+// (a) the transforms given the weights, then (b) the weights given the transforms.
+//   1. Without locality, up to max_iterations, until the relative gain falls below
+//      min_relative_improvement. Without locality enforced this is the whole refinement; with
+//      it, this phase runs only with `thorough`.
+//   2. The weights are validated (locality) and the transforms refitted; from that state, or the
+//      input one if it fits better, the loop runs (again) with locality inside each iteration,
+//      every triangle moving to the bone that carries most of its weight (the rule's seeds
+//      follow the bones).
+// A vertex keeps its previous weights where a new solve fits it worse. A weight step that would
+// raise the error is retried with the old labels, then dropped (the transform step alone is an
+// exact minimiser) or, with `thorough`, replaced by a step that keeps every vertex's bones (which
+// cannot break locality), so the error never increases within a phase. Without `thorough`, a
+// phase also ends after 4 failed weight steps in a row.
 // Errors: cancelled via `progress`.
 Result<RefineReport> refine_rig(const MeshAnimation& animation, std::vector<uint32_t>& labels, size_t bone_count,
                                 std::vector<RigidTransform>& transforms, SkinWeights& skin, const RefineOptions& options,

@@ -34,6 +34,12 @@ SkinWeights solve_skin_weights(const MeshAnimation& animation, const std::vector
                                const std::vector<RigidTransform>& transforms, const SkinningOptions& options,
                                const SkinWeights* previous = nullptr);
 
+// Re-solves each vertex's weights on the bones it already carries, and keeps the new values only
+// where every one of those bones keeps a non-zero weight and the fit improves. No vertex gains or
+// loses a bone, so a skin that met the locality rule still does, and the error never rises.
+void refit_weights_on_support(const MeshAnimation& animation, size_t bone_count, const std::vector<RigidTransform>& transforms,
+                              SkinWeights& skin, int threads = 0);
+
 // The exact constrained solver for one vertex, exposed for tests: minimises wᵀ G w − 2 hᵀ w over
 // the probability simplex restricted to the indices with allowed[j] true. G is n x n row-major,
 // symmetric positive semi-definite. Returns w (n).

@@ -99,11 +99,15 @@ Result<BudgetedRigFile> encode_rig_file_within_budget(const Rig& rig, const Mesh
 inline constexpr int kQuantizationLevels = 9;
 RigQuantization quantization_level(int level);
 
-// The smallest file on the ladder within the budget: walks it from level 0 and stops at the first
-// level whose stored rig's erms is within (1 + budget) of the float rig's (or at the last level).
-// `level` in the result says where it stopped.
+// The smallest file within the budget: walks the ladder from level 0 and stops at the first level
+// whose stored rig's erms is within (1 + budget) of the float rig's (or at the last level). From
+// there it tries the level below with each quantity in turn taken from the passing level, then
+// loosens one quantity at a time (weight bits, rotation bits, position and translation
+// tolerances, one step each) while the file shrinks and stays within the budget. `level` says
+// where the ladder stopped, `loosenings` how many single-quantity changes were kept after it.
 struct LadderRigFile : BudgetedRigFile {
   int level = 0;
+  int loosenings = 0;
 };
 Result<LadderRigFile> encode_rig_file_smallest_within_budget(const Rig& rig, const MeshAnimation& animation,
                                                              double budget = 0.02);
