@@ -5,6 +5,7 @@
 
 #include <cstdlib>
 #include <filesystem>
+#include <map>
 #include <random>
 
 #include "ossify/encoder/face_clustering.h"
@@ -42,23 +43,92 @@ void BM_HornLambdaEigen(benchmark::State& state) {
 }
 BENCHMARK(BM_HornLambdaEigen);
 
-void cluster_dataset(benchmark::State& state, const char* folder, int bones) {
+// Loads an extracted dataset once per process (the scaling benchmarks reuse it).
+const MeshAnimation* dataset(benchmark::State& state, const char* folder) {
+  static std::map<std::string, Result<MeshAnimation>> cache;
   const char* root = std::getenv("OSSIFY_EXTRACTED");
   std::string dir = root ? std::string(root) + "/" + folder : "";
   if (dir.empty() || !std::filesystem::exists(dir)) {
     state.SkipWithError("set OSSIFY_EXTRACTED to the folder with the extracted datasets");
-    return;
+    return nullptr;
   }
-  auto a = load_mesh_animation(dir);
-  if (!a) { state.SkipWithError(a.message().c_str()); return; }
+  auto it = cache.find(dir);
+  if (it == cache.end()) it = cache.emplace(dir, load_mesh_animation(dir)).first;
+  if (!it->second) {
+    state.SkipWithError(it->second.message().c_str());
+    return nullptr;
+  }
+  return &*it->second;
+}
+
+// The first `frames` frames of `a`.
+MeshAnimation first_frames(const MeshAnimation& a, size_t frames) {
+  MeshAnimation b = a;
+  b.frames.resize(std::min(frames, a.frame_count()) * a.rest.size());
+  return b;
+}
+
+// Every triangle split into 4 at its edge midpoints, in the rest pose and every frame.
+MeshAnimation subdivided(const MeshAnimation& a) {
+  MeshAnimation b;
+  b.name = a.name + " subdivided";
+  const size_t V = a.vertex_count(), F = a.frame_count();
+  std::map<std::pair<uint32_t, uint32_t>, uint32_t> mid;
+  std::vector<std::pair<uint32_t, uint32_t>> ends;
+  auto midpoint = [&](uint32_t x, uint32_t y) {
+    auto key = std::minmax(x, y);
+    auto [it, fresh] = mid.try_emplace({key.first, key.second}, uint32_t(V + ends.size()));
+    if (fresh) ends.push_back({key.first, key.second});
+    return it->second;
+  };
+  for (size_t t = 0; t < a.triangle_count(); ++t) {
+    const uint32_t* v = &a.triangles[3 * t];
+    const uint32_t m01 = midpoint(v[0], v[1]), m12 = midpoint(v[1], v[2]), m20 = midpoint(v[2], v[0]);
+    for (uint32_t x : {v[0], m01, m20, m01, v[1], m12, m20, m12, v[2], m01, m12, m20}) b.triangles.push_back(x);
+  }
+  auto extend = [&](std::span<const float> p, std::vector<float>& out) {
+    out.insert(out.end(), p.begin(), p.end());
+    for (auto [x, y] : ends)
+      for (int c = 0; c < 3; ++c) out.push_back(0.5f * (p[3 * x + size_t(c)] + p[3 * y + size_t(c)]));
+  };
+  extend(a.rest, b.rest);
+  for (size_t k = 0; k < F; ++k) extend(a.frame(k), b.frames);
+  return b;
+}
+
+void cluster(benchmark::State& state, const MeshAnimation& a, int bones) {
   for (auto _ : state) {
-    auto r = encoder::cluster_faces(*a, {.target_clusters = bones});
+    auto r = encoder::cluster_faces(a, {.target_clusters = bones});
     benchmark::DoNotOptimize(r);
   }
   // Triangle·poses clustered per second of wall time; the paper's rate is about 7e4 (14 µs each).
   state.counters["tri_poses_per_s"] =
-      benchmark::Counter(double(a->triangle_count() * a->frame_count()), benchmark::Counter::kIsIterationInvariantRate);
+      benchmark::Counter(double(a.triangle_count() * a.frame_count()), benchmark::Counter::kIsIterationInvariantRate);
+  state.counters["triangles"] = double(a.triangle_count());
+  state.counters["frames"] = double(a.frame_count());
 }
+
+void cluster_dataset(benchmark::State& state, const char* folder, int bones) {
+  const MeshAnimation* a = dataset(state, folder);
+  if (!a) return;
+  cluster(state, *a, bones);
+}
+
+// Near-linear growth in triangles x frames: horse-gallop with its first 12, 24 and 48 frames, and
+// subdivided once (67,372 triangles).
+void BM_ClusterHorseFrames(benchmark::State& state) {
+  const MeshAnimation* a = dataset(state, "horse-gallop");
+  if (!a) return;
+  cluster(state, first_frames(*a, size_t(state.range(0))), 29);
+}
+BENCHMARK(BM_ClusterHorseFrames)->Arg(12)->Arg(24)->Arg(48)->Unit(benchmark::kMillisecond)->Iterations(3);
+void BM_ClusterHorseSubdivided(benchmark::State& state) {
+  const MeshAnimation* a = dataset(state, "horse-gallop");
+  if (!a) return;
+  cluster(state, subdivided(*a), 29);
+}
+BENCHMARK(BM_ClusterHorseSubdivided)->Unit(benchmark::kMillisecond)->Iterations(3);
+
 void BM_ClusterHorseGallop29(benchmark::State& s) { cluster_dataset(s, "horse-gallop", 29); }
 void BM_ClusterCat24(benchmark::State& s) { cluster_dataset(s, "cat-poses", 24); }
 void BM_ClusterLion19(benchmark::State& s) { cluster_dataset(s, "lion-poses", 19); }

@@ -1,9 +1,12 @@
 #!/usr/bin/env bash
 # Prints the results table (encoder figures, the stored file's size and error, the baseline) on the datasets of OSSIFY_DATA_DIR (extracted into
-# build/release/data by the test fixture). Usage: bench/encoder_table.sh [build-dir]
+# build/release/data by the test fixture). Usage: bench/encoder_table.sh [build-dir] [encode flags...]
+# (for example --thorough)
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 build="${1:-$root/build/release}"
+shift || true
+extra=("$@")
 data="$build/data"
 bash "$root/scripts/extract_data.sh" "$data" "$root/../shared/data" >/dev/null
 ossify="$build/tools/ossify"
@@ -12,7 +15,7 @@ echo "| dataset | frames | vertices | bones | erms (file) | erms (float rig) | e
 echo "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
 run() {
   local name="$1" bones="$2"; shift 2
-  "$ossify" encode "$@" --bones "$bones" -o "$build/tables/$name-$bones.oss" --json --quiet | python3 -c '
+  "$ossify" encode "$@" "${extra[@]}" --bones "$bones" -o "$build/tables/$name-$bones.oss" --json --quiet | python3 -c '
 import json,sys
 # Peers measured on this machine (../shared/data/README.md): Dem Bones noreg (erms, fit seconds), Le SSD.
 peers={("horse-gallop",10):("4.15 (10)","2.83"),("horse-gallop",20):("1.89 (15)","1.40"),("horse-gallop",30):("1.35 (19)","0.88"),
