@@ -225,16 +225,10 @@ TEST(ClusteringData, CheburashkaClustersFollowTrueBones) {
   OSSIFY_REQUIRE_DATA(dir, "cheburashka-gt", true);
   auto a = test::load_cheburashka(dir);
   ASSERT_TRUE(a) << a.message();
-  // True weights: libigl ASCII DMAT, header "cols rows", column-major.
-  FILE* f = std::fopen((dir + "/cheburashka.DMAT").c_str(), "r");
-  ASSERT_NE(f, nullptr);
-  int cols = 0, rows = 0;
-  ASSERT_EQ(std::fscanf(f, "%d %d", &cols, &rows), 2);
-  ASSERT_EQ(size_t(rows), a->vertex_count());
-  std::vector<double> W(size_t(rows) * size_t(cols));
-  for (int c = 0; c < cols; ++c)
-    for (int r = 0; r < rows; ++r) ASSERT_EQ(std::fscanf(f, "%lf", &W[size_t(r) * size_t(cols) + size_t(c)]), 1);
-  std::fclose(f);
+  size_t bones = 0;
+  const std::vector<double> W = test::load_cheburashka_weights(dir, a->vertex_count(), bones);
+  ASSERT_EQ(bones, 11u);
+  const int cols = int(bones);
   auto r = cluster_faces(*a, {.target_clusters = cols});
   ASSERT_TRUE(r) << r.message();
   // Dominant true bone of each triangle (summed corner weights), and per-cluster purity by area.

@@ -111,18 +111,15 @@ encoder::TrueSkeleton read_cheburashka_truth(const std::string& dir, size_t V) {
     const size_t n = size_t(bones[e].first - 1);
     t.joint_positions.insert(t.joint_positions.end(), &nodes[3 * n], &nodes[3 * n] + 3);
   }
-  std::ifstream dmat(dir + "/cheburashka.DMAT");
-  size_t cols = 0, rows = 0;
-  dmat >> cols >> rows;
+  size_t cols = 0;
+  const std::vector<double> w = test::load_cheburashka_weights(dir, V, cols);
   EXPECT_EQ(cols, bones.size());
-  EXPECT_EQ(rows, V);
-  std::vector<double> w(cols * rows);
-  for (double& x : w) dmat >> x;
+  const size_t rows = w.empty() ? 0 : V;
   t.vertex_bones.assign(4 * V, 0);
   t.vertex_weights.assign(4 * V, 0.0f);
   for (size_t i = 0; i < V && rows == V; ++i) {
     std::vector<std::pair<double, uint16_t>> inf;
-    for (size_t b = 0; b < cols; ++b) inf.push_back({w[b * rows + i], uint16_t(b)});
+    for (size_t b = 0; b < cols; ++b) inf.push_back({w[i * cols + b], uint16_t(b)});
     std::sort(inf.rbegin(), inf.rend());
     for (int s = 0; s < 4 && s < int(inf.size()); ++s)
       t.vertex_bones[4 * i + size_t(s)] = inf[size_t(s)].second, t.vertex_weights[4 * i + size_t(s)] = float(inf[size_t(s)].first);

@@ -8,6 +8,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <string>
+#include <vector>
 
 #include "ossify/formats/load_animation.h"
 
@@ -35,6 +36,29 @@ inline std::string data_path(const std::string& rel, bool extracted) {
   if (var.empty()) GTEST_SKIP() << "dataset " << (rel) << " not found under "                            \
                                 << ((extracted) ? ::ossify::test::extracted_dir() : ::ossify::test::data_dir()) \
                                 << " (set OSSIFY_DATA_DIR to ../shared/data)"
+
+// cheburashka.DMAT, libigl's ASCII dense matrix ("cols rows", then column-major values): the true
+// skin weights, returned V x B row-major (w[i * B + b]) with B in `bones`. Empty when unreadable
+// or when its row count is not `vertices`.
+inline std::vector<double> load_cheburashka_weights(const std::string& dir, size_t vertices, size_t& bones) {
+  FILE* f = std::fopen((dir + "/cheburashka.DMAT").c_str(), "r");
+  bones = 0;
+  if (!f) return {};
+  size_t cols = 0, rows = 0;
+  std::vector<double> w;
+  if (std::fscanf(f, "%zu %zu", &cols, &rows) == 2 && rows == vertices && cols > 0 && cols < 1000) {
+    w.assign(rows * cols, 0.0);
+    for (size_t c = 0; c < cols && !w.empty(); ++c)
+      for (size_t r = 0; r < rows; ++r)
+        if (std::fscanf(f, "%lf", &w[r * cols + c]) != 1) {
+          w.clear();
+          break;
+        }
+  }
+  std::fclose(f);
+  if (!w.empty()) bones = cols;
+  return w;
+}
 
 // The cheburashka ground-truth poses with their rest mesh, from the extracted folder `dir`.
 inline Result<MeshAnimation> load_cheburashka(const std::string& dir) {
