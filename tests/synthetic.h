@@ -58,4 +58,73 @@ inline MeshAnimation jointed_tube(int parts, int frames, std::vector<int>* part_
   return a;
 }
 
+// A flat star-shaped sheet in the xy plane: a square body |x|, |y| <= 0.6 and four arms 0.4 wide
+// out to ±2 along x and y, each turning in 3D about a ball joint at the middle of its base
+// (±0.6, 0) or (0, ±0.6), while the body itself turns and moves. The cells between body and arms stretch like
+// skin. pivots receives the four true joints (x, y, z), arm order +x, −x, +y, −y.
+inline MeshAnimation star_sheet(int frames, std::vector<float>* pivots = nullptr) {
+  MeshAnimation a;
+  const int n = 40;            // grid cells per side over [−2, 2]
+  const double h = 4.0 / n, w = 0.6, half = 0.2;
+  auto inside = [&](double x, double y) {
+    const double ax = std::fabs(x), ay = std::fabs(y);
+    return (ax <= w + 1e-9 && ay <= w + 1e-9) || ax <= half + 1e-9 || ay <= half + 1e-9;
+  };
+  std::vector<int> index((n + 1) * (n + 1), -1);
+  for (int r = 0; r <= n; ++r)
+    for (int c = 0; c <= n; ++c) {
+      const double x = -2 + c * h, y = -2 + r * h;
+      if (!inside(x, y)) continue;
+      index[size_t(r * (n + 1) + c)] = int(a.rest.size() / 3);
+      a.rest.insert(a.rest.end(), {float(x), float(y), 0.0f});
+    }
+  for (int r = 0; r < n; ++r)
+    for (int c = 0; c < n; ++c) {
+      const int i00 = index[size_t(r * (n + 1) + c)], i10 = index[size_t(r * (n + 1) + c + 1)];
+      const int i01 = index[size_t((r + 1) * (n + 1) + c)], i11 = index[size_t((r + 1) * (n + 1) + c + 1)];
+      if (i00 < 0 || i10 < 0 || i01 < 0 || i11 < 0) continue;
+      a.triangles.insert(a.triangles.end(), {uint32_t(i00), uint32_t(i10), uint32_t(i11), uint32_t(i00), uint32_t(i11), uint32_t(i01)});
+    }
+  const double piv[4][3] = {{w, 0, 0}, {-w, 0, 0}, {0, w, 0}, {0, -w, 0}};
+  if (pivots)
+    for (const auto& p : piv) pivots->insert(pivots->end(), {float(p[0]), float(p[1]), float(p[2])});
+  // Rotation of angle t about a unit axis, row-major.
+  auto rotation = [](double ax, double ay, double az, double t, double R[9]) {
+    const double l = std::sqrt(ax * ax + ay * ay + az * az);
+    ax /= l, ay /= l, az /= l;
+    const double c = std::cos(t), s = std::sin(t), u = 1 - c;
+    const double M[9] = {c + ax * ax * u,      ax * ay * u - az * s, ax * az * u + ay * s,
+                         ay * ax * u + az * s, c + ay * ay * u,      ay * az * u - ax * s,
+                         az * ax * u - ay * s, az * ay * u + ax * s, c + az * az * u};
+    for (int q = 0; q < 9; ++q) R[q] = M[q];
+  };
+  const size_t V = a.rest.size() / 3;
+  for (int k = 0; k < frames; ++k) {
+    double Rb[9], tb[3] = {0.05 * k, 0.02 * k, 0.03 * std::sin(0.5 * k)};
+    rotation(0.2, 0.3, 1.0, 0.15 * std::sin(0.4 * k), Rb);
+    double Ra[4][9];
+    for (int arm = 0; arm < 4; ++arm)
+      rotation(std::sin(1.7 * arm + 0.3 * k), std::cos(0.9 * arm + 0.5 * k), 0.6 + 0.4 * std::sin(arm + 0.2 * k),
+               0.6 * std::sin(0.45 * k + 1.1 * arm), Ra[arm]);
+    for (size_t i = 0; i < V; ++i) {
+      const double p[3] = {a.rest[3 * i], a.rest[3 * i + 1], a.rest[3 * i + 2]};
+      int arm = -1;
+      if (p[0] > w + 1e-9) arm = 0;
+      else if (p[0] < -w - 1e-9) arm = 1;
+      else if (p[1] > w + 1e-9) arm = 2;
+      else if (p[1] < -w - 1e-9) arm = 3;
+      double q[3] = {p[0], p[1], p[2]};
+      if (arm >= 0) {  // about the arm's pivot, in the body's frame
+        const double* c = piv[arm];
+        const double d[3] = {p[0] - c[0], p[1] - c[1], p[2] - c[2]};
+        for (int x = 0; x < 3; ++x) q[x] = c[x] + Ra[arm][3 * x] * d[0] + Ra[arm][3 * x + 1] * d[1] + Ra[arm][3 * x + 2] * d[2];
+      }
+      for (int x = 0; x < 3; ++x) a.frames.push_back(float(Rb[3 * x] * q[0] + Rb[3 * x + 1] * q[1] + Rb[3 * x + 2] * q[2] + tb[x]));
+    }
+  }
+  a.rest_is_separate = true;
+  a.name = "star_sheet";
+  return a;
+}
+
 }  // namespace ossify::test

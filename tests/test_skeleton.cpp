@@ -51,8 +51,8 @@ TEST(SkeletonData, CesiumManRecoversTheTrueTree) {
 
 TEST(SkeletonData, FoxEveryClip) {
   OSSIFY_REQUIRE_DATA(path, "gltf-Fox/Fox.glb", false);
-  // Clips exercise different joints. Measured: Survey 53% / 12.1% (the fox mostly stands, so
-  // many of its bones barely move and their joints are ill-determined), Walk 93% / 2.7%,
+  // Clips exercise different joints. Measured: Survey 67% / 8.6% (the fox mostly stands, so
+  // many of its bones barely move and their joints are ill-determined), Walk 93% / 3.1%,
   // Run 94% / 2.6%; these bounds guard that.
   struct Floor {
     const char* clip;

@@ -166,6 +166,41 @@ TEST(Skeleton, ChainOfHingesIsRecovered) {
   }
 }
 
+TEST(Skeleton, StarOfFourLimbsIsRecovered) {
+  std::vector<float> pivots;
+  MeshAnimation a = test::star_sheet(16, &pivots);
+  EncodeOptions o;
+  o.bones = 5;
+  auto r = encode(a, o);
+  ASSERT_TRUE(r) << r.message();
+  const Rig& rig = r->rig;
+  ASSERT_EQ(rig.bone_count(), 5u);
+  // A star: one bone joined to the four others, and that bone (the body, nearest the centre of
+  // mass) is the root.
+  std::vector<int> degree(5, 0);
+  for (size_t j = 0; j < 5; ++j)
+    if (rig.parents[j] >= 0) ++degree[j], ++degree[size_t(rig.parents[j])];
+  const size_t hub = size_t(std::max_element(degree.begin(), degree.end()) - degree.begin());
+  EXPECT_EQ(degree[hub], 4) << "not a star";
+  EXPECT_EQ(rig.parents[hub], -1) << "the body is not the root";
+  // Every limb's joint is at its ball joint, each true joint taken once.
+  const double diag = bounding_box_diagonal(a.rest);
+  std::vector<char> taken(4, 0);
+  for (size_t j = 0; j < 5; ++j) {
+    if (rig.parents[j] < 0) continue;
+    size_t best = 0;
+    double dist = 1e30;
+    for (size_t p = 0; p < 4; ++p) {
+      const double d = std::hypot(rig.joints[3 * j] - pivots[3 * p], rig.joints[3 * j + 1] - pivots[3 * p + 1],
+                                  rig.joints[3 * j + 2] - pivots[3 * p + 2]);
+      if (d < dist) dist = d, best = p;
+    }
+    EXPECT_FALSE(taken[best]) << "two joints at pivot " << best;
+    taken[best] = 1;
+    EXPECT_LT(dist, 1e-3 * diag) << "joint " << j << " is " << dist / diag << " of the diagonal from its pivot";
+  }
+}
+
 TEST(RigPose, LocalToGlobalReproducesGlobalTransforms) {
   std::mt19937 rng(9);
   std::uniform_real_distribution<double> u(-1, 1);

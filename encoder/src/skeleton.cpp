@@ -195,6 +195,11 @@ Skeleton build_skeleton(const MeshAnimation& a, const SkinWeights& skin, size_t 
         if (skin.weights[4 * i + size_t(k)] <= 0 || (b != j && b != p)) continue;
         for (int c = 0; c < 3; ++c) lo[c] = std::min(lo[c], double(a.rest[3 * i + size_t(c)])), hi[c] = std::max(hi[c], double(a.rest[3 * i + size_t(c)]));
       }
+    // The box gets a margin of 5% of its largest side: a flat part has a box of zero thickness,
+    // and a joint computed in its plane is off it by round-off.
+    double extent = 0;
+    for (int c = 0; c < 3; ++c) extent = std::max(extent, hi[c] - lo[c]);
+    for (int c = 0; c < 3; ++c) lo[c] -= 0.05 * extent, hi[c] += 0.05 * extent;
     double reg = o.joint_regularization;
     std::array<double, 3> q = solve_joint(tr, J, j, p, prior, reg);
     auto inside = [&](const std::array<double, 3>& x) {
