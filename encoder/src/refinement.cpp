@@ -197,10 +197,14 @@ Result<int> alternate(const MeshAnimation& a, std::vector<uint32_t>& labels, siz
       // minimiser, but the transform step is (exact Gauss-Seidel per bone), and so is a weight
       // step that keeps every vertex's bones (which cannot break locality): keep the first, and
       // with `support_fallback` take the second too.
-      if (support_fallback) refit_weights_on_support(a, J, tr, skin, threads);
+      SkinWeights before_refit;
+      if (support_fallback) before_refit = skin, refit_weights_on_support(a, J, tr, skin, threads);
       ++failed;
       next = skinning_squared_error(a, skin, tr, J, threads);
-      if (!(next <= current)) tr = saved, next = current;  // rounding on a converged fit
+      if (!(next <= current)) {  // rounding on a converged fit: keep the state as it was
+        tr = saved, next = current;
+        if (support_fallback) skin = std::move(before_refit);
+      }
     }
     trace.push_back(next);
     iterations = it + 1;
