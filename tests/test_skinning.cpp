@@ -83,36 +83,40 @@ TEST(Skinning, ExactLbsAnimationIsRecovered) {
   expect_valid_skin(r->rig);
 }
 
-TEST(Skinning, RefinementNeverIncreasesTheError) {
+// A jointed tube made non-rigid, so that there is something to refine: a bulge on every frame.
+MeshAnimation bulging_tube() {
   MeshAnimation a = test::jointed_tube(4, 12);
-  // Make it non-rigid so that there is something to refine: a bulge on every frame.
   for (size_t k = 0; k < a.frame_count(); ++k)
     for (size_t i = 0; i < a.vertex_count(); ++i) a.frame(k)[3 * i + 2] *= 1.0f + 0.2f * std::sin(float(k) + a.rest[3 * i]);
+  return a;
+}
+
+void expect_non_increasing(const std::vector<double>& e) {
+  ASSERT_GE(e.size(), 2u);
+  for (size_t n = 1; n < e.size(); ++n) EXPECT_LE(e[n], e[n - 1]) << "iteration " << n;
+}
+
+TEST(Skinning, RefinementNeverIncreasesTheError) {
+  MeshAnimation a = bulging_tube();
   EncodeOptions o;
   o.bones = 3;
   o.enforce_locality = false;
   auto r = encode(a, o);
   ASSERT_TRUE(r) << r.message();
-  const auto& e = r->refine.squared_error;
-  ASSERT_GE(e.size(), 2u);
-  for (size_t n = 1; n < e.size(); ++n) EXPECT_LE(e[n], e[n - 1]) << "iteration " << n;
+  expect_non_increasing(r->refine.squared_error);
   EXPECT_LT(r->metrics.erms, r->paper_erms);
 }
 
 TEST(Skinning, ThoroughRefinementNeverIncreasesTheErrorWithinAPhase) {
-  MeshAnimation a = test::jointed_tube(4, 12);
-  for (size_t k = 0; k < a.frame_count(); ++k)
-    for (size_t i = 0; i < a.vertex_count(); ++i) a.frame(k)[3 * i + 2] *= 1.0f + 0.2f * std::sin(float(k) + a.rest[3 * i]);
+  MeshAnimation a = bulging_tube();
   EncodeOptions o;
   o.bones = 3;
   o.thorough_refine = true;
   auto r = encode(a, o);
   ASSERT_TRUE(r) << r.message();
   expect_valid_skin(r->rig);
-  for (const auto* e : {&r->refine.unconstrained_error, &r->refine.squared_error}) {
-    ASSERT_GE(e->size(), 2u);
-    for (size_t n = 1; n < e->size(); ++n) EXPECT_LE((*e)[n], (*e)[n - 1]) << "iteration " << n;
-  }
+  expect_non_increasing(r->refine.unconstrained_error);
+  expect_non_increasing(r->refine.squared_error);
   EXPECT_GT(r->refine.unconstrained_iterations, 0);
   EXPECT_LT(r->metrics.erms, r->paper_erms);
   // The same at any thread count.

@@ -98,26 +98,38 @@ struct RestTriangle {
   }
 };
 
+// The centroids that the records are centred at: the rest pose's and every frame's.
+struct Centring {
+  std::array<double, 3> rest;
+  std::vector<std::array<double, 3>> frames;  // F
+  explicit Centring(const MeshAnimation& a) : rest(centroid(a.rest)), frames(a.frame_count()) {
+    for (size_t k = 0; k < frames.size(); ++k) frames[k] = centroid(a.frame(k));
+  }
+};
+
+// Calls visit(k, record) with triangle t's record in every frame k, on centred positions.
+template <class Visit>
+void for_each_frame_record(const MeshAnimation& a, size_t t, const Centring& c, Visit&& visit) {
+  double ra[3][3];
+  for (int m = 0; m < 3; ++m)
+    for (int d = 0; d < 3; ++d) ra[m][d] = a.rest[3 * a.triangles[3 * t + size_t(m)] + size_t(d)] - c.rest[size_t(d)];
+  const RestTriangle rest(ra);
+  for (size_t k = 0; k < a.frame_count(); ++k) {
+    const float* f = a.frame(k).data();
+    double rb[3][3];
+    for (int m = 0; m < 3; ++m)
+      for (int d = 0; d < 3; ++d) rb[m][d] = f[3 * a.triangles[3 * t + size_t(m)] + size_t(d)] - c.frames[k][size_t(d)];
+    visit(k, rest.record(rb));
+  }
+}
+
 // Also writes each triangle's own rigid error summed over frames (T): a triangle that stretches
 // is not rigid by itself.
-void triangle_records(const MeshAnimation& a, int threads, RecordArray& rec, std::vector<double>& error) {
+void triangle_records(const MeshAnimation& a, const Centring& c, int threads, RecordArray& rec, std::vector<double>& error) {
   const size_t T = a.triangle_count(), F = a.frame_count();
-  const auto c0 = centroid(a.rest);
-  std::vector<std::array<double, 3>> ck(F);
-  for (size_t k = 0; k < F; ++k) ck[k] = centroid(a.frame(k));
   detail::parallel_for(T, threads, [&](size_t b, size_t e) {
     for (size_t t = b; t < e; ++t) {
-      double ra[3][3];
-      for (int m = 0; m < 3; ++m)
-        for (int d = 0; d < 3; ++d) ra[m][d] = a.rest[3 * a.triangles[3 * t + size_t(m)] + size_t(d)] - c0[size_t(d)];
-      const RestTriangle rest(ra);
-      for (size_t k = 0; k < F; ++k) {
-        const float* f = a.frame(k).data();
-        double rb[3][3];
-        for (int m = 0; m < 3; ++m)
-          for (int d = 0; d < 3; ++d) rb[m][d] = f[3 * a.triangles[3 * t + size_t(m)] + size_t(d)] - ck[k][size_t(d)];
-        rec[t * F + k] = rest.record(rb);
-      }
+      for_each_frame_record(a, t, c, [&](size_t k, const RigidRecord& r) { rec[t * F + k] = r; });
       double own = 0;
       for (size_t k = 0; k < F; ++k) own += rigid_error(rec[t * F + k]);
       error[t] = own;
@@ -263,7 +275,8 @@ Result<ClusteringResult> cluster_faces(const MeshAnimation& a, const ClusteringO
 
   RecordArray rec(T * F);
   std::vector<double> error(T, 0.0);
-  triangle_records(a, options.threads, rec, error);
+  const Centring centring(a);
+  triangle_records(a, centring, options.threads, rec, error);
   auto cluster_rec = [&](uint32_t c) { return &rec[size_t(c) * F]; };
   auto merged_cost = [&](uint32_t x, uint32_t y, size_t kb = 0, size_t ke = size_t(-1)) {
     const RigidRecord* rx = cluster_rec(x);
@@ -408,16 +421,13 @@ Result<ClusteringResult> cluster_faces(const MeshAnimation& a, const ClusteringO
   for (uint32_t c = 0; c < T; ++c)
     if (alive[c]) std::copy(cluster_rec(c), cluster_rec(c) + F, &crec[size_t(result.labels[c]) * F]);
   rec.reset();
-  const auto c0 = centroid(a.rest);
-  std::vector<std::array<double, 3>> ck(F);
-  for (size_t k = 0; k < F; ++k) ck[k] = centroid(a.frame(k));
   // Transforms and the total error straight from the records: J x F small solves instead of T x F
   // triangle integrals.
   auto fit_from_records = [&] {
     result.transforms.assign(F * J, RigidTransform{});
     detail::parallel_for(J, options.threads, [&](size_t jb, size_t je) {
       for (size_t j = jb; j < je; ++j)
-        for (size_t k = 0; k < F; ++k) result.transforms[k * J + j] = uncentred(rigid_transform(crec[j * F + k]), c0, ck[k]);
+        for (size_t k = 0; k < F; ++k) result.transforms[k * J + j] = uncentred(rigid_transform(crec[j * F + k]), centring.rest, centring.frames[k]);
     }, 1);
   };
   auto records_error = [&] {
@@ -445,17 +455,7 @@ Result<ClusteringResult> cluster_faces(const MeshAnimation& a, const ClusteringO
   }
   // Adds (sign +1) or removes (-1) triangle t's records to cluster j's.
   auto move_records = [&](size_t t, uint32_t j, double sign) {
-    double ra[3][3];
-    for (int m = 0; m < 3; ++m)
-      for (int d = 0; d < 3; ++d) ra[m][d] = a.rest[3 * a.triangles[3 * t + size_t(m)] + size_t(d)] - c0[size_t(d)];
-    const RestTriangle rest(ra);
-    for (size_t k = 0; k < F; ++k) {
-      const float* f = a.frame(k).data();
-      double rb[3][3];
-      for (int m = 0; m < 3; ++m)
-        for (int d = 0; d < 3; ++d) rb[m][d] = f[3 * a.triangles[3 * t + size_t(m)] + size_t(d)] - ck[k][size_t(d)];
-      crec[size_t(j) * F + k].add_scaled(rest.record(rb), sign);
-    }
+    for_each_frame_record(a, t, centring, [&](size_t k, const RigidRecord& r) { crec[size_t(j) * F + k].add_scaled(r, sign); });
   };
   for (int sweep = 0; sweep < options.lloyd_sweeps; ++sweep) {
     std::vector<uint32_t> boundary;
