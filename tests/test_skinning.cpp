@@ -1,5 +1,7 @@
 #include <Eigen/Geometry>
+#include <numeric>
 #include <random>
+#include <set>
 
 #include "ossify/encoder/encode.h"
 #include "ossify/encoder/skin_weights.h"
@@ -313,6 +315,37 @@ TEST(SkinningData, HorseGallopAtThirtyBonesBeatsDemBones) {
   EXPECT_EQ(std::count(r->rig.parents.begin(), r->rig.parents.end(), -1), 1);
   float lo[3] = {1e30f, 1e30f, 1e30f}, hi[3] = {-1e30f, -1e30f, -1e30f};
   for (size_t i = 0; i < a->rest.size(); ++i) lo[i % 3] = std::min(lo[i % 3], a->rest[i]), hi[i % 3] = std::max(hi[i % 3], a->rest[i]);
+  // A torso bone as root: its vertices centre within 10% of the diagonal of the mesh's centre,
+  // and it stands between the front and the hind legs (the four lowest bones, the hooves, hang
+  // in more than one of its subtrees), which neither the head nor a leg does.
+  const size_t J = r->rig.bone_count();
+  std::vector<double> mass(J, 0.0), centre(3 * J, 0.0);
+  for (size_t n = 0; n < r->rig.skin_weights.size(); ++n) {
+    const size_t j = r->rig.skin_bones[n];
+    mass[j] += r->rig.skin_weights[n];
+    for (int c = 0; c < 3; ++c) centre[3 * j + size_t(c)] += r->rig.skin_weights[n] * a->rest[3 * (n / 4) + size_t(c)];
+  }
+  for (size_t j = 0; j < J; ++j)
+    for (int c = 0; c < 3; ++c) centre[3 * j + size_t(c)] /= std::max(mass[j], 1e-12);
+  double mean[3] = {0, 0, 0}, diag2 = 0;
+  for (size_t i = 0; i < a->rest.size(); ++i) mean[i % 3] += double(a->rest[i]) / double(a->vertex_count());
+  for (int c = 0; c < 3; ++c) diag2 += double(hi[c] - lo[c]) * double(hi[c] - lo[c]);
+  const size_t root = size_t(std::find(r->rig.parents.begin(), r->rig.parents.end(), -1) - r->rig.parents.begin());
+  double off2 = 0;
+  for (int c = 0; c < 3; ++c) off2 += (centre[3 * root + size_t(c)] - mean[c]) * (centre[3 * root + size_t(c)] - mean[c]);
+  std::vector<size_t> by_height(J);
+  std::iota(by_height.begin(), by_height.end(), size_t(0));
+  std::sort(by_height.begin(), by_height.end(), [&](size_t x, size_t y) { return centre[3 * x + 1] < centre[3 * y + 1]; });
+  std::set<size_t> subtrees;  // the root's children above the hooves
+  for (size_t n = 0; n < 4; ++n) {
+    size_t j = by_height[n];
+    for (size_t guard = 0; r->rig.parents[j] >= 0 && size_t(r->rig.parents[j]) != root && guard < J; ++guard) j = size_t(r->rig.parents[j]);
+    subtrees.insert(j);
+  }
+  std::printf("horse-gallop 30 bones: root %zu sits %.1f%% of the diagonal from the centre; the hooves hang in %zu of its subtrees\n",
+              root, 100 * std::sqrt(off2 / diag2), subtrees.size());
+  EXPECT_LT(std::sqrt(off2 / diag2), 0.1);
+  EXPECT_GE(subtrees.size(), 2u);
   for (size_t j = 0; j < r->rig.bone_count(); ++j)
     for (int c = 0; c < 3; ++c) {
       EXPECT_GE(r->rig.joints[3 * j + size_t(c)], lo[c]) << "bone " << j;

@@ -48,7 +48,7 @@ SkeletonComparison compare_skeletons(const Rig& rig, const TrueSkeleton& truth) 
   }
   const double diag = bounding_box_diagonal(rig.rest_positions);
   std::set<uint32_t> recovered;  // by the child end of the contracted edge
-  double error_sum = 0;
+  double error_sum = 0, strict_sum = 0;
   size_t error_count = 0;
   for (size_t j = 0; j < J; ++j) {
     const int32_t p = rig.parents[j];
@@ -57,18 +57,31 @@ SkeletonComparison compare_skeletons(const Rig& rig, const TrueSkeleton& truth) 
     const int32_t child = contracted[b] == int32_t(a) ? int32_t(b) : contracted[a] == int32_t(b) ? int32_t(a) : -1;
     if (child < 0) continue;
     recovered.insert(uint32_t(child));
-    double d2 = 0;
-    for (int c = 0; c < 3; ++c) {
-      const double d = double(rig.joints[3 * j + size_t(c)]) - truth.joint_positions[3 * size_t(child) + size_t(c)];
-      d2 += d * d;
-    }
-    const double err = diag > 0 ? std::sqrt(d2) / diag : 0.0;
-    error_sum += err, ++error_count;
+    // The contracted edge stands for the chain of true joints from the child up to its contracted
+    // parent: the child's own joint, then one per unexercised bone in between. The extracted
+    // bones split that chain at one of them, and overlap does not say which, so the extracted
+    // joint is measured against the nearest; `strict` keeps the child's own joint.
+    auto distance = [&](size_t bone) {
+      double d2 = 0;
+      for (int c = 0; c < 3; ++c) {
+        const double d = double(rig.joints[3 * j + size_t(c)]) - truth.joint_positions[3 * bone + size_t(c)];
+        d2 += d * d;
+      }
+      return diag > 0 ? std::sqrt(d2) / diag : 0.0;
+    };
+    const double strict = distance(size_t(child));
+    double err = strict;
+    const int32_t top = contracted[size_t(child)];
+    int32_t u = truth.parents[size_t(child)];
+    for (size_t guard = 0; u >= 0 && u != top && size_t(u) < B && guard < B; ++guard, u = truth.parents[size_t(u)])
+      err = std::min(err, distance(size_t(u)));
+    error_sum += err, strict_sum += strict, ++error_count;
     out.max_joint_error = std::max(out.max_joint_error, err);
   }
   out.recovered_edges = std::min(recovered.size(), out.exercised_edges);
   out.edge_recovery = out.exercised_edges ? double(out.recovered_edges) / double(out.exercised_edges) : 1.0;
   out.mean_joint_error = error_count ? error_sum / double(error_count) : 0.0;
+  out.strict_mean_joint_error = error_count ? strict_sum / double(error_count) : 0.0;
   return out;
 }
 

@@ -30,13 +30,18 @@ TrueSkeleton true_skeleton_from_reference(const ReferenceSkeleton& reference);
 // bone matches ("exercised") are compared. The true tree is contracted onto them: an exercised
 // bone's parent becomes its nearest exercised ancestor, and they meet where the bone meets its own
 // parent. An extracted tree edge recovers a contracted edge when it joins bones matched to its two ends.
+// A contracted edge holds a chain of true joints (the child's own, then one for each unexercised
+// bone up to the contracted parent). The extracted bones cut that chain at one of those joints,
+// and which one the weight overlap cannot tell (a foot bone that took in the toes matches the toes),
+// so an extracted joint is measured against the nearest joint of its chain.
 struct SkeletonComparison {
   std::vector<int32_t> match;     // J: the true bone with the largest weight overlap Σ_i w_ij·w_ib
   size_t exercised_edges = 0;     // edges of the contracted true tree
   size_t recovered_edges = 0;     // contracted edges that an extracted tree edge joins
   double edge_recovery = 0;       // recovered / exercised (1 when nothing is exercised)
-  double mean_joint_error = 0;    // over the recovered edges: |q_j − true joint| / rest diagonal
+  double mean_joint_error = 0;    // over the recovered edges: |q_j − nearest chain joint| / rest diagonal
   double max_joint_error = 0;
+  double strict_mean_joint_error = 0;  // the same against the child's own joint only
 };
 
 // Compares `rig` (its skin, parents and joints) with `truth` over the same vertices.
