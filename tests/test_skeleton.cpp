@@ -35,6 +35,36 @@ SkeletonComparison encode_and_compare(const MeshAnimation& a, const encoder::Tru
   return c;
 }
 
+// A true chain 0 -> 1 -> 2 along x (joints at x = 0, 1, 2) over four vertices: one on bone 0,
+// one on bone 1, two on bone 2. The extracted rig has two bones: A over vertex 0 and B over the
+// other three, so B matches true bone 2 and true bone 1 is contracted away. B's joint at x = 1 is
+// where the chain bends between A and B: nearest-on-chain error 0, own-joint error 1 / diagonal.
+TEST(SkeletonEvaluation, ContractedEdgeIsMeasuredAgainstTheNearestJointOfItsChain) {
+  encoder::TrueSkeleton truth;
+  truth.bone_count = 3;
+  truth.parents = {-1, 0, 1};
+  truth.joint_positions = {0, 0, 0, 1, 0, 0, 2, 0, 0};
+  truth.vertex_bones = {0, 0, 0, 0, 1, 0, 0, 0, 2, 0, 0, 0, 2, 0, 0, 0};
+  truth.vertex_weights = {1, 0, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0};
+  Rig rig;
+  rig.rest_positions = {0.5f, 0, 0, 1.5f, 0, 0, 2.5f, 0, 0, 3.5f, 0, 0};  // diagonal 3
+  rig.parents = {-1, 0};
+  rig.joints = {0, 0, 0, 1, 0, 0};
+  rig.skin_bones = {0, 0, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0};
+  rig.skin_weights = {1, 0, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0};
+  const SkeletonComparison c = compare_skeletons(rig, truth);
+  ASSERT_EQ(c.match, (std::vector<int32_t>{0, 2}));
+  EXPECT_EQ(c.exercised_edges, 1u);
+  EXPECT_EQ(c.recovered_edges, 1u);
+  EXPECT_NEAR(c.mean_joint_error, 0.0, 1e-12);
+  EXPECT_NEAR(c.strict_mean_joint_error, 1.0 / 3.0, 1e-6);  // |x = 1 − x = 2| over the diagonal
+  // Moved to x = 2.5, the joint is nearest bone 2's own joint, and both measures agree.
+  rig.joints[3] = 2.5f;
+  const SkeletonComparison d = compare_skeletons(rig, truth);
+  EXPECT_NEAR(d.mean_joint_error, 0.5 / 3.0, 1e-6);
+  EXPECT_NEAR(d.strict_mean_joint_error, 0.5 / 3.0, 1e-6);
+}
+
 TEST(SkeletonData, CesiumManRecoversTheTrueTree) {
   OSSIFY_REQUIRE_DATA(path, "gltf-CesiumMan/CesiumMan.glb", false);
   auto a = load_mesh_animation(path);
