@@ -5,10 +5,15 @@
 #include <benchmark/benchmark.h>
 
 #include <cmath>
+#include <cstdint>
 #include <cstdlib>
 #include <cstring>
 #include <map>
 #include <memory>
+
+#if defined(__x86_64__)
+#include <immintrin.h>
+#endif
 
 #include "../tests/rig_fixture.h"
 #include "ossify/formats/atomic_file.h"
@@ -74,20 +79,26 @@ void BM_SkinReference(benchmark::State& state) {
 }
 BENCHMARK(BM_SkinReference)->Arg(10000)->Arg(100000)->Arg(1000000)->Unit(benchmark::kMicrosecond);
 
+// range(2): the inner loop, 0 the best this CPU has (what users get), 1 AVX2/FMA forced.
 void BM_SkinFast(benchmark::State& state) {
   const size_t V = size_t(state.range(0));
   const Workload& w = workload(V);
   std::vector<float> out(3 * V), scratch(runtime::kFastSkinningScratchPerBone * w.palette.size());
   runtime::WorkerPool pool(int(state.range(1)));
   runtime::FastSkinningJob job{w.palette, w.rest, w.bones, w.unorm, out, scratch, &pool};
+  job.isa = state.range(2) == 0 ? runtime::SkinningIsa::kBest : runtime::SkinningIsa::kAvx2Fma;
+  if (!job.Validate()) {
+    state.SkipWithError("this CPU lacks the inner loop");
+    return;
+  }
   for (auto _ : state) {
     job.Run();
     benchmark::DoNotOptimize(out.data());
   }
   set_vertices(state, V);
-  state.SetLabel(runtime::FastSkinningJob::Isa());
+  state.SetLabel(runtime::FastSkinningJob::IsaName(job.isa));
 }
-BENCHMARK(BM_SkinFast)->ArgsProduct({{10000, 100000, 1000000}, {1, 2}})->Unit(benchmark::kMicrosecond)->UseRealTime();
+BENCHMARK(BM_SkinFast)->ArgsProduct({{10000, 100000, 1000000}, {1, 2}, {0, 1}})->Unit(benchmark::kMicrosecond)->UseRealTime();
 
 // The roofline: read 28 bytes and write 12 per vertex, as the skinning does, with nothing else.
 void BM_StreamCopy(benchmark::State& state) {
@@ -110,6 +121,47 @@ void BM_StreamCopy(benchmark::State& state) {
   set_vertices(state, V);
 }
 BENCHMARK(BM_StreamCopy)->ArgsProduct({{10000, 100000, 1000000}, {1, 2}})->Unit(benchmark::kMicrosecond)->UseRealTime();
+
+#if defined(__x86_64__)
+// The same bytes with non-temporal stores (docs/DESIGN.md §8's roofline): the written positions
+// skip the cache, so there is no read-for-ownership and the inputs stay cached. Reads every
+// bone and weight byte, copies the positions 8 vertices (96 bytes) at a time.
+__attribute__((target("avx2"))) void stream_copy_non_temporal(const Workload& w, float* out, size_t b, size_t e) {
+  __m256i seen = _mm256_setzero_si256();
+  size_t i = b;
+  // A prologue to the first 32-byte-aligned output group of 8 vertices.
+  for (; i < e && (reinterpret_cast<uintptr_t>(out + 3 * i) % 32 != 0); ++i)
+    for (int c = 0; c < 3; ++c) out[3 * i + size_t(c)] = w.rest[3 * i + size_t(c)];
+  for (; i + 8 <= e; i += 8) {
+    const __m256i* bones = reinterpret_cast<const __m256i*>(w.bones.data() + 4 * i);
+    const __m256i* weights = reinterpret_cast<const __m256i*>(w.unorm.data() + 4 * i);
+    seen = _mm256_xor_si256(seen, _mm256_xor_si256(_mm256_xor_si256(_mm256_loadu_si256(bones), _mm256_loadu_si256(bones + 1)),
+                                                   _mm256_xor_si256(_mm256_loadu_si256(weights), _mm256_loadu_si256(weights + 1))));
+    for (int c = 0; c < 3; ++c) _mm256_stream_ps(out + 3 * i + 8 * size_t(c), _mm256_loadu_ps(w.rest.data() + 3 * i + 8 * size_t(c)));
+  }
+  for (; i < e; ++i)
+    for (int c = 0; c < 3; ++c) out[3 * i + size_t(c)] = w.rest[3 * i + size_t(c)];
+  _mm_sfence();
+  benchmark::DoNotOptimize(seen);
+}
+
+void BM_StreamCopyNonTemporal(benchmark::State& state) {
+  if (!__builtin_cpu_supports("avx2")) {
+    state.SkipWithError("no AVX2");
+    return;
+  }
+  const size_t V = size_t(state.range(0));
+  const Workload& w = workload(V);
+  std::vector<float> out(3 * V);
+  runtime::WorkerPool pool(int(state.range(1)));
+  for (auto _ : state) {
+    pool.run(V, [&](size_t b, size_t e) { stream_copy_non_temporal(w, out.data(), b, e); });
+    benchmark::DoNotOptimize(out.data());
+  }
+  set_vertices(state, V);
+}
+BENCHMARK(BM_StreamCopyNonTemporal)->ArgsProduct({{10000, 100000, 1000000}, {1, 2}})->Unit(benchmark::kMicrosecond)->UseRealTime();
+#endif
 
 runtime::GpuContext* gpu() {
   static std::unique_ptr<runtime::GpuContext> ctx = [] {

@@ -204,7 +204,9 @@ RandomSkin random_skin(size_t V, size_t J, uint32_t seed) {
 }  // namespace
 
 TEST(FastSkinning, MatchesTheReferenceOnOneAndTwoThreads) {
-  for (size_t V : {1u, 7u, 5000u, 20000u}) {
+  // Sizes around the 4-vertex groups and 64-vertex blocks of the AVX-512 loop, and above the
+  // 4096 vertices where the pool splits the work.
+  for (size_t V : {1u, 3u, 4u, 5u, 7u, 63u, 64u, 65u, 68u, 131u, 5000u, 20001u}) {
     RandomSkin s = random_skin(V, 37, uint32_t(V));
     for (size_t i = 0; i < V; ++i) {
       uint32_t sum = 0;
@@ -214,13 +216,26 @@ TEST(FastSkinning, MatchesTheReferenceOnOneAndTwoThreads) {
     std::vector<float> ref(3 * V), fast(3 * V, -1), scratch(runtime::kFastSkinningScratchPerBone * 37);
     runtime::SkinningJob reference{s.palette, s.rest, s.bones, s.weights, ref};
     ASSERT_TRUE(reference.Run());
-    for (int threads : {1, 2}) {
-      runtime::WorkerPool pool(threads);
-      runtime::FastSkinningJob job{s.palette, s.rest, s.bones, s.unorm, fast, scratch, &pool};
-      ASSERT_TRUE(job.Run());
-      for (size_t n = 0; n < 3 * V; ++n)
-        ASSERT_NEAR(fast[n], ref[n], 1e-6 * std::max(1.0f, std::fabs(ref[n])))
-            << "coordinate " << n << " of " << V << " vertices, " << threads << " threads, " << runtime::FastSkinningJob::Isa();
+    for (runtime::SkinningIsa isa : {runtime::SkinningIsa::kBest, runtime::SkinningIsa::kAvx512, runtime::SkinningIsa::kAvx2Fma,
+                                     runtime::SkinningIsa::kScalar}) {
+      if (!runtime::FastSkinningJob::Supports(isa)) {
+        std::printf("FastSkinning: this CPU has no %s, not tested\n", isa == runtime::SkinningIsa::kAvx512 ? "AVX-512" : "AVX2/FMA");
+        continue;
+      }
+      for (int threads : {1, 2}) {
+        runtime::WorkerPool pool(threads);
+        // Every scratch alignment: the job aligns the palette inside it.
+        std::vector<float> padded(scratch.size() + 3);
+        std::span<float> unaligned(padded.data() + (V % 4), scratch.size());
+        std::fill(fast.begin(), fast.end(), -1.0f);
+        runtime::FastSkinningJob job{s.palette, s.rest, s.bones, s.unorm, fast, unaligned, &pool};
+        job.isa = isa;
+        ASSERT_TRUE(job.Run());
+        for (size_t n = 0; n < 3 * V; ++n)
+          ASSERT_NEAR(fast[n], ref[n], 1e-6 * std::max(1.0f, std::fabs(ref[n])))
+              << "coordinate " << n << " of " << V << " vertices, " << threads << " threads, "
+              << runtime::FastSkinningJob::IsaName(isa);
+      }
     }
   }
 }
@@ -229,7 +244,13 @@ TEST(FastSkinning, RejectsBadSpansAndNeverReadsOutsideThePalette) {
   RandomSkin s = random_skin(16, 3, 1);
   std::vector<float> out(3 * 16), scratch(runtime::kFastSkinningScratchPerBone * 3);
   s.bones[5] = 999;  // clamps to the last bone (ASan would catch a read past the scratch)
+  s.bones[62] = 65535;
   runtime::FastSkinningJob job{s.palette, s.rest, s.bones, s.unorm, out, scratch};
+  for (runtime::SkinningIsa isa : {runtime::SkinningIsa::kAvx512, runtime::SkinningIsa::kAvx2Fma, runtime::SkinningIsa::kScalar}) {
+    job.isa = isa;
+    EXPECT_EQ(job.Run(), runtime::FastSkinningJob::Supports(isa)) << runtime::FastSkinningJob::IsaName(isa);
+  }
+  job.isa = runtime::SkinningIsa::kBest;
   EXPECT_TRUE(job.Run());
   std::vector<float> small_scratch(10);
   runtime::FastSkinningJob bad{s.palette, s.rest, s.bones, s.unorm, out, small_scratch};

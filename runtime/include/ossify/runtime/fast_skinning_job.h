@@ -1,8 +1,9 @@
 // The CPU fast path for linear-blend skinning. Same maths as SkinningJob, with the layout a
 // streaming pass wants: 12-byte positions in, 8-byte bone indices, 8-byte unorm16 weights, 12-byte
 // positions out (40 bytes per vertex, the roofline in docs/DESIGN.md §8). Each vertex blends its
-// four bones' matrices with AVX2/FMA when the CPU has them (checked once at run time), else with
-// the scalar loop. A plain struct of caller-owned spans; Run() allocates nothing.
+// four bones' matrices with the widest vector unit the CPU has (AVX-512, else AVX2/FMA, checked
+// once at run time), else with the scalar loop. A plain struct of caller-owned spans; Run()
+// allocates nothing.
 // Index letters: i vertex, j bone.
 #pragma once
 
@@ -18,6 +19,10 @@ namespace ossify::runtime {
 // Floats of scratch the job needs per bone (the palette, repacked as column pairs).
 inline constexpr size_t kFastSkinningScratchPerBone = 32;
 
+// Which inner loop a FastSkinningJob runs. kBest picks the widest the CPU supports; the others
+// force one (tests compare each with the reference).
+enum class SkinningIsa : uint8_t { kBest, kAvx512, kAvx2Fma, kScalar };
+
 struct FastSkinningJob {
   std::span<const Matrix3x4> palette;     // J, non-empty
   std::span<const float> rest_positions;  // V x 3
@@ -26,16 +31,24 @@ struct FastSkinningJob {
   std::span<float> out_positions;         // V x 3, written
   std::span<float> scratch;               // >= kFastSkinningScratchPerBone · J floats
   WorkerPool* pool = nullptr;             // optional: split the vertices over its threads
+  SkinningIsa isa = SkinningIsa::kBest;
 
-  // True when the palette is non-empty and every span has the size its comment states.
+  // True when the palette is non-empty, every span has the size its comment states, and this
+  // CPU supports `isa`.
   bool Validate() const;
 
   // Skins every vertex; returns Validate(). The result matches SkinningJob on the same weights
   // (divided by 65535) to float rounding.
   bool Run() const;
 
-  // Which inner loop Run() uses on this CPU: "avx2+fma" or "scalar".
+  // Which inner loop Run() uses on this CPU by default: "avx512", "avx2+fma" or "scalar".
   static const char* Isa();
+  // Whether this CPU can run `isa` (kBest and kScalar always).
+  static bool Supports(SkinningIsa isa);
+  // kBest resolved to the loop it stands for on this CPU; any other value unchanged.
+  static SkinningIsa Resolve(SkinningIsa isa);
+  // The name of Resolve(isa), as Isa() spells it.
+  static const char* IsaName(SkinningIsa isa);
 };
 
 // The unorm16 weights this job reads (shared with the GPU path and the glTF export).
