@@ -34,6 +34,9 @@ TEST(Cli, UsageErrorsExitTwo) {
   r = run_cli("info x --fps abc");
   EXPECT_EQ(r.exit_code, 2);
   EXPECT_NE(r.err.find("--fps"), std::string::npos);
+  r = run_cli("encode x --joint-regularization -1");
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("--joint-regularization"), std::string::npos);
   EXPECT_EQ(run_cli("--help").exit_code, 0);
 }
 
@@ -111,7 +114,7 @@ TEST(CliData, InfoHorseGallop) {
 TEST(Cli, EncodeWritesARigThatInfoDescribes) {
   ScratchDir dir;
   write_tiny_sequence(dir, "seq");
-  auto r = run_cli("encode " + q(dir / "seq") + " --bones 2 -o " + q(dir / "tiny.oss") + " --json");
+  auto r = run_cli("encode " + q(dir / "seq") + " --bones 2 --joint-regularization 0.1 -o " + q(dir / "tiny.oss") + " --json");
   ASSERT_EQ(r.exit_code, 0) << r.err;
   EXPECT_NE(r.out.find("\"bones\":2"), std::string::npos) << r.out;
   EXPECT_NE(r.out.find("\"file_bytes\":"), std::string::npos) << r.out;

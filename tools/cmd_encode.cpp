@@ -14,7 +14,8 @@ namespace ossify::cli {
 int run_encode(int argc, char** argv) {
   std::set<std::string> values = kInputOptions;
   values.insert({"--bones", "--tolerance", "--max-influences", "--refine", "--threads", "--stop-after", "-o",
-                 "--position-tolerance", "--rotation-bits", "--translation-tolerance", "--weight-bits", "--quant-budget"});
+                 "--position-tolerance", "--rotation-bits", "--translation-tolerance", "--weight-bits", "--quant-budget",
+                 "--joint-regularization"});
   auto args = parse_or_report("encode", argc, argv, values, {"--weld", "--no-locality", "--lossless", "--thorough"});
   if (!args) return 2;
   if (args->positional().size() != 1) {
@@ -34,6 +35,8 @@ int run_encode(int argc, char** argv) {
   eo.threads = int(args->integer("--threads", 0, 0, 256));
   eo.enforce_locality = !args->has("--no-locality");
   eo.thorough_refine = args->has("--thorough");
+  eo.skeleton.joint_regularization =
+      args->number("--joint-regularization", eo.skeleton.joint_regularization, 0.0, 1e6);
   const std::string stop = args->get("--stop-after");
   if (!stop.empty() && stop != "clustering") {
     std::fprintf(stderr, "ossify encode: --stop-after takes 'clustering'\n");
