@@ -256,4 +256,19 @@ TEST(ClusteringData, CheburashkaClustersFollowTrueBones) {
   // on this smoothly weighted rig (see docs/encoder.md). These floors guard what it does reach.
   EXPECT_GE(pure_area / all_area, 0.70);
   EXPECT_GE(worst, 0.30);
+  // Why: the partition by dominant true bone fits rigid motion worse than the clustering does
+  // (measured 4x the error), so the paper's objective, minimised here, does not prefer it.
+  std::vector<uint32_t> truth_labels(a->triangle_count());
+  for (size_t t = 0; t < a->triangle_count(); ++t) {
+    std::vector<double> s(size_t(cols), 0);
+    for (int m = 0; m < 3; ++m)
+      for (int c = 0; c < cols; ++c) s[size_t(c)] += W[a->triangles[3 * t + size_t(m)] * size_t(cols) + size_t(c)];
+    truth_labels[t] = uint32_t(std::max_element(s.begin(), s.end()) - s.begin());
+  }
+  const auto truth_fit = fit_cluster_transforms(*a, truth_labels, size_t(cols));
+  double truth_error = 0;
+  for (size_t t = 0; t < a->triangle_count(); ++t) truth_error += triangle_error(*a, t, truth_fit, size_t(cols), truth_labels[t]);
+  const double ours = std::accumulate(r->errors.begin(), r->errors.end(), 0.0);
+  std::printf("cheburashka rigid error: clustering %.4g, partition by dominant true bone %.4g\n", ours, truth_error);
+  EXPECT_LT(ours, truth_error);
 }
