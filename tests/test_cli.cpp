@@ -129,6 +129,12 @@ TEST(Cli, EncodeWritesARigThatInfoDescribes) {
                             "\"position_bits\":", "\"fps\":30"})
     EXPECT_NE(r.out.find(field), std::string::npos) << field << " missing from " << r.out;
 
+  // --attach-joints reports the error before attaching.
+  r = run_cli("encode " + q(dir / "seq") + " --bones 2 --attach-joints --json");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_NE(r.out.find("\"erms_unattached\":"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("\"attach_joints\":"), std::string::npos) << r.out;
+
   // A corrupt rig is refused with the file's name and the reason.
   std::string bytes = test::read_text(dir / "tiny.oss");
   bytes[bytes.size() - 1] ^= 0x55;

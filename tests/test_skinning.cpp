@@ -172,6 +172,70 @@ TEST(Skeleton, ChainOfHingesIsRecovered) {
   }
 }
 
+// The largest change over the frames of any bone's local translation (parent-relative, at the
+// joint), over the rest diagonal: 0 when every joint stays attached (fixed bone lengths).
+double local_translation_drift(const Rig& rig) {
+  const size_t J = rig.bone_count(), F = rig.frame_count();
+  std::vector<float> l_rot(4 * J), l_trans(3 * J), first(3 * J);
+  double worst = 0;
+  for (size_t k = 0; k < F; ++k) {
+    global_to_local<float>(rig.parents, rig.joints, std::span(&rig.rotations[4 * k * J], 4 * J),
+                           std::span(&rig.translations[3 * k * J], 3 * J), l_rot, l_trans);
+    if (k == 0) first = l_trans;
+    for (size_t j = 0; j < J; ++j) {
+      if (rig.parents[j] < 0) continue;
+      double d2 = 0;
+      for (int c = 0; c < 3; ++c) d2 += std::pow(double(l_trans[3 * j + size_t(c)]) - first[3 * j + size_t(c)], 2);
+      worst = std::max(worst, std::sqrt(d2));
+    }
+  }
+  return worst / bounding_box_diagonal(rig.rest_positions);
+}
+
+TEST(JointAttachment, ExactHingedTubeStaysExactWithFixedBoneLengths) {
+  MeshAnimation a = test::jointed_tube(3, 10);
+  EncodeOptions o;
+  o.bones = 3;
+  auto free = encode(a, o);
+  o.attach_joints = true;
+  auto attached = encode(a, o);
+  ASSERT_TRUE(free && attached);
+  ASSERT_TRUE(attached->joint_refit.has_value());
+  std::printf("hinged tube: erms %.3g free, %.3g attached; local translations drift %.2g of the diagonal "
+              "(%.2g free)\n",
+              free->metrics.erms, attached->metrics.erms, local_translation_drift(attached->rig),
+              local_translation_drift(free->rig));
+  // A rigid articulated motion meets the constraint already: attaching keeps the fit near exact
+  // (erms is in thousandths of the diagonal; measured 0.0029 free, 0.0053 attached).
+  EXPECT_LT(attached->metrics.erms, 0.01);
+  EXPECT_LT(local_translation_drift(attached->rig), 1e-6);
+  EXPECT_NEAR(attached->free_erms, free->metrics.erms, 1e-4);  // double transforms against the float rig
+  const auto& trace = attached->joint_refit->squared_error;
+  for (size_t n = 1; n < trace.size(); ++n) EXPECT_LE(trace[n], trace[n - 1]) << "iteration " << n;
+}
+
+TEST(JointAttachment, RejectsASkeletonOutOfOrder) {
+  MeshAnimation a = test::jointed_tube(2, 4);
+  std::vector<uint32_t> labels(a.triangle_count(), 0);
+  for (size_t t = labels.size() / 2; t < labels.size(); ++t) labels[t] = 1;
+  auto tr = fit_cluster_transforms(a, labels, 2);
+  SkinningOptions so;
+  SkinWeights skin = solve_skin_weights(a, labels, 2, tr, so);
+  AttachedJoints child_first{{1, -1}, {1, 0, 0, 1, 0, 0}, {0, 1}};
+  auto r = attach_joints(a, labels, 2, child_first, tr, skin, so);
+  ASSERT_FALSE(r);
+  EXPECT_NE(r.message().find("before its parent"), std::string::npos) << r.message();
+  AttachedJoints two_roots{{-1, -1}, {1, 0, 0, 1, 0, 0}, {0, 1}};
+  r = attach_joints(a, labels, 2, two_roots, tr, skin, so);
+  ASSERT_FALSE(r);
+  EXPECT_NE(r.message().find("one root"), std::string::npos) << r.message();
+  AttachedJoints short_joints{{-1, 0}, {1, 0, 0}, {0, 1}};
+  EXPECT_FALSE(attach_joints(a, labels, 2, short_joints, tr, skin, so));
+  AttachedJoints fine{{-1, 0}, {1, 0, 0, 1, 0, 0}, {0, 1}};
+  ASSERT_TRUE(attach_joints(a, labels, 2, fine, tr, skin, so));
+  EXPECT_LT(joint_detachment(fine, tr, 2), 1e-9);
+}
+
 TEST(Skeleton, StarOfFourLimbsIsRecovered) {
   std::vector<float> pivots;
   MeshAnimation a = test::star_sheet(16, &pivots);
@@ -346,6 +410,39 @@ TEST(SkinningData, HorseGallopAtThirtyBonesBeatsDemBones) {
               root, 100 * std::sqrt(off2 / diag2), subtrees.size());
   EXPECT_LT(std::sqrt(off2 / diag2), 0.1);
   EXPECT_GE(subtrees.size(), 2u);
+  for (size_t j = 0; j < r->rig.bone_count(); ++j)
+    for (int c = 0; c < 3; ++c) {
+      EXPECT_GE(r->rig.joints[3 * j + size_t(c)], lo[c]) << "bone " << j;
+      EXPECT_LE(r->rig.joints[3 * j + size_t(c)], hi[c]) << "bone " << j;
+    }
+}
+
+TEST(SkinningData, HorseGallopWithAttachedJoints) {
+  OSSIFY_REQUIRE_DATA(dir, "horse-gallop", true);
+  auto a = load_mesh_animation(dir);
+  ASSERT_TRUE(a) << a.message();
+  EncodeOptions o;
+  o.bones = 30;
+  o.attach_joints = true;
+  auto r = encode(*a, o);
+  ASSERT_TRUE(r) << r.message();
+  expect_valid_skin(r->rig);
+  ASSERT_TRUE(r->joint_refit.has_value());
+  const double drift = local_translation_drift(r->rig);
+  auto bytes = encode_rig_file_smallest_within_budget(r->rig, *a, 0.02);
+  ASSERT_TRUE(bytes) << bytes.message();
+  const SizeMetrics size = size_metrics(bytes->bytes.size(), a->frame_count(), a->vertex_count(), a->triangle_count());
+  std::printf("horse-gallop 30 bones, joints attached: erms %.4f (%.4f before attaching), %d iterations, "
+              "local translations drift %.2g of the diagonal, file %.1f:1\n",
+              r->metrics.erms, r->free_erms, r->joint_refit->iterations, drift, size.ratio);
+  EXPECT_LT(drift, 1e-5);  // fixed bone lengths, to float round-off
+  const auto& trace = r->joint_refit->squared_error;
+  for (size_t n = 1; n < trace.size(); ++n) EXPECT_LE(trace[n], trace[n - 1]) << "iteration " << n;
+  // What attaching costs: measured 1.049 -> 1.379 erms.
+  EXPECT_LT(r->metrics.erms, 1.45);
+  EXPECT_GE(size.ratio, 60.0);
+  float lo[3] = {1e30f, 1e30f, 1e30f}, hi[3] = {-1e30f, -1e30f, -1e30f};
+  for (size_t i = 0; i < a->rest.size(); ++i) lo[i % 3] = std::min(lo[i % 3], a->rest[i]), hi[i % 3] = std::max(hi[i % 3], a->rest[i]);
   for (size_t j = 0; j < r->rig.bone_count(); ++j)
     for (int c = 0; c < 3; ++c) {
       EXPECT_GE(r->rig.joints[3 * j + size_t(c)], lo[c]) << "bone " << j;

@@ -16,7 +16,7 @@ int run_encode(int argc, char** argv) {
   values.insert({"--bones", "--tolerance", "--max-influences", "--refine", "--threads", "--stop-after", "-o",
                  "--position-tolerance", "--rotation-bits", "--translation-tolerance", "--weight-bits", "--quant-budget",
                  "--joint-regularization"});
-  auto args = parse_or_report("encode", argc, argv, values, {"--weld", "--no-locality", "--lossless", "--thorough"});
+  auto args = parse_or_report("encode", argc, argv, values, {"--weld", "--no-locality", "--lossless", "--thorough", "--attach-joints"});
   if (!args) return 2;
   if (args->positional().size() != 1) {
     std::fprintf(stderr, "ossify encode: expected one INPUT\n");
@@ -35,6 +35,7 @@ int run_encode(int argc, char** argv) {
   eo.threads = int(args->integer("--threads", 0, 0, 256));
   eo.enforce_locality = !args->has("--no-locality");
   eo.thorough_refine = args->has("--thorough");
+  eo.attach_joints = args->has("--attach-joints");
   eo.skeleton.joint_regularization =
       args->number("--joint-regularization", eo.skeleton.joint_regularization, 0.0, 1e6);
   const std::string stop = args->get("--stop-after");
@@ -122,6 +123,8 @@ int run_encode(int argc, char** argv) {
         .field("erms_paper", result->paper_erms)
         .field("refine_iterations", result->refine.iterations)
         .field("root", size_t(0));
+    if (result->joint_refit)
+      j.field("erms_unattached", result->free_erms).field("attach_iterations", result->joint_refit->iterations);
     j.key("parents").begin_array();
     for (int32_t p : rig.parents) j.value(int(p));
     j.end_array();
@@ -131,6 +134,7 @@ int run_encode(int argc, char** argv) {
         .field("skinning", result->time.skinning)
         .field("refine", result->time.refine)
         .field("skeleton", result->time.skeleton)
+        .field("attach_joints", result->time.attach_joints)
         .field("write", write_s)
         .field("total", load_s + result->time.total + write_s)
         .end_object();
@@ -160,6 +164,9 @@ int run_encode(int argc, char** argv) {
     std::printf("  time: load %.3f s, clustering %.3f s, skinning %.3f s, refine %.3f s (%d iterations), skeleton %.4f s\n",
                 load_s, result->time.clustering, result->time.skinning, result->time.refine, result->refine.iterations,
                 result->time.skeleton);
+    if (result->joint_refit)
+      std::printf("  joints attached in %.3f s (%d iterations): erms %.4f before\n", result->time.attach_joints,
+                  result->joint_refit->iterations, result->free_erms);
   }
   return 0;
 }

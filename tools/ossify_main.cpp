@@ -16,7 +16,7 @@ const char* kUsage =
     "  convert INPUT [--rest REST.obj] [--fps F] [--clip ...] [--weld] -o (X.pc2 | X.mdd | DIR/) [--json]\n"
     "  encode  INPUT [--rest REST.obj] [--bones N | --tolerance E] [--max-influences 1..4] [--refine ITERS]\n"
     "          [--threads N] [--fps F] [--clip ...] [--weld] [--no-locality] [--thorough] [--joint-regularization R]\n"
-    "          [--stop-after clustering]\n"
+    "          [--attach-joints] [--stop-after clustering]\n"
     "          [-o OUT.oss [--lossless | --position-tolerance T --rotation-bits B --translation-tolerance T\n"
     "          --weight-bits B]] [--json]\n"
     "  eval    OUT.oss INPUT [--rest REST.obj] [--fps F] [--clip ...] [--gpu | --cpu] [--egl-platform auto|device|surfaceless]\n"

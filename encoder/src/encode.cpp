@@ -153,6 +153,20 @@ Result<EncodeResult> encode(const MeshAnimation& input, const EncodeOptions& o, 
   Skeleton sk = build_skeleton(a, fit.skin, J, fit.transforms, o.skeleton);
   out.time.skeleton = seconds_since(t);
   out.joined_components = sk.joined_components;
+  if (o.attach_joints && !o.stop_after_clustering && J > 1) {
+    t = std::chrono::steady_clock::now();
+    SkinningOptions so;
+    so.max_influences = o.max_influences;
+    so.enforce_locality = o.enforce_locality;
+    so.threads = o.threads;
+    AttachedJoints attached{sk.parents, sk.joints, sk.order};
+    auto refit = encoder::attach_joints(a, fit.labels, J, attached, fit.transforms, fit.skin, so, 20, 1e-3, progress);
+    if (!refit) return refit.error();
+    sk.joints = attached.joints;  // the refit moves them too
+    out.free_erms = erms_of(a, refit->free_squared_error, diag);
+    out.joint_refit = std::move(*refit);
+    out.time.attach_joints = seconds_since(t);
+  }
   std::vector<uint32_t> new_index(J);
   for (size_t n = 0; n < J; ++n) new_index[sk.order[n]] = uint32_t(n);
   Rig& rig = out.rig;
@@ -167,9 +181,9 @@ Result<EncodeResult> encode(const MeshAnimation& input, const EncodeOptions& o, 
   rig.source_name = a.name;
   {
     char settings[160];
-    std::snprintf(settings, sizeof settings, "ossify encode bones=%zu max_influences=%d refine=%d locality=%s%s", J,
+    std::snprintf(settings, sizeof settings, "ossify encode bones=%zu max_influences=%d refine=%d locality=%s%s%s", J,
                   o.max_influences, o.refine_iterations, o.enforce_locality ? "on" : "off",
-                  o.thorough_refine ? " thorough" : "");
+                  o.thorough_refine ? " thorough" : "", o.attach_joints ? " attach-joints" : "");
     rig.encoder_settings = settings;
   }
   rig.skin_bones.resize(4 * V);

@@ -5,6 +5,7 @@
 #include <vector>
 
 #include "ossify/encoder/face_clustering.h"
+#include "ossify/encoder/joint_attachment.h"
 #include "ossify/encoder/refinement.h"
 #include "ossify/encoder/skeleton.h"
 #include "ossify/formats/metrics.h"
@@ -25,6 +26,9 @@ struct EncodeOptions {
   int refine_iterations = 40; // 0: the paper's pipeline alone
   bool enforce_locality = true;
   bool thorough_refine = false;  // RefineOptions::thorough
+  // attach_joints() after the skeleton: every child's joint stays on its parent in every frame
+  // (fixed bone lengths), at some cost in error. Off by default.
+  bool attach_joints = false;
   bool stop_after_clustering = false;  // rig has bones and one rigid bone per triangle's vertices
   int threads = 0;
   ClusteringOptions clustering;  // target_clusters and threads are set from the fields above
@@ -32,7 +36,7 @@ struct EncodeOptions {
 };
 
 struct EncodeTimings {
-  double clustering = 0, skinning = 0, refine = 0, skeleton = 0, total = 0;
+  double clustering = 0, skinning = 0, refine = 0, skeleton = 0, attach_joints = 0, total = 0;
 };
 
 struct EncodeResult {
@@ -41,6 +45,8 @@ struct EncodeResult {
   double paper_erms = 0;           // erms before refinement (the paper's pipeline)
   EncodeTimings time;
   RefineReport refine;
+  std::optional<JointRefitReport> joint_refit;  // with EncodeOptions::attach_joints
+  double free_erms = 0;            // with attach_joints: erms before the joints were attached
   int lloyd_moves = 0;
   int joined_components = 0;
   std::vector<std::pair<int, double>> tolerance_search;  // (bones, erms) tried by --tolerance

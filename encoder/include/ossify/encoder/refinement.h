@@ -59,4 +59,9 @@ Result<RefineReport> refine_rig(const MeshAnimation& animation, std::vector<uint
                                 std::vector<RigidTransform>& transforms, SkinWeights& skin, const RefineOptions& options,
                                 const ProgressFn& progress = {});
 
+// Each triangle goes to the bone with the most weight over its three vertices; a bone that would
+// lose every triangle keeps its old ones (`labels`, T). The locality rule's seeds.
+std::vector<uint32_t> relabel_triangles(const MeshAnimation& animation, const SkinWeights& skin, size_t bone_count,
+                                        const std::vector<uint32_t>& labels);
+
 }  // namespace ossify::encoder
