@@ -7,6 +7,7 @@
 #include "ossify/encoder/skin_weights.h"
 #include "ossify/formats/load_animation.h"
 #include "ossify/formats/rig_pose.h"
+#include "../encoder/src/row_product.h"
 #include "synthetic.h"
 #include "ossify/formats/rig_file.h"
 #include "ossify/formats/rig_reconstruction.h"
@@ -143,6 +144,27 @@ TEST(Skinning, DeterministicAtAnyThreadCount) {
   EXPECT_EQ(one->rig.skin_bones, two->rig.skin_bones);
   EXPECT_EQ(one->rig.skin_weights, two->rig.skin_weights);
   EXPECT_EQ(one->rig.rotations, two->rig.rotations);
+}
+
+// The weight solver's H = P Q, whichever vector loop this CPU runs, against a plain triple loop,
+// at row counts around its 4-row blocks and column counts around its 8- and 16-column blocks.
+TEST(RowProduct, MatchesAPlainProductAtEveryBlockEdge) {
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<double> u(-1, 1);
+  for (size_t rows : {1u, 3u, 4u, 5u, 8u, 9u})
+    for (size_t cols : {8u, 16u, 24u, 32u, 40u})
+      for (size_t depth : {1u, 12u, 577u}) {
+        std::vector<double> P(rows * depth), Q(depth * cols), H(rows * cols, -7);
+        for (double& x : P) x = u(rng);
+        for (double& x : Q) x = u(rng);
+        detail::row_product(P.data(), rows, depth, Q.data(), cols, H.data());
+        for (size_t r = 0; r < rows; ++r)
+          for (size_t c = 0; c < cols; ++c) {
+            double want = 0;
+            for (size_t d = 0; d < depth; ++d) want += P[r * depth + d] * Q[d * cols + c];
+            ASSERT_NEAR(H[r * cols + c], want, 1e-12 * double(depth)) << rows << "x" << depth << "x" << cols << " at " << r << "," << c;
+          }
+      }
 }
 
 TEST(Skeleton, ChainOfHingesIsRecovered) {

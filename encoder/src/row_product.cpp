@@ -64,8 +64,65 @@ __attribute__((target("avx2,fma"))) void row_product_avx2(const double* P, size_
   }
 }
 
+// The same blocking with 512-bit registers: four rows against sixteen columns (eight where only
+// eight are left). Each lane still accumulates its dot product in depth order with FMAs, so the
+// result is bit for bit the AVX2 one, and the rig does not depend on the CPU.
+// GCC 12's AVX-512 headers trip -Wmaybe-uninitialized on their own _mm512_undefined_*() (GCC bug
+// 105593).
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+__attribute__((target("avx512f,avx2,fma"))) void row_product_avx512(const double* P, size_t rows, size_t depth,
+                                                                     const double* Q, size_t cols, double* H) {
+  size_t r = 0;
+  for (; r + 4 <= rows; r += 4) {
+    const double* p0 = P + r * depth;
+    const double* p1 = p0 + depth;
+    const double* p2 = p1 + depth;
+    const double* p3 = p2 + depth;
+    size_t c = 0;
+    for (; c + 16 <= cols; c += 16) {
+      __m512d a0 = _mm512_setzero_pd(), b0 = a0, a1 = a0, b1 = a0, a2 = a0, b2 = a0, a3 = a0, b3 = a0;
+      for (size_t d = 0; d < depth; ++d) {
+        const __m512d q0 = _mm512_loadu_pd(Q + d * cols + c), q1 = _mm512_loadu_pd(Q + d * cols + c + 8);
+        __m512d x = _mm512_set1_pd(p0[d]);
+        a0 = _mm512_fmadd_pd(x, q0, a0), b0 = _mm512_fmadd_pd(x, q1, b0);
+        x = _mm512_set1_pd(p1[d]);
+        a1 = _mm512_fmadd_pd(x, q0, a1), b1 = _mm512_fmadd_pd(x, q1, b1);
+        x = _mm512_set1_pd(p2[d]);
+        a2 = _mm512_fmadd_pd(x, q0, a2), b2 = _mm512_fmadd_pd(x, q1, b2);
+        x = _mm512_set1_pd(p3[d]);
+        a3 = _mm512_fmadd_pd(x, q0, a3), b3 = _mm512_fmadd_pd(x, q1, b3);
+      }
+      double* h = H + r * cols + c;
+      _mm512_storeu_pd(h, a0), _mm512_storeu_pd(h + 8, b0);
+      _mm512_storeu_pd(h + cols, a1), _mm512_storeu_pd(h + cols + 8, b1);
+      _mm512_storeu_pd(h + 2 * cols, a2), _mm512_storeu_pd(h + 2 * cols + 8, b2);
+      _mm512_storeu_pd(h + 3 * cols, a3), _mm512_storeu_pd(h + 3 * cols + 8, b3);
+    }
+    for (; c < cols; c += 8) {
+      __m512d a0 = _mm512_setzero_pd(), a1 = a0, a2 = a0, a3 = a0;
+      for (size_t d = 0; d < depth; ++d) {
+        const __m512d q = _mm512_loadu_pd(Q + d * cols + c);
+        a0 = _mm512_fmadd_pd(_mm512_set1_pd(p0[d]), q, a0);
+        a1 = _mm512_fmadd_pd(_mm512_set1_pd(p1[d]), q, a1);
+        a2 = _mm512_fmadd_pd(_mm512_set1_pd(p2[d]), q, a2);
+        a3 = _mm512_fmadd_pd(_mm512_set1_pd(p3[d]), q, a3);
+      }
+      double* h = H + r * cols + c;
+      _mm512_storeu_pd(h, a0), _mm512_storeu_pd(h + cols, a1), _mm512_storeu_pd(h + 2 * cols, a2), _mm512_storeu_pd(h + 3 * cols, a3);
+    }
+  }
+  if (r < rows) row_product_avx2(P + r * depth, rows - r, depth, Q, cols, H + r * cols);
+}
+#pragma GCC diagnostic pop
+
 bool has_avx2_fma() {
   static const bool yes = __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
+  return yes;
+}
+
+bool has_avx512() {
+  static const bool yes = has_avx2_fma() && __builtin_cpu_supports("avx512f");
   return yes;
 }
 #endif
@@ -74,6 +131,7 @@ bool has_avx2_fma() {
 
 void row_product(const double* P, size_t rows, size_t depth, const double* Q, size_t cols, double* H) {
 #ifdef OSSIFY_ROW_PRODUCT_X86
+  if (has_avx512()) return row_product_avx512(P, rows, depth, Q, cols, H);
   if (has_avx2_fma()) return row_product_avx2(P, rows, depth, Q, cols, H);
 #endif
   row_product_portable(P, rows, depth, Q, cols, H);
