@@ -18,13 +18,17 @@ using encoder::compare_skeletons;
 using encoder::SkeletonComparison;
 
 SkeletonComparison encode_and_compare(const MeshAnimation& a, const encoder::TrueSkeleton& truth, int bones,
-                                      const char* label, double* stage_s = nullptr) {
+                                      const char* label, double* stage_s = nullptr, bool attach_joints = false) {
   encoder::EncodeOptions o;
   o.bones = bones;
+  o.attach_joints = attach_joints;
   auto r = encoder::encode(a, o);
   EXPECT_TRUE(r) << r.message();
   if (!r) return {};
   const SkeletonComparison c = compare_skeletons(r->rig, truth);
+  if (attach_joints) {
+    EXPECT_LT(r->metrics.erms, 2.0) << label;
+  }
   std::printf("%s, %d bones: %zu of %zu true edges recovered (%.0f%%), joint error mean %.2f%% (own joint only %.2f%%) max %.2f%% of the diagonal, "
               "skeleton stage %.4f s, erms %.3f\n",
               label, bones, c.recovered_edges, c.exercised_edges, 100 * c.edge_recovery, 100 * c.mean_joint_error,
@@ -103,6 +107,23 @@ TEST(SkeletonData, FoxEveryClip) {
     EXPECT_GE(c.edge_recovery, floor.edges) << label;
     EXPECT_LE(c.mean_joint_error, floor.joint_error) << label;
   }
+}
+
+// --attach-joints on the Fox's walk, where attaching by refitted rotations alone twisted bones
+// about joints they do not turn on (erms 3.1) and the joint moves, unbounded, flew joints off by
+// hundreds of diagonals. Measured: erms 1.57, joint error 3.5%, 13 of 13 edges.
+TEST(SkeletonData, FoxWalkWithAttachedJoints) {
+  OSSIFY_REQUIRE_DATA(path, "gltf-Fox/Fox.glb", false);
+  LoadOptions lo;
+  lo.clip = "1";
+  lo.weld = true;
+  auto a = load_mesh_animation(path, lo);
+  ASSERT_TRUE(a) << a.message();
+  const auto truth = encoder::true_skeleton_from_reference(a->reference);
+  const SkeletonComparison c = encode_and_compare(*a, truth, 24, "Fox Walk, joints attached", nullptr, true);
+  EXPECT_GE(c.edge_recovery, 0.9);
+  EXPECT_LE(c.mean_joint_error, 0.05);
+  EXPECT_LE(c.max_joint_error, 0.2);
 }
 
 // cheburashka.tgf: joint nodes "id x y z", '#', bones "from to", '#'. cheburashka.DMAT: "cols rows"

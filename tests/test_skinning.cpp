@@ -460,7 +460,7 @@ TEST(SkinningData, HorseGallopWithAttachedJoints) {
   EXPECT_LT(drift, 1e-5);  // fixed bone lengths, to float round-off
   const auto& trace = r->joint_refit->squared_error;
   for (size_t n = 1; n < trace.size(); ++n) EXPECT_LE(trace[n], trace[n - 1]) << "iteration " << n;
-  // What attaching costs: measured 1.049 -> 1.379 erms.
+  // What attaching costs: measured 1.049 -> 1.388 erms.
   EXPECT_LT(r->metrics.erms, 1.45);
   EXPECT_GE(size.ratio, 60.0);
   float lo[3] = {1e30f, 1e30f, 1e30f}, hi[3] = {-1e30f, -1e30f, -1e30f};

@@ -3,6 +3,7 @@
 #include <Eigen/Dense>
 #include <algorithm>
 #include <cmath>
+#include <optional>
 #include <string>
 
 #include "ossify/encoder/refinement.h"
@@ -239,9 +240,21 @@ void pivot_sweep(const MeshAnimation& a, const SkinWeights& skin, const Attached
 // quadratic still lowers it. Bones in topological order, each exact given the others.
 void move_joints(const MeshAnimation& a, const SkinWeights& skin, AttachedJoints& s, const Tree& tree, size_t J,
                  std::vector<RigidTransform>& tr, int threads) {
-  const size_t F = a.frame_count();
+  const size_t F = a.frame_count(), V = a.vertex_count();
   std::vector<double> g(3 * F);
   std::vector<Eigen::Matrix3d> DtD(F);
+  // Each bone's box: the rest vertices that carry it. A joint may not leave the box of its two
+  // bones (plus 5% of its largest side, as in build_skeleton): where the motion barely fixes a
+  // joint, the least squares would otherwise let it fly off at no cost in error.
+  std::vector<double> lo(3 * J, 1e300), hi(3 * J, -1e300);
+  for (size_t i = 0; i < V; ++i)
+    for (int u = 0; u < 4; ++u) {
+      if (!(skin.weights[4 * i + size_t(u)] > 0)) continue;
+      const size_t j = skin.bones[4 * i + size_t(u)];
+      for (int c = 0; c < 3; ++c)
+        lo[3 * j + size_t(c)] = std::min(lo[3 * j + size_t(c)], double(a.rest[3 * i + size_t(c)])),
+                        hi[3 * j + size_t(c)] = std::max(hi[3 * j + size_t(c)], double(a.rest[3 * i + size_t(c)]));
+    }
   for (uint32_t b : s.order) {
     if (s.parents[b] < 0 || tree.moves[b].empty()) continue;
     const size_t p = size_t(s.parents[b]);
@@ -289,6 +302,18 @@ void move_joints(const MeshAnimation& a, const SkinWeights& skin, AttachedJoints
     if (!(top > 0)) continue;
     const Eigen::Vector3d delta = (A + 1e-3 * top * Eigen::Matrix3d::Identity()).ldlt().solve(rhs);
     if (!delta.allFinite()) continue;
+    double box_lo[3], box_hi[3], extent = 0;
+    for (int c = 0; c < 3; ++c) {
+      box_lo[c] = std::min(lo[3 * size_t(b) + size_t(c)], lo[3 * p + size_t(c)]);
+      box_hi[c] = std::max(hi[3 * size_t(b) + size_t(c)], hi[3 * p + size_t(c)]);
+      extent = std::max(extent, box_hi[c] - box_lo[c]);
+    }
+    bool inside = true;
+    for (int c = 0; c < 3; ++c) {
+      const double x = s.joints[3 * size_t(b) + size_t(c)] + delta(c);
+      if (box_lo[c] <= box_hi[c] && (x < box_lo[c] - 0.05 * extent || x > box_hi[c] + 0.05 * extent)) inside = false;
+    }
+    if (!inside) continue;
     for (int c = 0; c < 3; ++c) s.joints[3 * size_t(b) + size_t(c)] += delta(c);
     for (size_t k = 0; k < F; ++k) {
       double Rp[9], Rb[9];
@@ -306,36 +331,41 @@ void move_joints(const MeshAnimation& a, const SkinWeights& skin, AttachedJoints
   }
 }
 
-}  // namespace
+// Keeping the rotations: top-down, each child moves only its translation so that its joint sits
+// where its parent carries it.
+void attach_keeping_rotations(const AttachedJoints& s, size_t J, std::vector<RigidTransform>& tr) {
+  const size_t F = tr.size() / J;
+  for (size_t k = 0; k < F; ++k)
+    for (uint32_t j : s.order) {
+      if (s.parents[j] < 0) continue;
+      const RigidTransform& p = tr[k * J + size_t(s.parents[j])];
+      RigidTransform& x = tr[k * J + j];
+      double Rp[9], Rj[9], cp[3], cj[3];
+      detail::rotation_matrix(p, Rp);
+      detail::rotation_matrix(x, Rj);
+      const double* q = &s.joints[3 * size_t(j)];
+      detail::apply(Rp, p, q, cp);
+      const RigidTransform rotation_only{x.quat, {0, 0, 0}};
+      detail::apply(Rj, rotation_only, q, cj);
+      for (int c = 0; c < 3; ++c) x.translation[size_t(c)] = cp[c] - cj[c];
+    }
+}
 
-Result<JointRefitReport> attach_joints(const MeshAnimation& a, std::vector<uint32_t>& labels, size_t J,
-                                       AttachedJoints& s, std::vector<RigidTransform>& tr, SkinWeights& skin,
-                                       const SkinningOptions& so, int max_iterations, double min_gain,
-                                       const ProgressFn& progress) {
-  if (s.parents.size() != J || s.joints.size() != 3 * J || s.order.size() != J || tr.size() % std::max<size_t>(J, 1) != 0)
-    return Error{a.name + ": attach_joints needs J parents, J joints and J bones in order"};
-  std::vector<char> placed(J, 0);
-  size_t roots = 0;
-  for (uint32_t j : s.order) {
-    if (j >= J || placed[j]) return Error{a.name + ": attach_joints: the bone order is not a permutation"};
-    const int32_t p = s.parents[j];
-    if (p < 0) ++roots;
-    else if (size_t(p) >= J || !placed[size_t(p)]) return Error{a.name + ": attach_joints: a bone comes before its parent"};
-    placed[j] = 1;
-  }
-  if (roots != 1) return Error{a.name + ": attach_joints needs exactly one root, got " + std::to_string(roots)};
-
+// Attaches (one of the two ways), then alternates: transforms, joints, weights.
+Status alternate_attached(const MeshAnimation& a, std::vector<uint32_t>& labels, size_t J, AttachedJoints& s,
+                          std::vector<RigidTransform>& tr, SkinWeights& skin, const SkinningOptions& so, int max_iterations,
+                          double min_gain, bool keep_rotations, JointRefitReport& report, const ProgressFn& progress,
+                          double progress_from) {
   const int threads = so.threads;
-  JointRefitReport report;
-  report.free_squared_error = skinning_squared_error(a, skin, tr, J, threads);
-  // Attaching by the per-bone fit from the free transforms loses far less than keeping the
-  // rotations and moving only the translations (horse-gallop 30 bones: 12.0 against 48.0).
-  pivot_sweep(a, skin, s, J, tr, threads);
+  if (keep_rotations)
+    attach_keeping_rotations(s, J, tr);
+  else
+    pivot_sweep(a, skin, s, J, tr, threads);
   Tree tree = build_tree(s, skin, a.vertex_count(), J);
   double current = skinning_squared_error(a, skin, tr, J, threads);
   report.squared_error.push_back(current);
   for (int it = 0; it < max_iterations; ++it) {
-    if (progress && !progress("attach joints", double(it) / double(max_iterations)))
+    if (progress && !progress("attach joints", progress_from + 0.5 * double(it) / double(max_iterations)))
       return Error{a.name + ": joint refit cancelled"};
     const std::vector<RigidTransform> saved = tr;
     const std::vector<double> saved_joints = s.joints;
@@ -372,8 +402,55 @@ Result<JointRefitReport> attach_joints(const MeshAnimation& a, std::vector<uint3
     report.iterations = it + 1;
     if (gain < min_gain) break;
   }
+  return {};
+}
+
+}  // namespace
+
+Result<JointRefitReport> attach_joints(const MeshAnimation& a, std::vector<uint32_t>& labels, size_t J,
+                                       AttachedJoints& s, std::vector<RigidTransform>& tr, SkinWeights& skin,
+                                       const SkinningOptions& so, int max_iterations, double min_gain,
+                                       const ProgressFn& progress) {
+  if (s.parents.size() != J || s.joints.size() != 3 * J || s.order.size() != J || tr.size() % std::max<size_t>(J, 1) != 0)
+    return Error{a.name + ": attach_joints needs J parents, J joints and J bones in order"};
+  std::vector<char> placed(J, 0);
+  size_t roots = 0;
+  for (uint32_t j : s.order) {
+    if (j >= J || placed[j]) return Error{a.name + ": attach_joints: the bone order is not a permutation"};
+    const int32_t p = s.parents[j];
+    if (p < 0) ++roots;
+    else if (size_t(p) >= J || !placed[size_t(p)]) return Error{a.name + ": attach_joints: a bone comes before its parent"};
+    placed[j] = 1;
+  }
+  if (roots != 1) return Error{a.name + ": attach_joints needs exactly one root, got " + std::to_string(roots)};
+
+  const int threads = so.threads;
+  const double free_error = skinning_squared_error(a, skin, tr, J, threads);
+  // Two ways to attach, then the same alternation from each; the better end is kept. Refitting
+  // each rotation about its joint loses less at first and ends lower on horse-gallop, CesiumMan
+  // and Fox Survey; keeping the free rotations ends far lower on Fox Walk and Run (erms 1.40 and
+  // 1.18 against 3.11 and 5.42, before joints were kept in their boxes), where the refit twists
+  // bones about joints they do not turn on.
+  struct State {
+    std::vector<uint32_t> labels;
+    std::vector<RigidTransform> tr;
+    SkinWeights skin;
+    AttachedJoints joints;
+    JointRefitReport report;
+  };
+  std::optional<State> best;
+  for (bool keep_rotations : {false, true}) {
+    State st{labels, tr, skin, s, {}};
+    st.report.free_squared_error = free_error;
+    auto done = alternate_attached(a, st.labels, J, st.joints, st.tr, st.skin, so, max_iterations, min_gain, keep_rotations,
+                                   st.report, progress, keep_rotations ? 0.5 : 0.0);
+    if (!done) return Error{done.message()};
+    st.report.kept_rotations = keep_rotations;
+    if (!best || st.report.squared_error.back() < best->report.squared_error.back()) best = std::move(st);
+  }
+  labels = std::move(best->labels), tr = std::move(best->tr), skin = std::move(best->skin), s = std::move(best->joints);
   if (progress) progress("attach joints", 1.0);
-  return report;
+  return std::move(best->report);
 }
 
 double joint_detachment(const AttachedJoints& s, const std::vector<RigidTransform>& tr, size_t J) {

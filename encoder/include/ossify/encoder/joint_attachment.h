@@ -28,18 +28,22 @@ struct JointRefitReport {
   double free_squared_error = 0;      // before: the refined rig, joints unattached
   std::vector<double> squared_error;  // after attaching (step 1), then every iteration (never rising)
   int iterations = 0;
+  bool kept_rotations = false;        // which of the two attaching steps the kept result started from
 };
 
-// Refits `transforms` (F x J), `skin` and `labels` (T) so that every joint stays attached.
-//   1. Attach: top-down, each bone refits its rotation about the joint where its (refitted)
-//      parent carries it, and takes the translation that keeps the joint there.
-//   2. Alternate, while the squared error falls by at least `min_relative_improvement` (up to
-//      max_iterations): (a) the transforms, by step 1 again when that lowers the error, else by
-//      the exact minimiser over each bone's local rotation in turn (rotating its whole subtree
-//      about its joint; the root moves everything rigidly); then the joints, each bone's by
-//      exact (lightly damped) least squares with the rotations fixed, kept when they lower the
-//      error; (b) the weights, with locality if `skinning` enforces it, kept only when they fit
-//      better. `attached.joints` comes back moved.
+// Refits `transforms` (F x J), `skin`, `labels` (T) and `attached.joints` so that every joint
+// stays attached. Two runs, each from its own way of attaching, and the better end is kept:
+//   - attach by refitting, top-down, each bone's rotation about the joint where its (refitted)
+//     parent carries it, Horn's problem on its own share of the residual;
+//   - or attach by keeping every rotation and moving only the translations.
+// Then each run alternates, while the squared error falls by at least
+// `min_relative_improvement` (up to max_iterations):
+//   (a) the transforms, by the per-bone refit when it lowers the error, else by the exact
+//       minimiser over each bone's local rotation in turn (rotating its whole subtree about its
+//       joint; the root moves everything rigidly);
+//   (b) the joints, each bone's by 3x3 least squares with the rotations fixed, lightly damped and
+//       kept inside the box of its two bones' vertices, kept when they lower the error;
+//   (c) the weights, with locality if `skinning` enforces it, kept only when they fit better.
 // Errors: `attached` is mis-sized, has no single root, or is not in topological order; cancelled
 // via `progress`.
 Result<JointRefitReport> attach_joints(const MeshAnimation& animation, std::vector<uint32_t>& labels, size_t bone_count,
