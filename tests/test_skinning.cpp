@@ -358,6 +358,18 @@ TEST(SkinningData, CheburashkaAtElevenBones) {
   EXPECT_LT(mad, 0.045);
 }
 
+// Every joint of the rig inside the bounding box of its rest positions.
+void expect_joints_inside_rest_box(const Rig& rig) {
+  float lo[3] = {1e30f, 1e30f, 1e30f}, hi[3] = {-1e30f, -1e30f, -1e30f};
+  for (size_t i = 0; i < rig.rest_positions.size(); ++i)
+    lo[i % 3] = std::min(lo[i % 3], rig.rest_positions[i]), hi[i % 3] = std::max(hi[i % 3], rig.rest_positions[i]);
+  for (size_t j = 0; j < rig.bone_count(); ++j)
+    for (int c = 0; c < 3; ++c) {
+      EXPECT_GE(rig.joints[3 * j + size_t(c)], lo[c]) << "bone " << j;
+      EXPECT_LE(rig.joints[3 * j + size_t(c)], hi[c]) << "bone " << j;
+    }
+}
+
 TEST(SkinningData, HorseGallopAtThirtyBonesBeatsDemBones) {
   OSSIFY_REQUIRE_DATA(dir, "horse-gallop", true);
   auto a = load_mesh_animation(dir);
@@ -399,8 +411,6 @@ TEST(SkinningData, HorseGallopAtThirtyBonesBeatsDemBones) {
   EXPECT_EQ(exact->skin_weights, r->rig.skin_weights);
   // One connected tree with every joint inside the bounding box.
   EXPECT_EQ(std::count(r->rig.parents.begin(), r->rig.parents.end(), -1), 1);
-  float lo[3] = {1e30f, 1e30f, 1e30f}, hi[3] = {-1e30f, -1e30f, -1e30f};
-  for (size_t i = 0; i < a->rest.size(); ++i) lo[i % 3] = std::min(lo[i % 3], a->rest[i]), hi[i % 3] = std::max(hi[i % 3], a->rest[i]);
   // A torso bone as root: its vertices centre within 10% of the diagonal of the mesh's centre,
   // and it stands between the front and the hind legs (the four lowest bones, the hooves, hang
   // in more than one of its subtrees), which neither the head nor a leg does.
@@ -413,9 +423,9 @@ TEST(SkinningData, HorseGallopAtThirtyBonesBeatsDemBones) {
   }
   for (size_t j = 0; j < J; ++j)
     for (int c = 0; c < 3; ++c) centre[3 * j + size_t(c)] /= std::max(mass[j], 1e-12);
-  double mean[3] = {0, 0, 0}, diag2 = 0;
+  double mean[3] = {0, 0, 0};
   for (size_t i = 0; i < a->rest.size(); ++i) mean[i % 3] += double(a->rest[i]) / double(a->vertex_count());
-  for (int c = 0; c < 3; ++c) diag2 += double(hi[c] - lo[c]) * double(hi[c] - lo[c]);
+  const double diag2 = std::pow(bounding_box_diagonal(a->rest), 2);
   const size_t root = size_t(std::find(r->rig.parents.begin(), r->rig.parents.end(), -1) - r->rig.parents.begin());
   double off2 = 0;
   for (int c = 0; c < 3; ++c) off2 += (centre[3 * root + size_t(c)] - mean[c]) * (centre[3 * root + size_t(c)] - mean[c]);
@@ -432,11 +442,7 @@ TEST(SkinningData, HorseGallopAtThirtyBonesBeatsDemBones) {
               root, 100 * std::sqrt(off2 / diag2), subtrees.size());
   EXPECT_LT(std::sqrt(off2 / diag2), 0.1);
   EXPECT_GE(subtrees.size(), 2u);
-  for (size_t j = 0; j < r->rig.bone_count(); ++j)
-    for (int c = 0; c < 3; ++c) {
-      EXPECT_GE(r->rig.joints[3 * j + size_t(c)], lo[c]) << "bone " << j;
-      EXPECT_LE(r->rig.joints[3 * j + size_t(c)], hi[c]) << "bone " << j;
-    }
+  expect_joints_inside_rest_box(r->rig);
 }
 
 TEST(SkinningData, HorseGallopWithAttachedJoints) {
@@ -463,13 +469,7 @@ TEST(SkinningData, HorseGallopWithAttachedJoints) {
   // What attaching costs: measured 1.049 -> 1.388 erms.
   EXPECT_LT(r->metrics.erms, 1.45);
   EXPECT_GE(size.ratio, 60.0);
-  float lo[3] = {1e30f, 1e30f, 1e30f}, hi[3] = {-1e30f, -1e30f, -1e30f};
-  for (size_t i = 0; i < a->rest.size(); ++i) lo[i % 3] = std::min(lo[i % 3], a->rest[i]), hi[i % 3] = std::max(hi[i % 3], a->rest[i]);
-  for (size_t j = 0; j < r->rig.bone_count(); ++j)
-    for (int c = 0; c < 3; ++c) {
-      EXPECT_GE(r->rig.joints[3 * j + size_t(c)], lo[c]) << "bone " << j;
-      EXPECT_LE(r->rig.joints[3 * j + size_t(c)], hi[c]) << "bone " << j;
-    }
+  expect_joints_inside_rest_box(r->rig);
 }
 
 TEST(SkinningData, HorseGallopThoroughReachesOneErms) {

@@ -30,15 +30,20 @@ struct Fit {
   double paper_sq = 0;
 };
 
+SkinningOptions skinning_options(const EncodeOptions& o) {
+  SkinningOptions so;
+  so.max_influences = o.max_influences;
+  so.enforce_locality = o.enforce_locality;
+  so.threads = o.threads;
+  return so;
+}
+
 Result<Fit> fit_bones(const MeshAnimation& a, std::vector<uint32_t> labels, size_t J, std::vector<RigidTransform> transforms,
                       const EncodeOptions& o, EncodeTimings& time, const ProgressFn& progress) {
   Fit f;
   f.labels = std::move(labels);
   f.transforms = std::move(transforms);
-  SkinningOptions so;
-  so.max_influences = o.max_influences;
-  so.enforce_locality = o.enforce_locality;
-  so.threads = o.threads;
+  const SkinningOptions so = skinning_options(o);
   auto t = std::chrono::steady_clock::now();
   f.skin = solve_skin_weights(a, f.labels, J, f.transforms, so);
   time.skinning += seconds_since(t);
@@ -155,10 +160,7 @@ Result<EncodeResult> encode(const MeshAnimation& input, const EncodeOptions& o, 
   out.joined_components = sk.joined_components;
   if (o.attach_joints && !o.stop_after_clustering && J > 1) {
     t = std::chrono::steady_clock::now();
-    SkinningOptions so;
-    so.max_influences = o.max_influences;
-    so.enforce_locality = o.enforce_locality;
-    so.threads = o.threads;
+    const SkinningOptions so = skinning_options(o);
     AttachedJoints attached{sk.parents, sk.joints, sk.order};
     auto refit = encoder::attach_joints(a, fit.labels, J, attached, fit.transforms, fit.skin, so, 20, 1e-3, progress);
     if (!refit) return refit.error();
