@@ -33,16 +33,16 @@ struct Workload {
   std::vector<uint16_t> bones, unorm;
 };
 
-// V vertices with 4 influences each on 64 bones, deterministic.
-const Workload& workload(size_t V) {
-  static std::map<size_t, std::unique_ptr<Workload>> cache;
-  auto& w = cache[V];
+// V vertices with 4 influences each on J bones, deterministic.
+const Workload& workload(size_t V, size_t J = 64) {
+  static std::map<std::pair<size_t, size_t>, std::unique_ptr<Workload>> cache;
+  auto& w = cache[{V, J}];
   if (w) return *w;
   w = std::make_unique<Workload>();
   uint32_t s = 12345;
   auto next = [&] { return (s = s * 1664525u + 1013904223u) >> 8; };
   auto u = [&] { return float(next()) / float(1u << 24); };
-  for (int j = 0; j < 64; ++j) {
+  for (size_t j = 0; j < J; ++j) {
     float q[4] = {u() - 0.5f, u() - 0.5f, u() - 0.5f, u() - 0.5f}, n = 0;
     for (float v : q) n += v * v;
     for (float& v : q) v /= std::sqrt(n);
@@ -52,7 +52,7 @@ const Workload& workload(size_t V) {
   w->rest.resize(3 * V), w->out.resize(3 * V), w->weights.resize(4 * V), w->bones.resize(4 * V), w->unorm.resize(4 * V);
   for (size_t i = 0; i < V; ++i) {
     for (int c = 0; c < 3; ++c) w->rest[3 * i + size_t(c)] = u();
-    const uint16_t base = uint16_t(next() % 61);  // neighbouring bones, as real skins have
+    const uint16_t base = uint16_t(next() % (J - 3));  // neighbouring bones, as real skins have
     float sum = 0;
     for (int k = 0; k < 4; ++k) w->bones[4 * i + size_t(k)] = uint16_t(base + k), w->weights[4 * i + size_t(k)] = u() + 0.05f, sum += w->weights[4 * i + size_t(k)];
     for (int k = 0; k < 4; ++k) w->weights[4 * i + size_t(k)] /= sum;
@@ -79,11 +79,13 @@ void BM_SkinReference(benchmark::State& state) {
 }
 BENCHMARK(BM_SkinReference)->Arg(10000)->Arg(100000)->Arg(1000000)->Unit(benchmark::kMicrosecond);
 
-// range(2): the inner loop, 0 the best this CPU has (what users get), 1 AVX2/FMA forced.
+// range(1): threads; range(2): the inner loop, 0 the best this CPU has (what users get), 1
+// AVX2/FMA forced; range(3): bones. On AVX-512 the loop depends on the bone count: up to 32 and
+// up to 64 bones look matrix entries up in registers, beyond that each vertex loads matrices.
 void BM_SkinFast(benchmark::State& state) {
   const size_t V = size_t(state.range(0));
-  const Workload& w = workload(V);
-  std::vector<float> out(3 * V), scratch(runtime::kFastSkinningScratchPerBone * w.palette.size());
+  const Workload& w = workload(V, size_t(state.range(3)));
+  std::vector<float> out(3 * V), scratch(runtime::fast_skinning_scratch_floats(w.palette.size()));
   runtime::WorkerPool pool(int(state.range(1)));
   runtime::FastSkinningJob job{w.palette, w.rest, w.bones, w.unorm, out, scratch, &pool};
   job.isa = state.range(2) == 0 ? runtime::SkinningIsa::kBest : runtime::SkinningIsa::kAvx2Fma;
@@ -96,9 +98,15 @@ void BM_SkinFast(benchmark::State& state) {
     benchmark::DoNotOptimize(out.data());
   }
   set_vertices(state, V);
-  state.SetLabel(runtime::FastSkinningJob::IsaName(job.isa));
+  state.SetLabel(runtime::FastSkinningJob::KernelName(job.isa, w.palette.size()));
 }
-BENCHMARK(BM_SkinFast)->ArgsProduct({{10000, 100000, 1000000}, {1, 2}, {0, 1}})->Unit(benchmark::kMicrosecond)->UseRealTime();
+// 30 bones is horse-gallop's rig; 64 and 128 are larger game characters.
+BENCHMARK(BM_SkinFast)
+    ->ArgNames({"V", "threads", "avx2", "bones"})
+    ->ArgsProduct({{10000, 100000, 1000000}, {1, 2}, {0}, {30, 64, 128}})
+    ->ArgsProduct({{10000, 100000, 1000000}, {1, 2}, {1}, {64}})
+    ->Unit(benchmark::kMicrosecond)
+    ->UseRealTime();
 
 // The roofline: read 28 bytes and write 12 per vertex, as the skinning does, with nothing else.
 void BM_StreamCopy(benchmark::State& state) {
@@ -232,7 +240,7 @@ void BM_LoadAndFirstFrame(benchmark::State& state) {
     std::vector<runtime::Matrix3x4> palette(rig->bone_count());
     std::vector<uint16_t> unorm(rig->skin_weights.size());
     runtime::weights_to_unorm16(rig->skin_weights, unorm);
-    std::vector<float> out(rig->rest_positions.size()), scratch(runtime::kFastSkinningScratchPerBone * rig->bone_count());
+    std::vector<float> out(rig->rest_positions.size()), scratch(runtime::fast_skinning_scratch_floats(rig->bone_count()));
     player.sample(0, runtime::PlaybackMode::kClamp, palette);
     runtime::FastSkinningJob{palette, rig->rest_positions, rig->skin_bones, unorm, out, scratch}.Run();
     benchmark::DoNotOptimize(out.data());

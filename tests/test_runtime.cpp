@@ -204,37 +204,41 @@ RandomSkin random_skin(size_t V, size_t J, uint32_t seed) {
 }  // namespace
 
 TEST(FastSkinning, MatchesTheReferenceOnOneAndTwoThreads) {
-  // Sizes around the 4-vertex groups and 64-vertex blocks of the AVX-512 loop, and above the
-  // 4096 vertices where the pool splits the work.
-  for (size_t V : {1u, 3u, 4u, 5u, 7u, 63u, 64u, 65u, 68u, 131u, 5000u, 20001u}) {
-    RandomSkin s = random_skin(V, 37, uint32_t(V));
-    for (size_t i = 0; i < V; ++i) {
-      uint32_t sum = 0;
-      for (int k = 0; k < 4; ++k) sum += s.unorm[4 * i + size_t(k)];
-      ASSERT_EQ(sum, 65535u);
-    }
-    std::vector<float> ref(3 * V), fast(3 * V, -1), scratch(runtime::kFastSkinningScratchPerBone * 37);
-    runtime::SkinningJob reference{s.palette, s.rest, s.bones, s.weights, ref};
-    ASSERT_TRUE(reference.Run());
-    for (runtime::SkinningIsa isa : {runtime::SkinningIsa::kBest, runtime::SkinningIsa::kAvx512, runtime::SkinningIsa::kAvx2Fma,
-                                     runtime::SkinningIsa::kScalar}) {
-      if (!runtime::FastSkinningJob::Supports(isa)) {
-        std::printf("FastSkinning: this CPU has no %s, not tested\n", isa == runtime::SkinningIsa::kAvx512 ? "AVX-512" : "AVX2/FMA");
-        continue;
+  // Bone counts on both sides of the AVX-512 loops' table sizes (32 and 64 bones); vertex counts
+  // around their 16-vertex blocks, the matrix loop's 4-vertex groups and 64-vertex blocks, and
+  // above the 4096 vertices where the pool splits the work.
+  for (size_t J : {3u, 30u, 32u, 33u, 64u, 65u, 100u}) {
+    for (size_t V : {1u, 3u, 4u, 5u, 7u, 15u, 16u, 17u, 33u, 63u, 64u, 65u, 68u, 131u, 5000u, 20001u}) {
+      RandomSkin s = random_skin(V, J, uint32_t(V + 1000 * J));
+      for (size_t i = 0; i < V; ++i) {
+        uint32_t sum = 0;
+        for (int k = 0; k < 4; ++k) sum += s.unorm[4 * i + size_t(k)];
+        ASSERT_EQ(sum, 65535u);
       }
-      for (int threads : {1, 2}) {
-        runtime::WorkerPool pool(threads);
-        // Every scratch alignment: the job aligns the palette inside it.
-        std::vector<float> padded(scratch.size() + 3);
-        std::span<float> unaligned(padded.data() + (V % 4), scratch.size());
-        std::fill(fast.begin(), fast.end(), -1.0f);
-        runtime::FastSkinningJob job{s.palette, s.rest, s.bones, s.unorm, fast, unaligned, &pool};
-        job.isa = isa;
-        ASSERT_TRUE(job.Run());
-        for (size_t n = 0; n < 3 * V; ++n)
-          ASSERT_NEAR(fast[n], ref[n], 1e-6 * std::max(1.0f, std::fabs(ref[n])))
-              << "coordinate " << n << " of " << V << " vertices, " << threads << " threads, "
-              << runtime::FastSkinningJob::IsaName(isa);
+      std::vector<float> ref(3 * V), fast(3 * V, -1), scratch(runtime::fast_skinning_scratch_floats(J));
+      runtime::SkinningJob reference{s.palette, s.rest, s.bones, s.weights, ref};
+      ASSERT_TRUE(reference.Run());
+      for (runtime::SkinningIsa isa : {runtime::SkinningIsa::kBest, runtime::SkinningIsa::kAvx512, runtime::SkinningIsa::kAvx2Fma,
+                                       runtime::SkinningIsa::kScalar}) {
+        if (!runtime::FastSkinningJob::Supports(isa)) {
+          if (J == 3 && V == 1)
+            std::printf("FastSkinning: this CPU has no %s, not tested\n", isa == runtime::SkinningIsa::kAvx512 ? "AVX-512" : "AVX2/FMA");
+          continue;
+        }
+        for (int threads : {1, 2}) {
+          runtime::WorkerPool pool(threads);
+          // Every scratch alignment: the job aligns the palette inside it.
+          std::vector<float> padded(scratch.size() + 3);
+          std::span<float> unaligned(padded.data() + (V % 4), scratch.size());
+          std::fill(fast.begin(), fast.end(), -1.0f);
+          runtime::FastSkinningJob job{s.palette, s.rest, s.bones, s.unorm, fast, unaligned, &pool};
+          job.isa = isa;
+          ASSERT_TRUE(job.Run());
+          for (size_t n = 0; n < 3 * V; ++n)
+            ASSERT_NEAR(fast[n], ref[n], 1e-6 * std::max(1.0f, std::fabs(ref[n])))
+                << "coordinate " << n << " of " << V << " vertices, " << J << " bones, " << threads << " threads, "
+                << runtime::FastSkinningJob::KernelName(isa, J);
+        }
       }
     }
   }
@@ -242,7 +246,7 @@ TEST(FastSkinning, MatchesTheReferenceOnOneAndTwoThreads) {
 
 TEST(FastSkinning, RejectsBadSpansAndNeverReadsOutsideThePalette) {
   RandomSkin s = random_skin(16, 3, 1);
-  std::vector<float> out(3 * 16), scratch(runtime::kFastSkinningScratchPerBone * 3);
+  std::vector<float> out(3 * 16), scratch(runtime::fast_skinning_scratch_floats(3));
   s.bones[5] = 999;  // clamps to the last bone (ASan would catch a read past the scratch)
   s.bones[62] = 65535;
   runtime::FastSkinningJob job{s.palette, s.rest, s.bones, s.unorm, out, scratch};
@@ -368,7 +372,7 @@ TEST(GltfExportData, CesiumManExportPlaysWhatTheRuntimePlays) {
   const size_t V = stored->vertex_count(), J = stored->bone_count();
   std::vector<uint16_t> unorm(4 * V);
   runtime::weights_to_unorm16(stored->skin_weights, unorm);
-  std::vector<float> scratch(runtime::kFastSkinningScratchPerBone * J), out(3 * V);
+  std::vector<float> scratch(runtime::fast_skinning_scratch_floats(J)), out(3 * V);
   runtime::Player player(*stored);
   std::vector<runtime::Matrix3x4> palette(J);
   const double diag = bounding_box_diagonal(stored->rest_positions);

@@ -83,7 +83,7 @@ int run_eval(int argc, char** argv) {
   }
   const int cpu_threads = threads > 0 ? threads : int(std::max(1u, std::thread::hardware_concurrency()));
   runtime::WorkerPool pool(gpu ? 1 : cpu_threads);
-  std::vector<float> scratch(runtime::kFastSkinningScratchPerBone * J);
+  std::vector<float> scratch(runtime::fast_skinning_scratch_floats(J));
   if (!gpu) backend = std::string("cpu: ") + runtime::FastSkinningJob::Isa() + ", " + std::to_string(pool.threads()) + " threads";
 
   ErrorAccumulator acc(V, bounding_box_diagonal(rig->rest_positions));

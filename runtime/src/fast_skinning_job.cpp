@@ -4,6 +4,7 @@
 #include <array>
 #include <cmath>
 #include <cstdint>
+#include <cstring>
 
 #if defined(__x86_64__) || defined(__i386__)
 #include <immintrin.h>
@@ -12,6 +13,9 @@
 
 namespace ossify::runtime {
 namespace {
+
+constexpr size_t kSlotFloats = 32;  // per bone, in the per-vertex-matrix layout
+constexpr size_t kMaxTableBones = 64;
 
 // Scratch layout per bone: a 32-float slot whose 16 used floats, columns (c0 | c1) then (c2 | t)
 // with each column (x, y, z, 0), start at the same offset in every slot. The offset puts them on a
@@ -23,7 +27,7 @@ float* repack_palette(std::span<const Matrix3x4> palette, std::span<float> scrat
   float* const first = scratch.data() + offset;
   for (size_t j = 0; j < palette.size(); ++j) {
     const float* m = palette[j].m;
-    float* o = first + kFastSkinningScratchPerBone * j;
+    float* o = first + kSlotFloats * j;
     for (int c = 0; c < 4; ++c) {
       for (int r = 0; r < 3; ++r) o[4 * c + r] = m[4 * r + c];
       o[4 * c + 3] = 0;
@@ -39,7 +43,7 @@ void skin_scalar(const float* packed, uint32_t max_bone, const float* pos, const
     float o[3] = {0, 0, 0};
     for (int s = 0; s < 4; ++s) {
       const float w = float(weights[4 * i + size_t(s)]) * (1.0f / 65535.0f);
-      const float* m = packed + kFastSkinningScratchPerBone * std::min<uint32_t>(bones[4 * i + size_t(s)], max_bone);
+      const float* m = packed + kSlotFloats * std::min<uint32_t>(bones[4 * i + size_t(s)], max_bone);
       for (int r = 0; r < 3; ++r) o[r] += w * (m[r] * x + m[4 + r] * y + m[8 + r] * z + m[12 + r]);
     }
     for (int r = 0; r < 3; ++r) out[3 * i + size_t(r)] = o[r];
@@ -59,10 +63,10 @@ __attribute__((target("avx2,fma"))) inline __m128 skin_one_avx2(const float* pac
   const __m256 w1 = _mm256_permutevar8x32_ps(w, _mm256_set1_epi32(1));
   const __m256 w2 = _mm256_permutevar8x32_ps(w, _mm256_set1_epi32(2));
   const __m256 w3 = _mm256_permutevar8x32_ps(w, _mm256_set1_epi32(3));
-  const float* m0 = packed + kFastSkinningScratchPerBone * std::min<uint32_t>(b[0], max_bone);
-  const float* m1 = packed + kFastSkinningScratchPerBone * std::min<uint32_t>(b[1], max_bone);
-  const float* m2 = packed + kFastSkinningScratchPerBone * std::min<uint32_t>(b[2], max_bone);
-  const float* m3 = packed + kFastSkinningScratchPerBone * std::min<uint32_t>(b[3], max_bone);
+  const float* m0 = packed + kSlotFloats * std::min<uint32_t>(b[0], max_bone);
+  const float* m1 = packed + kSlotFloats * std::min<uint32_t>(b[1], max_bone);
+  const float* m2 = packed + kSlotFloats * std::min<uint32_t>(b[2], max_bone);
+  const float* m3 = packed + kSlotFloats * std::min<uint32_t>(b[3], max_bone);
   const __m256 c01 = _mm256_add_ps(_mm256_fmadd_ps(w1, _mm256_loadu_ps(m1), _mm256_mul_ps(w0, _mm256_loadu_ps(m0))),
                                    _mm256_fmadd_ps(w3, _mm256_loadu_ps(m3), _mm256_mul_ps(w2, _mm256_loadu_ps(m2))));
   const __m256 c2t = _mm256_add_ps(_mm256_fmadd_ps(w1, _mm256_loadu_ps(m1 + 8), _mm256_mul_ps(w0, _mm256_loadu_ps(m0 + 8))),
@@ -183,6 +187,129 @@ __attribute__((target("avx512f,avx512bw,avx512dq,avx512vl,avx2,fma"))) void skin
   }
   if (i < end) skin_avx2(packed, max_bone, pos, bones, weights, out, i, end);
 }
+
+// The lookup loops, for palettes of at most 64 bones: sixteen vertices at a time in SoA form,
+// every matrix entry fetched for all sixteen by one in-register permute from a table of that
+// entry across the bones, instead of one load per vertex and bone. On AVX-512 a two-register
+// permute looks 32 floats up in one instruction, so for up to 32 bones an entry costs one
+// shuffle per 16 vertices (about twice the per-vertex-matrix loop's speed, measured); up to 64
+// bones it costs two and a blend. Beyond 64 the per-vertex-matrix loop above is faster.
+//
+// Scratch layout: 12 tables (the row-major 3x4 entries), each W floats (entry e of bone j at
+// [W e + j]), scaled by 1/65535 so that the unorm16 weights multiply in unconverted; bones past J
+// are zero. The tables start on a 64-byte boundary. Returns the first table.
+float* build_tables(std::span<const Matrix3x4> palette, std::span<float> scratch, size_t width) {
+  const uintptr_t address = reinterpret_cast<uintptr_t>(scratch.data());
+  float* const first = scratch.data() + ((64 - address % 64) % 64) / sizeof(float);
+  std::fill(first, first + 12 * width, 0.0f);
+  for (size_t j = 0; j < palette.size(); ++j)
+    for (size_t e = 0; e < 12; ++e) first[width * e + j] = palette[j].m[e] * (1.0f / 65535.0f);
+  return first;
+}
+
+// Entry table t looked up for the four influences' indices; the table's registers are loaded
+// once for all four.
+template <int W>
+__attribute__((target("avx512f,avx512bw,avx512dq,avx512vl,fma"), always_inline)) inline void lookup4(
+    const float* t, const __m512i idx[4], const __mmask16 upper[4], __m512 m[4]) {
+  const __m512 t0 = _mm512_load_ps(t), t1 = _mm512_load_ps(t + 16);
+  if constexpr (W == 32) {
+    for (int k = 0; k < 4; ++k) m[k] = _mm512_permutex2var_ps(t0, idx[k], t1);
+  } else {
+    const __m512 t2 = _mm512_load_ps(t + 32), t3 = _mm512_load_ps(t + 48);
+    for (int k = 0; k < 4; ++k)
+      m[k] = _mm512_mask_blend_ps(upper[k], _mm512_permutex2var_ps(t0, idx[k], t1), _mm512_permutex2var_ps(t2, idx[k], t3));
+  }
+}
+
+// Sixteen vertices: 48 position floats, 64 bone indices and 64 weights in, 48 floats out.
+template <int W>
+__attribute__((target("avx512f,avx512bw,avx512dq,avx512vl,fma"), always_inline)) inline void skin16_tables(
+    const float* tables, __m512i last, const float* pos, const uint16_t* bones, const uint16_t* weights, float* out) {
+  // Deinterleave (x y z)·16 into x, y and z: lanes from the first two registers, then the third.
+  const __m512i x0 = _mm512_setr_epi32(0, 3, 6, 9, 12, 15, 18, 21, 24, 27, 30, 0, 0, 0, 0, 0);
+  const __m512i x1 = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 17, 20, 23, 26, 29);
+  const __m512i y0 = _mm512_setr_epi32(1, 4, 7, 10, 13, 16, 19, 22, 25, 28, 31, 0, 0, 0, 0, 0);
+  const __m512i y1 = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 18, 21, 24, 27, 30);
+  const __m512i z0 = _mm512_setr_epi32(2, 5, 8, 11, 14, 17, 20, 23, 26, 29, 0, 0, 0, 0, 0, 0);
+  const __m512i z1 = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 16, 19, 22, 25, 28, 31);
+  const __m512 a = _mm512_loadu_ps(pos), b = _mm512_loadu_ps(pos + 16), c = _mm512_loadu_ps(pos + 32);
+  const __m512 x = _mm512_permutex2var_ps(_mm512_permutex2var_ps(a, x0, b), x1, c);
+  const __m512 y = _mm512_permutex2var_ps(_mm512_permutex2var_ps(a, y0, b), y1, c);
+  const __m512 z = _mm512_permutex2var_ps(_mm512_permutex2var_ps(a, z0, b), z1, c);
+  // A vertex's four 16-bit indices are two dwords, (b0 | b1 << 16) and (b2 | b3 << 16). The
+  // permutes read only an index's low 5 bits (6 with the blend), so b0 and b2 need no masking.
+  const __m512i even = _mm512_setr_epi32(0, 2, 4, 6, 8, 10, 12, 14, 16, 18, 20, 22, 24, 26, 28, 30);
+  const __m512i odd = _mm512_setr_epi32(1, 3, 5, 7, 9, 11, 13, 15, 17, 19, 21, 23, 25, 27, 29, 31);
+  const __m512i b0 = _mm512_min_epu16(_mm512_loadu_si512(bones), last), b1 = _mm512_min_epu16(_mm512_loadu_si512(bones + 32), last);
+  const __m512i be = _mm512_permutex2var_epi32(b0, even, b1), bo = _mm512_permutex2var_epi32(b0, odd, b1);
+  const __m512i idx[4] = {be, _mm512_srli_epi32(be, 16), bo, _mm512_srli_epi32(bo, 16)};
+  const __m512i w0 = _mm512_loadu_si512(weights), w1 = _mm512_loadu_si512(weights + 32);
+  const __m512i we = _mm512_permutex2var_epi32(w0, even, w1), wo = _mm512_permutex2var_epi32(w0, odd, w1);
+  const __m512i low = _mm512_set1_epi32(0xffff);
+  const __m512 u[4] = {_mm512_cvtepi32_ps(_mm512_and_si512(we, low)), _mm512_cvtepi32_ps(_mm512_srli_epi32(we, 16)),
+                       _mm512_cvtepi32_ps(_mm512_and_si512(wo, low)), _mm512_cvtepi32_ps(_mm512_srli_epi32(wo, 16))};
+  __mmask16 upper[4] = {0, 0, 0, 0};  // bone >= 32: the second pair of table registers
+  if constexpr (W == 64)
+    for (int k = 0; k < 4; ++k) upper[k] = _mm512_test_epi32_mask(idx[k], _mm512_set1_epi32(32));
+  __m512 row[3];
+#pragma GCC unroll 3
+  for (int r = 0; r < 3; ++r) {
+    // Row r of each influence's transform applied to (x, y, z, 1), weighted and summed.
+    __m512 m0[4], m1[4], m2[4], m3[4];  // entries (r, 0..3) of each influence
+    lookup4<W>(tables + W * (4 * r + 2), idx, upper, m2);
+    lookup4<W>(tables + W * (4 * r + 3), idx, upper, m3);
+    __m512 part[4];
+    for (int k = 0; k < 4; ++k) part[k] = _mm512_fmadd_ps(m2[k], z, m3[k]);
+    lookup4<W>(tables + W * (4 * r + 1), idx, upper, m1);
+    for (int k = 0; k < 4; ++k) part[k] = _mm512_fmadd_ps(m1[k], y, part[k]);
+    lookup4<W>(tables + W * (4 * r), idx, upper, m0);
+    __m512 sum = _mm512_setzero_ps();
+    for (int k = 0; k < 4; ++k) sum = _mm512_fmadd_ps(u[k], _mm512_fmadd_ps(m0[k], x, part[k]), sum);
+    row[r] = sum;
+  }
+  // Interleave back: output float n is row n % 3 of vertex n / 3.
+  alignas(64) static constexpr int32_t kFirst[3][16] = {{0, 16, 0, 1, 17, 0, 2, 18, 0, 3, 19, 0, 4, 20, 0, 5},
+                                                        {21, 0, 6, 22, 0, 7, 23, 0, 8, 24, 0, 9, 25, 0, 10, 26},
+                                                        {0, 11, 27, 0, 12, 28, 0, 13, 29, 0, 14, 30, 0, 15, 31, 0}};
+  alignas(64) static constexpr int32_t kSecond[3][16] = {{0, 1, 16, 3, 4, 17, 6, 7, 18, 9, 10, 19, 12, 13, 20, 15},
+                                                         {0, 21, 2, 3, 22, 5, 6, 23, 8, 9, 24, 11, 12, 25, 14, 15},
+                                                         {26, 1, 2, 27, 4, 5, 28, 7, 8, 29, 10, 11, 30, 13, 14, 31}};
+  for (int q = 0; q < 3; ++q) {
+    const __m512 xy = _mm512_permutex2var_ps(row[0], _mm512_load_si512(kFirst[q]), row[1]);
+    _mm512_storeu_ps(out + 16 * q, _mm512_permutex2var_ps(xy, _mm512_load_si512(kSecond[q]), row[2]));
+  }
+}
+
+template <int W>
+__attribute__((target("avx512f,avx512bw,avx512dq,avx512vl,fma"))) void skin_avx512_tables(
+    const float* tables, uint32_t max_bone, const float* pos, const uint16_t* bones, const uint16_t* weights, float* out,
+    size_t begin, size_t end) {
+  constexpr size_t kPrefetchAhead = 128;  // vertices
+  const __m512i last = _mm512_set1_epi16(int16_t(uint16_t(max_bone)));
+  size_t i = begin;
+  for (; end - i >= 16; i += 16) {
+    if (end - i >= kPrefetchAhead + 16) {
+      const char* p = reinterpret_cast<const char*>(pos + 3 * (i + kPrefetchAhead));
+      const char* b = reinterpret_cast<const char*>(bones + 4 * (i + kPrefetchAhead));
+      const char* w = reinterpret_cast<const char*>(weights + 4 * (i + kPrefetchAhead));
+      _mm_prefetch(p, _MM_HINT_T0), _mm_prefetch(p + 64, _MM_HINT_T0), _mm_prefetch(p + 128, _MM_HINT_T0);
+      _mm_prefetch(b, _MM_HINT_T0), _mm_prefetch(b + 64, _MM_HINT_T0);
+      _mm_prefetch(w, _MM_HINT_T0), _mm_prefetch(w + 64, _MM_HINT_T0);
+    }
+    skin16_tables<W>(tables, last, pos + 3 * i, bones + 4 * i, weights + 4 * i, out + 3 * i);
+  }
+  if (i == end) return;
+  // The last 1-15 vertices go through the same block, padded with zero weights.
+  const size_t n = end - i;
+  alignas(64) float p[48] = {}, o[48];
+  alignas(64) uint16_t b[64] = {}, w[64] = {};
+  std::copy(pos + 3 * i, pos + 3 * end, p);
+  std::copy(bones + 4 * i, bones + 4 * end, b);
+  std::copy(weights + 4 * i, weights + 4 * end, w);
+  skin16_tables<W>(tables, last, p, b, w, o);
+  std::copy(o, o + 3 * n, out + 3 * i);
+}
 #pragma GCC diagnostic pop
 #endif
 
@@ -229,19 +356,36 @@ const char* FastSkinningJob::Isa() { return IsaName(SkinningIsa::kBest); }
 bool FastSkinningJob::Validate() const {
   const size_t V = rest_positions.size() / 3;
   return !palette.empty() && rest_positions.size() == 3 * V && out_positions.size() == 3 * V && bones.size() == 4 * V &&
-         weights.size() == 4 * V && scratch.size() >= kFastSkinningScratchPerBone * palette.size() && Supports(isa);
+         weights.size() == 4 * V && scratch.size() >= fast_skinning_scratch_floats(palette.size()) && Supports(isa);
+}
+
+const char* FastSkinningJob::KernelName(SkinningIsa isa, size_t bone_count) {
+  switch (Resolve(isa)) {
+    case SkinningIsa::kAvx512:
+      return bone_count <= 32 ? "avx512, 32-bone tables" : bone_count <= kMaxTableBones ? "avx512, 64-bone tables" : "avx512, matrix per vertex";
+    case SkinningIsa::kAvx2Fma:
+      return "avx2+fma";
+    default:
+      return "scalar";
+  }
 }
 
 bool FastSkinningJob::Run() const {
   if (!Validate()) return false;
-  const float* const packed = repack_palette(palette, scratch);
-  const size_t V = rest_positions.size() / 3;
-  const uint32_t max_bone = uint32_t(palette.size() - 1);
+  const size_t V = rest_positions.size() / 3, J = palette.size();
+  const uint32_t max_bone = uint32_t(J - 1);
   auto kernel = skin_scalar;
+  const float* packed = nullptr;
 #ifdef OSSIFY_X86
   switch (Resolve(isa)) {
     case SkinningIsa::kAvx512:
-      kernel = skin_avx512;
+      if (J <= 32) {
+        kernel = skin_avx512_tables<32>, packed = build_tables(palette, scratch, 32);
+      } else if (J <= kMaxTableBones) {
+        kernel = skin_avx512_tables<64>, packed = build_tables(palette, scratch, 64);
+      } else {
+        kernel = skin_avx512;
+      }
       break;
     case SkinningIsa::kAvx2Fma:
       kernel = skin_avx2;
@@ -250,6 +394,7 @@ bool FastSkinningJob::Run() const {
       break;
   }
 #endif
+  if (!packed) packed = repack_palette(palette, scratch);
   auto range = [&](size_t b, size_t e) {
     kernel(packed, max_bone, rest_positions.data(), bones.data(), weights.data(), out_positions.data(), b, e);
   };

@@ -43,7 +43,7 @@ int main(int argc, char** argv) {
 
   ossify::runtime::Player player(*rig);
   std::vector<ossify::runtime::Matrix3x4> palette(J);
-  std::vector<float> out(3 * V), scratch(ossify::runtime::kFastSkinningScratchPerBone * J);
+  std::vector<float> out(3 * V), scratch(ossify::runtime::fast_skinning_scratch_floats(J));
   ossify::runtime::WorkerPool pool(2);
   double total_sample = 0, total_skin = 0;
   for (size_t k = 0; k < rig->frame_count(); ++k) {

@@ -1,12 +1,14 @@
 // The CPU fast path for linear-blend skinning. Same maths as SkinningJob, with the layout a
 // streaming pass wants: 12-byte positions in, 8-byte bone indices, 8-byte unorm16 weights, 12-byte
-// positions out (40 bytes per vertex, the roofline in docs/DESIGN.md §8). Each vertex blends its
-// four bones' matrices with the widest vector unit the CPU has (AVX-512, else AVX2/FMA, checked
-// once at run time), else with the scalar loop. A plain struct of caller-owned spans; Run()
-// allocates nothing.
+// positions out (40 bytes per vertex, the roofline in docs/DESIGN.md §8). With AVX-512 and at
+// most 64 bones, sixteen vertices at a time look every matrix entry up in registers; otherwise
+// each vertex blends its four bones' matrices with the widest vector unit the CPU has (AVX-512,
+// else AVX2/FMA, checked once at run time), else with the scalar loop. A plain struct of
+// caller-owned spans; Run() allocates nothing.
 // Index letters: i vertex, j bone.
 #pragma once
 
+#include <algorithm>
 #include <cstdint>
 #include <span>
 
@@ -16,8 +18,10 @@
 
 namespace ossify::runtime {
 
-// Floats of scratch the job needs per bone (the palette, repacked as column pairs).
-inline constexpr size_t kFastSkinningScratchPerBone = 32;
+// Floats of scratch a FastSkinningJob needs for a palette of `bone_count` bones: the palette
+// repacked for the inner loop (per matrix entry, a table across the bones for up to 64 bones;
+// else 32 floats per bone), with room to align it to 64 bytes.
+constexpr size_t fast_skinning_scratch_floats(size_t bone_count) { return std::max<size_t>(32 * bone_count, 12 * 64 + 16); }
 
 // Which inner loop a FastSkinningJob runs. kBest picks the widest the CPU supports; the others
 // force one (tests compare each with the reference).
@@ -29,7 +33,7 @@ struct FastSkinningJob {
   std::span<const uint16_t> bones;        // V x 4; an index >= J reads bone J − 1 (never out of bounds)
   std::span<const uint16_t> weights;      // V x 4, unorm16 (65535 = 1), summing to 65535 per vertex
   std::span<float> out_positions;         // V x 3, written
-  std::span<float> scratch;               // >= kFastSkinningScratchPerBone · J floats
+  std::span<float> scratch;               // >= fast_skinning_scratch_floats(J) floats
   WorkerPool* pool = nullptr;             // optional: split the vertices over its threads
   SkinningIsa isa = SkinningIsa::kBest;
 
@@ -49,6 +53,10 @@ struct FastSkinningJob {
   static SkinningIsa Resolve(SkinningIsa isa);
   // The name of Resolve(isa), as Isa() spells it.
   static const char* IsaName(SkinningIsa isa);
+  // Which loop Run() takes for `isa` and a palette of `bone_count` bones, in words: on AVX-512,
+  // up to 64 bones look each matrix entry up for 16 vertices at once; beyond, each vertex loads
+  // its bones' matrices.
+  static const char* KernelName(SkinningIsa isa, size_t bone_count);
 };
 
 // The unorm16 weights this job reads (shared with the GPU path and the glTF export).
