@@ -1,5 +1,8 @@
 #include <algorithm>
 #include <array>
+#include <atomic>
+#include <chrono>
+#include <thread>
 #include <cmath>
 
 #include "ossify/encoder/encode.h"
@@ -202,6 +205,26 @@ RandomSkin random_skin(size_t V, size_t J, uint32_t seed) {
 }
 
 }  // namespace
+
+TEST(WorkerPool, CoversEveryIndexExactlyOnceAcrossManyBackToBackJobs) {
+  // Back-to-back jobs of every size class (the workers are still spinning when the next comes)
+  // and jobs after a pause longer than the spin (they have parked).
+  for (int threads : {1, 2, 3}) {
+    runtime::WorkerPool pool(threads);
+    std::vector<std::atomic<int>> hits(70000);
+    for (int job = 0; job < 300; ++job) {
+      const size_t count = job % 7 == 0 ? 0 : size_t(job * 7919 % 70000) + (job % 3);
+      for (size_t n = 0; n < count; ++n) hits[n].store(0, std::memory_order_relaxed);
+      pool.run(count, [&](size_t b, size_t e) {
+        EXPECT_LT(b, e);
+        EXPECT_LE(e, count);
+        for (size_t n = b; n < e; ++n) hits[n].fetch_add(1, std::memory_order_relaxed);
+      });
+      for (size_t n = 0; n < count; ++n) ASSERT_EQ(hits[n].load(), 1) << "index " << n << " of " << count << ", job " << job;
+      if (job % 100 == 99) std::this_thread::sleep_for(std::chrono::microseconds(4 * runtime::WorkerPool::kSpinMicroseconds));
+    }
+  }
+}
 
 TEST(FastSkinning, MatchesTheReferenceOnOneAndTwoThreads) {
   // Bone counts on both sides of the AVX-512 loops' table sizes (32 and 64 bones); vertex counts
