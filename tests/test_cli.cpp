@@ -210,8 +210,12 @@ TEST(Cli, EvalMeasuresTheRigOnCpuAndGpuAlike) {
 
   auto gpu = run_cli("eval " + q(dir / "s.oss") + " " + q(dir / "strip") + " --json");
   ASSERT_EQ(gpu.exit_code, 0) << gpu.err;
+  // Both backends skin in float, whose rounding of a coordinate is up to 6e-8 of the diagonal
+  // (6e-5 in erms units). This rig is near-exact (erms about 0.0055), so that rounding is a visible
+  // share of it: measured, the CPU lands 6e-7 and llvmpipe 5e-6 from the encoder's double figure.
+  // 1e-5 absolute is a sixth of one float step.
   if (gpu.out.find("\"backend\":\"gpu: ") != std::string::npos)
-    EXPECT_NEAR(json_number(gpu.out, "erms"), json_number(cpu.out, "erms"), 1e-4 * json_number(cpu.out, "erms") + 1e-6);
+    EXPECT_NEAR(json_number(gpu.out, "erms"), json_number(cpu.out, "erms"), 1e-4 * json_number(cpu.out, "erms") + 1e-5);
   else
     ADD_FAILURE() << "no GPU backend here: " << gpu.err;
 }
