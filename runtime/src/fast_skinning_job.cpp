@@ -264,9 +264,10 @@ __attribute__((target("avx512f,avx512bw,avx512dq,avx512vl,fma"), always_inline))
     lookup4<W>(tables + W * (4 * r + 1), idx, upper, m1);
     for (int k = 0; k < 4; ++k) part[k] = _mm512_fmadd_ps(m1[k], y, part[k]);
     lookup4<W>(tables + W * (4 * r), idx, upper, m0);
-    __m512 sum = _mm512_setzero_ps();
-    for (int k = 0; k < 4; ++k) sum = _mm512_fmadd_ps(u[k], _mm512_fmadd_ps(m0[k], x, part[k]), sum);
-    row[r] = sum;
+    // Two chains of two influences each: half the latency of one chain of four.
+    const __m512 s01 = _mm512_fmadd_ps(u[1], _mm512_fmadd_ps(m0[1], x, part[1]), _mm512_mul_ps(u[0], _mm512_fmadd_ps(m0[0], x, part[0])));
+    const __m512 s23 = _mm512_fmadd_ps(u[3], _mm512_fmadd_ps(m0[3], x, part[3]), _mm512_mul_ps(u[2], _mm512_fmadd_ps(m0[2], x, part[2])));
+    row[r] = _mm512_add_ps(s01, s23);
   }
   // Interleave back: output float n is row n % 3 of vertex n / 3.
   alignas(64) static constexpr int32_t kFirst[3][16] = {{0, 16, 0, 1, 17, 0, 2, 18, 0, 3, 19, 0, 4, 20, 0, 5},
