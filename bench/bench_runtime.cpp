@@ -4,6 +4,7 @@
 // horse-gallop and skinning its first frame (OSSIFY_BENCH_RIG names the .oss file).
 #include <benchmark/benchmark.h>
 
+#include <chrono>
 #include <cmath>
 #include <cstdint>
 #include <cstdlib>
@@ -169,6 +170,47 @@ void BM_StreamCopyNonTemporal(benchmark::State& state) {
   set_vertices(state, V);
 }
 BENCHMARK(BM_StreamCopyNonTemporal)->ArgsProduct({{10000, 100000, 1000000}, {1, 2}})->Unit(benchmark::kMicrosecond)->UseRealTime();
+
+// The fast path against the roofline, measured alternately in one loop: each iteration skins
+// once and runs the non-temporal copy once, so both see the same machine. On this VM separate
+// benchmarks drift by up to 2x between runs, which makes a ratio of two of them meaningless.
+// Reports the fast path's time, and as counters both rates and `of_roofline` (skin rate / copy
+// rate). range(0): vertices, range(1): threads, range(2): bones.
+void BM_SkinFastAgainstRoofline(benchmark::State& state) {
+  if (!__builtin_cpu_supports("avx2")) {
+    state.SkipWithError("no AVX2");
+    return;
+  }
+  const size_t V = size_t(state.range(0));
+  const Workload& w = workload(V, size_t(state.range(2)));
+  std::vector<float> out(3 * V), copy(3 * V), scratch(runtime::fast_skinning_scratch_floats(w.palette.size()));
+  runtime::WorkerPool pool(int(state.range(1)));
+  runtime::FastSkinningJob job{w.palette, w.rest, w.bones, w.unorm, out, scratch, &pool};
+  double skin_s = 0, copy_s = 0;
+  using Clock = std::chrono::steady_clock;
+  for (auto _ : state) {
+    const auto t0 = Clock::now();
+    job.Run();
+    const auto t1 = Clock::now();
+    pool.run(V, [&](size_t b, size_t e) { stream_copy_non_temporal(w, copy.data(), b, e); });
+    const auto t2 = Clock::now();
+    skin_s += std::chrono::duration<double>(t1 - t0).count();
+    copy_s += std::chrono::duration<double>(t2 - t1).count();
+    state.SetIterationTime(std::chrono::duration<double>(t1 - t0).count());
+    benchmark::DoNotOptimize(out.data());
+    benchmark::DoNotOptimize(copy.data());
+  }
+  const double n = double(state.iterations()) * double(V);
+  state.counters["skin_Mps"] = n / skin_s / 1e6;
+  state.counters["roofline_Mps"] = n / copy_s / 1e6;
+  state.counters["of_roofline"] = copy_s / skin_s;
+  state.SetLabel(runtime::FastSkinningJob::KernelName(job.isa, w.palette.size()));
+}
+BENCHMARK(BM_SkinFastAgainstRoofline)
+    ->ArgNames({"V", "threads", "bones"})
+    ->ArgsProduct({{1000000}, {1, 2}, {30, 64, 128}})
+    ->Unit(benchmark::kMicrosecond)
+    ->UseManualTime();
 #endif
 
 runtime::GpuContext* gpu() {
