@@ -188,42 +188,36 @@ __attribute__((target("avx512f,avx512bw,avx512dq,avx512vl,avx2,fma"))) void skin
   if (i < end) skin_avx2(packed, max_bone, pos, bones, weights, out, i, end);
 }
 
-// The lookup loops, for palettes of at most 64 bones: sixteen vertices at a time in SoA form,
-// every matrix entry fetched for all sixteen by one in-register permute from a table of that
-// entry across the bones, instead of one load per vertex and bone. On AVX-512 a two-register
-// permute looks 32 floats up in one instruction, so for up to 32 bones an entry costs one
-// shuffle per 16 vertices (about twice the per-vertex-matrix loop's speed, measured); up to 64
-// bones it costs two and a blend. Beyond 64 the per-vertex-matrix loop above is faster.
+// The lookup loops, for palettes of at most 64 bones: sixteen or thirty-two vertices at a time in
+// SoA form, every matrix entry fetched for all of them by in-register permutes from a table of
+// that entry across the bones, instead of one load per vertex and bone. On AVX-512 a two-register
+// float permute looks 32 floats up in one instruction, so up to 32 bones an entry costs one
+// shuffle per 16 vertices: 1.7-1.8x the per-vertex-matrix loop at 30 bones, measured. Up to 64
+// bones the tables are split into 16-bit halves (see skin32_words). Beyond 64 bones the
+// per-vertex-matrix loop above is faster.
 //
-// Scratch layout: 12 tables (the row-major 3x4 entries), each W floats (entry e of bone j at
-// [W e + j]), scaled by 1/65535 so that the unorm16 weights multiply in unconverted; bones past J
-// are zero. The tables start on a 64-byte boundary. Returns the first table.
-float* build_tables(std::span<const Matrix3x4> palette, std::span<float> scratch, size_t width) {
+// Scratch layout up to 32 bones: 12 tables (the row-major 3x4 entries), each 32 floats (entry e of
+// bone j at [32 e + j]), scaled by 1/65535 so that the unorm16 weights multiply in unconverted;
+// bones past J are zero. The tables start on a 64-byte boundary. Returns the first table.
+float* build_tables(std::span<const Matrix3x4> palette, std::span<float> scratch) {
   const uintptr_t address = reinterpret_cast<uintptr_t>(scratch.data());
   float* const first = scratch.data() + ((64 - address % 64) % 64) / sizeof(float);
-  std::fill(first, first + 12 * width, 0.0f);
+  std::fill(first, first + 12 * 32, 0.0f);
   for (size_t j = 0; j < palette.size(); ++j)
-    for (size_t e = 0; e < 12; ++e) first[width * e + j] = palette[j].m[e] * (1.0f / 65535.0f);
+    for (size_t e = 0; e < 12; ++e) first[32 * e + j] = palette[j].m[e] * (1.0f / 65535.0f);
   return first;
 }
 
-// Entry table t looked up for the four influences' indices; the table's registers are loaded
-// once for all four.
-template <int W>
-__attribute__((target("avx512f,avx512bw,avx512dq,avx512vl,fma"), always_inline)) inline void lookup4(
-    const float* t, const __m512i idx[4], const __mmask16 upper[4], __m512 m[4]) {
+// Entry table t looked up for the four influences' indices; the table's two registers are loaded
+// once for all four. The permute reads an index's low 5 bits only.
+__attribute__((target("avx512f,avx512bw,avx512dq,avx512vl,fma"), always_inline)) inline void lookup4(const float* t,
+                                                                                                const __m512i idx[4],
+                                                                                                __m512 m[4]) {
   const __m512 t0 = _mm512_load_ps(t), t1 = _mm512_load_ps(t + 16);
-  if constexpr (W == 32) {
-    for (int k = 0; k < 4; ++k) m[k] = _mm512_permutex2var_ps(t0, idx[k], t1);
-  } else {
-    const __m512 t2 = _mm512_load_ps(t + 32), t3 = _mm512_load_ps(t + 48);
-    for (int k = 0; k < 4; ++k)
-      m[k] = _mm512_mask_blend_ps(upper[k], _mm512_permutex2var_ps(t0, idx[k], t1), _mm512_permutex2var_ps(t2, idx[k], t3));
-  }
+  for (int k = 0; k < 4; ++k) m[k] = _mm512_permutex2var_ps(t0, idx[k], t1);
 }
 
 // Sixteen vertices: 48 position floats, 64 bone indices and 64 weights in, 48 floats out.
-template <int W>
 __attribute__((target("avx512f,avx512bw,avx512dq,avx512vl,fma"), always_inline)) inline void skin16_tables(
     const float* tables, __m512i last, const float* pos, const uint16_t* bones, const uint16_t* weights, float* out) {
   // Deinterleave (x y z)·16 into x, y and z: lanes from the first two registers, then the third.
@@ -238,7 +232,7 @@ __attribute__((target("avx512f,avx512bw,avx512dq,avx512vl,fma"), always_inline))
   const __m512 y = _mm512_permutex2var_ps(_mm512_permutex2var_ps(a, y0, b), y1, c);
   const __m512 z = _mm512_permutex2var_ps(_mm512_permutex2var_ps(a, z0, b), z1, c);
   // A vertex's four 16-bit indices are two dwords, (b0 | b1 << 16) and (b2 | b3 << 16). The
-  // permutes read only an index's low 5 bits (6 with the blend), so b0 and b2 need no masking.
+  // permutes read only an index's low 5 bits, so b0 and b2 need no masking.
   const __m512i even = _mm512_setr_epi32(0, 2, 4, 6, 8, 10, 12, 14, 16, 18, 20, 22, 24, 26, 28, 30);
   const __m512i odd = _mm512_setr_epi32(1, 3, 5, 7, 9, 11, 13, 15, 17, 19, 21, 23, 25, 27, 29, 31);
   const __m512i b0 = _mm512_min_epu16(_mm512_loadu_si512(bones), last), b1 = _mm512_min_epu16(_mm512_loadu_si512(bones + 32), last);
@@ -249,21 +243,18 @@ __attribute__((target("avx512f,avx512bw,avx512dq,avx512vl,fma"), always_inline))
   const __m512i low = _mm512_set1_epi32(0xffff);
   const __m512 u[4] = {_mm512_cvtepi32_ps(_mm512_and_si512(we, low)), _mm512_cvtepi32_ps(_mm512_srli_epi32(we, 16)),
                        _mm512_cvtepi32_ps(_mm512_and_si512(wo, low)), _mm512_cvtepi32_ps(_mm512_srli_epi32(wo, 16))};
-  __mmask16 upper[4] = {0, 0, 0, 0};  // bone >= 32: the second pair of table registers
-  if constexpr (W == 64)
-    for (int k = 0; k < 4; ++k) upper[k] = _mm512_test_epi32_mask(idx[k], _mm512_set1_epi32(32));
   __m512 row[3];
 #pragma GCC unroll 3
   for (int r = 0; r < 3; ++r) {
     // Row r of each influence's transform applied to (x, y, z, 1), weighted and summed.
     __m512 m0[4], m1[4], m2[4], m3[4];  // entries (r, 0..3) of each influence
-    lookup4<W>(tables + W * (4 * r + 2), idx, upper, m2);
-    lookup4<W>(tables + W * (4 * r + 3), idx, upper, m3);
+    lookup4(tables + 32 * (4 * r + 2), idx, m2);
+    lookup4(tables + 32 * (4 * r + 3), idx, m3);
     __m512 part[4];
     for (int k = 0; k < 4; ++k) part[k] = _mm512_fmadd_ps(m2[k], z, m3[k]);
-    lookup4<W>(tables + W * (4 * r + 1), idx, upper, m1);
+    lookup4(tables + 32 * (4 * r + 1), idx, m1);
     for (int k = 0; k < 4; ++k) part[k] = _mm512_fmadd_ps(m1[k], y, part[k]);
-    lookup4<W>(tables + W * (4 * r), idx, upper, m0);
+    lookup4(tables + 32 * (4 * r), idx, m0);
     // Two chains of two influences each: half the latency of one chain of four.
     const __m512 s01 = _mm512_fmadd_ps(u[1], _mm512_fmadd_ps(m0[1], x, part[1]), _mm512_mul_ps(u[0], _mm512_fmadd_ps(m0[0], x, part[0])));
     const __m512 s23 = _mm512_fmadd_ps(u[3], _mm512_fmadd_ps(m0[3], x, part[3]), _mm512_mul_ps(u[2], _mm512_fmadd_ps(m0[2], x, part[2])));
@@ -282,7 +273,123 @@ __attribute__((target("avx512f,avx512bw,avx512dq,avx512vl,fma"), always_inline))
   }
 }
 
-template <int W>
+// 33 to 64 bones: the entry tables as 16-bit halves, so that one word permute (vpermt2w, 64
+// entries in two registers) looks an entry's high or low halves up for 32 vertices, and two
+// unpacks rebuild the floats. Float permutes read only 32 entries, and two of them and a blend per
+// 16 vertices measured 5-19% slower.
+// Scratch layout: for entry e, 256 bytes at 256 e: the high halves of the 64 bones' values, then
+// the low halves.
+float* build_word_tables(std::span<const Matrix3x4> palette, std::span<float> scratch) {
+  const uintptr_t address = reinterpret_cast<uintptr_t>(scratch.data());
+  float* const first = scratch.data() + ((64 - address % 64) % 64) / sizeof(float);
+  uint16_t words[12][2][64] = {};
+  for (size_t j = 0; j < palette.size(); ++j)
+    for (size_t e = 0; e < 12; ++e) {
+      uint32_t bits;
+      const float f = palette[j].m[e] * (1.0f / 65535.0f);
+      std::memcpy(&bits, &f, 4);
+      words[e][0][j] = uint16_t(bits >> 16), words[e][1][j] = uint16_t(bits);
+    }
+  std::memcpy(first, words, sizeof(words));
+  return first;
+}
+
+// Thirty-two vertices: 96 position floats, 128 bone indices and 128 weights in, 96 floats out.
+__attribute__((target("avx512f,avx512bw,avx512dq,avx512vl,fma"), always_inline)) inline void skin32_words(
+    const float* tables, __m512i last, const float* pos, const uint16_t* bones, const uint16_t* weights, float* out) {
+  const __m512i x0 = _mm512_setr_epi32(0, 3, 6, 9, 12, 15, 18, 21, 24, 27, 30, 0, 0, 0, 0, 0);
+  const __m512i x1 = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 17, 20, 23, 26, 29);
+  const __m512i y0 = _mm512_setr_epi32(1, 4, 7, 10, 13, 16, 19, 22, 25, 28, 31, 0, 0, 0, 0, 0);
+  const __m512i y1 = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 18, 21, 24, 27, 30);
+  const __m512i z0 = _mm512_setr_epi32(2, 5, 8, 11, 14, 17, 20, 23, 26, 29, 0, 0, 0, 0, 0, 0);
+  const __m512i z1 = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 16, 19, 22, 25, 28, 31);
+  const __m512i even = _mm512_setr_epi32(0, 2, 4, 6, 8, 10, 12, 14, 16, 18, 20, 22, 24, 26, 28, 30);
+  const __m512i odd = _mm512_setr_epi32(1, 3, 5, 7, 9, 11, 13, 15, 17, 19, 21, 23, 25, 27, 29, 31);
+  const __m512i low = _mm512_set1_epi32(0xffff);
+  __m512 x[2], y[2], z[2], u[2][4];
+  __m512i idx[2][4];
+  for (int g = 0; g < 2; ++g) {
+    const float* p = pos + 48 * g;
+    const __m512 a = _mm512_loadu_ps(p), b = _mm512_loadu_ps(p + 16), c = _mm512_loadu_ps(p + 32);
+    x[g] = _mm512_permutex2var_ps(_mm512_permutex2var_ps(a, x0, b), x1, c);
+    y[g] = _mm512_permutex2var_ps(_mm512_permutex2var_ps(a, y0, b), y1, c);
+    z[g] = _mm512_permutex2var_ps(_mm512_permutex2var_ps(a, z0, b), z1, c);
+    const uint16_t* bg = bones + 64 * g;
+    const __m512i b0 = _mm512_min_epu16(_mm512_loadu_si512(bg), last), b1 = _mm512_min_epu16(_mm512_loadu_si512(bg + 32), last);
+    const __m512i be = _mm512_permutex2var_epi32(b0, even, b1), bo = _mm512_permutex2var_epi32(b0, odd, b1);
+    idx[g][0] = _mm512_and_si512(be, low), idx[g][1] = _mm512_srli_epi32(be, 16);
+    idx[g][2] = _mm512_and_si512(bo, low), idx[g][3] = _mm512_srli_epi32(bo, 16);
+    const uint16_t* wg = weights + 64 * g;
+    const __m512i w0 = _mm512_loadu_si512(wg), w1 = _mm512_loadu_si512(wg + 32);
+    const __m512i we = _mm512_permutex2var_epi32(w0, even, w1), wo = _mm512_permutex2var_epi32(w0, odd, w1);
+    u[g][0] = _mm512_cvtepi32_ps(_mm512_and_si512(we, low)), u[g][1] = _mm512_cvtepi32_ps(_mm512_srli_epi32(we, 16));
+    u[g][2] = _mm512_cvtepi32_ps(_mm512_and_si512(wo, low)), u[g][3] = _mm512_cvtepi32_ps(_mm512_srli_epi32(wo, 16));
+  }
+  // Word lane 8c + r of each 128-bit lane c holds vertex 4c + r of the first sixteen for r < 4,
+  // of the second sixteen for r >= 4: the order the unpacks below put the floats back in.
+  __m512i word_idx[4];
+  for (int k = 0; k < 4; ++k) word_idx[k] = _mm512_packus_epi32(idx[0][k], idx[1][k]);
+  __m512 row[2][3];
+#pragma GCC unroll 3
+  for (int r = 0; r < 3; ++r) {
+    __m512 part[2][4];
+#pragma GCC unroll 4
+    for (int c = 3; c >= 0; --c) {
+      const __m512i* t = reinterpret_cast<const __m512i*>(tables) + 4 * (4 * r + c);
+      const __m512i h0 = _mm512_load_si512(t), h1 = _mm512_load_si512(t + 1), l0 = _mm512_load_si512(t + 2),
+                    l1 = _mm512_load_si512(t + 3);
+#pragma GCC unroll 4
+      for (int k = 0; k < 4; ++k) {
+        const __m512i hi = _mm512_permutex2var_epi16(h0, word_idx[k], h1), lo = _mm512_permutex2var_epi16(l0, word_idx[k], l1);
+        const __m512 m[2] = {_mm512_castsi512_ps(_mm512_unpacklo_epi16(lo, hi)), _mm512_castsi512_ps(_mm512_unpackhi_epi16(lo, hi))};
+        for (int g = 0; g < 2; ++g)
+          part[g][k] = c == 3 ? m[g] : _mm512_fmadd_ps(m[g], c == 2 ? z[g] : c == 1 ? y[g] : x[g], part[g][k]);
+      }
+    }
+    for (int g = 0; g < 2; ++g)
+      row[g][r] = _mm512_add_ps(_mm512_fmadd_ps(u[g][1], part[g][1], _mm512_mul_ps(u[g][0], part[g][0])),
+                                _mm512_fmadd_ps(u[g][3], part[g][3], _mm512_mul_ps(u[g][2], part[g][2])));
+  }
+  alignas(64) static constexpr int32_t kFirst[3][16] = {{0, 16, 0, 1, 17, 0, 2, 18, 0, 3, 19, 0, 4, 20, 0, 5},
+                                                        {21, 0, 6, 22, 0, 7, 23, 0, 8, 24, 0, 9, 25, 0, 10, 26},
+                                                        {0, 11, 27, 0, 12, 28, 0, 13, 29, 0, 14, 30, 0, 15, 31, 0}};
+  alignas(64) static constexpr int32_t kSecond[3][16] = {{0, 1, 16, 3, 4, 17, 6, 7, 18, 9, 10, 19, 12, 13, 20, 15},
+                                                         {0, 21, 2, 3, 22, 5, 6, 23, 8, 9, 24, 11, 12, 25, 14, 15},
+                                                         {26, 1, 2, 27, 4, 5, 28, 7, 8, 29, 10, 11, 30, 13, 14, 31}};
+  for (int g = 0; g < 2; ++g)
+    for (int q = 0; q < 3; ++q) {
+      const __m512 xy = _mm512_permutex2var_ps(row[g][0], _mm512_load_si512(kFirst[q]), row[g][1]);
+      _mm512_storeu_ps(out + 48 * g + 16 * q, _mm512_permutex2var_ps(xy, _mm512_load_si512(kSecond[q]), row[g][2]));
+    }
+}
+
+__attribute__((target("avx512f,avx512bw,avx512dq,avx512vl,fma"))) void skin_avx512_words(
+    const float* tables, uint32_t max_bone, const float* pos, const uint16_t* bones, const uint16_t* weights, float* out,
+    size_t begin, size_t end) {
+  constexpr size_t kPrefetchAhead = 128;  // vertices
+  const __m512i last = _mm512_set1_epi16(int16_t(uint16_t(max_bone)));
+  size_t i = begin;
+  for (; end - i >= 32; i += 32) {
+    if (end - i >= kPrefetchAhead + 32) {
+      const char* p = reinterpret_cast<const char*>(pos + 3 * (i + kPrefetchAhead));
+      const char* b = reinterpret_cast<const char*>(bones + 4 * (i + kPrefetchAhead));
+      const char* w = reinterpret_cast<const char*>(weights + 4 * (i + kPrefetchAhead));
+      for (int l = 0; l < 6; ++l) _mm_prefetch(p + 64 * l, _MM_HINT_T0);
+      for (int l = 0; l < 4; ++l) _mm_prefetch(b + 64 * l, _MM_HINT_T0), _mm_prefetch(w + 64 * l, _MM_HINT_T0);
+    }
+    skin32_words(tables, last, pos + 3 * i, bones + 4 * i, weights + 4 * i, out + 3 * i);
+  }
+  if (i == end) return;
+  const size_t n = end - i;
+  alignas(64) float p[96] = {}, o[96];
+  alignas(64) uint16_t b[128] = {}, w[128] = {};
+  std::copy(pos + 3 * i, pos + 3 * end, p);
+  std::copy(bones + 4 * i, bones + 4 * end, b);
+  std::copy(weights + 4 * i, weights + 4 * end, w);
+  skin32_words(tables, last, p, b, w, o);
+  std::copy(o, o + 3 * n, out + 3 * i);
+}
+
 __attribute__((target("avx512f,avx512bw,avx512dq,avx512vl,fma"))) void skin_avx512_tables(
     const float* tables, uint32_t max_bone, const float* pos, const uint16_t* bones, const uint16_t* weights, float* out,
     size_t begin, size_t end) {
@@ -298,7 +405,7 @@ __attribute__((target("avx512f,avx512bw,avx512dq,avx512vl,fma"))) void skin_avx5
       _mm_prefetch(b, _MM_HINT_T0), _mm_prefetch(b + 64, _MM_HINT_T0);
       _mm_prefetch(w, _MM_HINT_T0), _mm_prefetch(w + 64, _MM_HINT_T0);
     }
-    skin16_tables<W>(tables, last, pos + 3 * i, bones + 4 * i, weights + 4 * i, out + 3 * i);
+    skin16_tables(tables, last, pos + 3 * i, bones + 4 * i, weights + 4 * i, out + 3 * i);
   }
   if (i == end) return;
   // The last 1-15 vertices go through the same block, padded with zero weights.
@@ -308,7 +415,7 @@ __attribute__((target("avx512f,avx512bw,avx512dq,avx512vl,fma"))) void skin_avx5
   std::copy(pos + 3 * i, pos + 3 * end, p);
   std::copy(bones + 4 * i, bones + 4 * end, b);
   std::copy(weights + 4 * i, weights + 4 * end, w);
-  skin16_tables<W>(tables, last, p, b, w, o);
+  skin16_tables(tables, last, p, b, w, o);
   std::copy(o, o + 3 * n, out + 3 * i);
 }
 #pragma GCC diagnostic pop
@@ -363,7 +470,7 @@ bool FastSkinningJob::Validate() const {
 const char* FastSkinningJob::KernelName(SkinningIsa isa, size_t bone_count) {
   switch (Resolve(isa)) {
     case SkinningIsa::kAvx512:
-      return bone_count <= 32 ? "avx512, 32-bone tables" : bone_count <= kMaxTableBones ? "avx512, 64-bone tables" : "avx512, matrix per vertex";
+      return bone_count <= 32 ? "avx512, 32-bone tables" : bone_count <= kMaxTableBones ? "avx512, 64-bone word tables" : "avx512, matrix per vertex";
     case SkinningIsa::kAvx2Fma:
       return "avx2+fma";
     default:
@@ -381,9 +488,9 @@ bool FastSkinningJob::Run() const {
   switch (Resolve(isa)) {
     case SkinningIsa::kAvx512:
       if (J <= 32) {
-        kernel = skin_avx512_tables<32>, packed = build_tables(palette, scratch, 32);
+        kernel = skin_avx512_tables, packed = build_tables(palette, scratch);
       } else if (J <= kMaxTableBones) {
-        kernel = skin_avx512_tables<64>, packed = build_tables(palette, scratch, 64);
+        kernel = skin_avx512_words, packed = build_word_tables(palette, scratch);
       } else {
         kernel = skin_avx512;
       }

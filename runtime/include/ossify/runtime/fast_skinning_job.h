@@ -1,7 +1,7 @@
 // The CPU fast path for linear-blend skinning. Same maths as SkinningJob, with the layout a
 // streaming pass wants: 12-byte positions in, 8-byte bone indices, 8-byte unorm16 weights, 12-byte
 // positions out (40 bytes per vertex, the roofline in docs/DESIGN.md §8). With AVX-512 and at
-// most 64 bones, sixteen vertices at a time look every matrix entry up in registers; otherwise
+// most 64 bones, 16 or 32 vertices at a time look every matrix entry up in registers; otherwise
 // each vertex blends its four bones' matrices with the widest vector unit the CPU has (AVX-512,
 // else AVX2/FMA, checked once at run time), else with the scalar loop. A plain struct of
 // caller-owned spans; Run() allocates nothing.
@@ -54,8 +54,8 @@ struct FastSkinningJob {
   // The name of Resolve(isa), as Isa() spells it.
   static const char* IsaName(SkinningIsa isa);
   // Which loop Run() takes for `isa` and a palette of `bone_count` bones, in words: on AVX-512,
-  // up to 64 bones look each matrix entry up for 16 vertices at once; beyond, each vertex loads
-  // its bones' matrices.
+  // up to 64 bones look each matrix entry up for 16 or 32 vertices at once; beyond, each vertex
+  // loads its bones' matrices.
   static const char* KernelName(SkinningIsa isa, size_t bone_count);
 };
 
