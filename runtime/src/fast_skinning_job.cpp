@@ -163,10 +163,14 @@ __attribute__((target("avx512f,avx512bw,avx512dq,avx512vl,avx2,fma"))) void skin
       for (int v = 0; v < 4; ++v) {
         const uint32_t* o = offset + 4 * k + 4 * size_t(v);
         const float* w = weight + 4 * k + 4 * size_t(v);
-        const __m512 m0 = _mm512_load_ps(reinterpret_cast<const float*>(base + o[0]));
-        const __m512 m1 = _mm512_load_ps(reinterpret_cast<const float*>(base + o[1]));
-        const __m512 m2 = _mm512_load_ps(reinterpret_cast<const float*>(base + o[2]));
-        const __m512 m3 = _mm512_load_ps(reinterpret_cast<const float*>(base + o[3]));
+        // Two offsets per 64-bit load: the loop is bound by its loads (about 13 per vertex).
+        uint64_t o01, o23;
+        std::memcpy(&o01, o, 8);
+        std::memcpy(&o23, o + 2, 8);
+        const __m512 m0 = _mm512_load_ps(reinterpret_cast<const float*>(base + uint32_t(o01)));
+        const __m512 m1 = _mm512_load_ps(reinterpret_cast<const float*>(base + (o01 >> 32)));
+        const __m512 m2 = _mm512_load_ps(reinterpret_cast<const float*>(base + uint32_t(o23)));
+        const __m512 m3 = _mm512_load_ps(reinterpret_cast<const float*>(base + (o23 >> 32)));
         const __m512 m01 = _mm512_fmadd_ps(_mm512_set1_ps(w[1]), m1, _mm512_mul_ps(_mm512_set1_ps(w[0]), m0));
         const __m512 m23 = _mm512_fmadd_ps(_mm512_set1_ps(w[3]), m3, _mm512_mul_ps(_mm512_set1_ps(w[2]), m2));
         r[v] = _mm512_mul_ps(_mm512_add_ps(m01, m23), _mm512_permutex2var_ps(p, spread[v], ones));
