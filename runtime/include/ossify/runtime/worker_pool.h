@@ -29,7 +29,8 @@ class WorkerPool {
   // Calls fn(begin, end) over disjoint ranges that cover [0, count) exactly, from the calling
   // thread and the workers at once, and returns when all are done. Ranges are taken in chunks of
   // about count / (8 · threads()), rounded up to a multiple of 64, so a worker that wakes late
-  // takes fewer of them instead of holding everyone up. `fn` must be callable concurrently.
+  // takes fewer of them instead of holding everyone up. `fn` must be callable concurrently. One
+  // run() at a time: the pool is not for several calling threads at once.
   template <class Fn>
   void run(size_t count, const Fn& fn) {
     dispatch(count, [](const void* f, size_t b, size_t e) { (*static_cast<const Fn*>(f))(b, e); }, &fn);
