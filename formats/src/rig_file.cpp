@@ -456,7 +456,61 @@ void quat_to_matrix(const float* q, float R[9]) {
 
 // `order` lists the vertices in storage order (the positions' traversal order from version 3 on,
 // which keeps mesh neighbours, and so equal bone sets, adjacent for the vertex codec).
-std::vector<uint8_t> encode_skin(const Rig& rig, const RigQuantization& q, std::span<const uint32_t> order) {
+// What the skin's weight rounding needs of each vertex that no quantization setting changes, so
+// that the writer's quantization ladder computes it once: the influences, merged by bone and
+// sorted by bone index (neighbours with the same bones then store the same bytes), and the Gram
+// matrix G_ab = Σ_k y_ak·y_bk of their motions y_jk = R_jk v + t_jk (row-major, n x n in 4 x 4).
+struct SkinBasis {
+  std::vector<std::array<std::pair<uint32_t, double>, 4>> influences;  // V
+  std::vector<uint8_t> counts;                                         // V
+  std::vector<std::array<double, 16>> gram;                            // V
+};
+
+SkinBasis skin_basis(const Rig& rig) {
+  const size_t V = rig.vertex_count(), J = rig.bone_count(), F = rig.frame_count();
+  SkinBasis out;
+  out.influences.resize(V);
+  out.counts.resize(V);
+  out.gram.assign(V, {});
+  std::vector<float> motion(9 * F * J);  // row-major rotation of every (k, j)
+  for (size_t e = 0; e < F * J; ++e) quat_to_matrix(&rig.rotations[4 * e], &motion[9 * e]);
+  for (size_t i = 0; i < V; ++i) {
+    std::array<std::pair<uint32_t, double>, 4>& inf = out.influences[i];
+    int n = 0;
+    for (int s = 0; s < 4; ++s) {
+      const float wt = rig.skin_weights[4 * i + size_t(s)];
+      if (!(wt > 0)) continue;
+      const uint32_t b = rig.skin_bones[4 * i + size_t(s)];
+      auto it = std::find_if(inf.begin(), inf.begin() + n, [&](auto& e) { return e.first == b; });
+      if (it != inf.begin() + n)
+        it->second += wt;
+      else
+        inf[size_t(n++)] = {b, wt};
+    }
+    sort_small(inf, n);
+    out.counts[i] = uint8_t(n);
+    if (n < 2) continue;
+    double* G = out.gram[i].data();
+    const float* v = &rig.rest_positions[3 * i];
+    for (size_t k = 0; k < F; ++k) {
+      double y[4][3];
+      for (int a = 0; a < n; ++a) {
+        const size_t e = k * J + inf[size_t(a)].first;
+        const float* R = &motion[9 * e];
+        const float* t = &rig.translations[3 * e];
+        for (int c = 0; c < 3; ++c) y[a][c] = double(R[3 * c]) * v[0] + double(R[3 * c + 1]) * v[1] + double(R[3 * c + 2]) * v[2] + t[c];
+      }
+      for (int a = 0; a < n; ++a)
+        for (int b = a; b < n; ++b) G[4 * a + b] += y[a][0] * y[b][0] + y[a][1] * y[b][1] + y[a][2] * y[b][2];
+    }
+    for (int a = 0; a < n; ++a)
+      for (int b = 0; b < a; ++b) G[4 * a + b] = G[4 * b + a];
+  }
+  return out;
+}
+
+std::vector<uint8_t> encode_skin(const Rig& rig, const RigQuantization& q, std::span<const uint32_t> order,
+                                 const SkinBasis& basis) {
   Writer w;
   const size_t V = rig.vertex_count(), J = rig.bone_count();
   if (q.lossless) {
@@ -472,24 +526,10 @@ std::vector<uint8_t> encode_skin(const Rig& rig, const RigQuantization& q, std::
   std::vector<uint16_t> bones16(width == 2 ? 4 * V : 0, uint16_t(sentinel));
   std::vector<uint16_t> weights(4 * V, 0);
   const size_t F = rig.frame_count();
-  std::vector<float> motion(9 * F * J);  // row-major rotation of every (k, j)
-  for (size_t e = 0; e < F * J; ++e) quat_to_matrix(&rig.rotations[4 * e], &motion[9 * e]);
   for (size_t slot = 0; slot < V; ++slot) {
     const size_t i = order[slot];
-    // Influences sorted by bone index, so that neighbours with the same bones store the same bytes.
-    std::array<std::pair<uint32_t, double>, 4> inf{};
-    int n = 0;
-    for (int s = 0; s < 4; ++s) {
-      const float wt = rig.skin_weights[4 * i + size_t(s)];
-      if (!(wt > 0)) continue;
-      const uint32_t b = rig.skin_bones[4 * i + size_t(s)];
-      auto it = std::find_if(inf.begin(), inf.begin() + n, [&](auto& e) { return e.first == b; });
-      if (it != inf.begin() + n)
-        it->second += wt;
-      else
-        inf[size_t(n++)] = {b, wt};
-    }
-    sort_small(inf, n);
+    std::array<std::pair<uint32_t, double>, 4> inf = basis.influences[i];
+    const int n = basis.counts[i];
     // Largest-remainder rounding to integers that sum to max_q; influences that round to 0 go.
     double sum = 0;
     for (int s = 0; s < n; ++s) sum += inf[size_t(s)].second;
@@ -506,23 +546,8 @@ std::vector<uint8_t> encode_skin(const Rig& rig, const RigQuantization& q, std::
     for (int s = 0; total < max_q; ++s, ++total) ++qs[size_t(frac[size_t(s % n)].second)];
     if (n > 1 && F > 0) {
       // Of the roundings that take each weight down or up and keep the sum, the one whose error in
-      // the vertex's motion, δᵀ G δ with G_ab = Σ_k y_ak·y_bk and y_jk = R_jk v + t_jk, is least
-      // (largest-remainder rounding is one of them).
-      double G[16] = {};
-      const float* v = &rig.rest_positions[3 * i];
-      for (size_t k = 0; k < F; ++k) {
-        double y[4][3];
-        for (int a = 0; a < n; ++a) {
-          const size_t e = k * J + inf[size_t(a)].first;
-          const float* R = &motion[9 * e];
-          const float* t = &rig.translations[3 * e];
-          for (int c = 0; c < 3; ++c) y[a][c] = double(R[3 * c]) * v[0] + double(R[3 * c + 1]) * v[1] + double(R[3 * c + 2]) * v[2] + t[c];
-        }
-        for (int a = 0; a < n; ++a)
-          for (int b = a; b < n; ++b) G[4 * a + b] += y[a][0] * y[b][0] + y[a][1] * y[b][1] + y[a][2] * y[b][2];
-      }
-      for (int a = 0; a < n; ++a)
-        for (int b = 0; b < a; ++b) G[4 * a + b] = G[4 * b + a];
+      // the vertex's motion, δᵀ G δ (SkinBasis), is least (largest-remainder rounding is one of them).
+      const double* G = basis.gram[i].data();
       std::array<double, 4> x{};
       for (int s = 0; s < n; ++s) x[size_t(s)] = inf[size_t(s)].second / sum * max_q;
       double best = -1;
@@ -912,8 +937,46 @@ Status validate_rig(const Rig& rig) {
   return {};
 }
 
-Result<std::vector<uint8_t>> encode_rig_file(const Rig& rig, const RigQuantization& q) {
+namespace {
+
+// The parts of a file that no quantization setting changes (only lossless or not), so that the
+// writer's quantization ladder computes them once.
+struct EncodeCache {
+  bool lossless = false;
+  std::vector<uint8_t> triangles;            // the TRIS section
+  std::vector<uint32_t> storage_order;       // the skin's vertex order
+  std::vector<uint32_t> decoded_triangles;   // as the loader decodes them: the positions' traversal
+  SkinBasis skin;                            // quantized files only
+};
+
+Result<EncodeCache> encode_cache(const Rig& rig, bool lossless) {
   if (Status st = validate_rig(rig); !st) return Error{st.message()};
+  EncodeCache c;
+  c.lossless = lossless;
+  RigQuantization q;
+  q.lossless = lossless;
+  c.triangles = encode_triangles(rig, q);
+  // The positions are predicted along the triangles exactly as the loader will decode them.
+  Meta m;
+  m.version = kRigFileVersion;
+  m.V = uint32_t(rig.vertex_count()), m.T = uint32_t(rig.triangle_count());
+  Rig decoded;
+  if (Status st = decode_triangles(c.triangles, m, decoded); !st) return Error{"internal: " + st.message()};
+  c.decoded_triangles = std::move(decoded.triangles);
+  if (lossless) {
+    c.storage_order.resize(rig.vertex_count());
+    std::iota(c.storage_order.begin(), c.storage_order.end(), 0u);
+  } else {
+    std::vector<int32_t> scratch_q;
+    std::vector<uint8_t> seen;
+    traversal_order(c.decoded_triangles, rig.vertex_count(), c.storage_order, scratch_q, seen);
+    c.skin = skin_basis(rig);
+  }
+  return c;
+}
+
+Result<std::vector<uint8_t>> encode_with_cache(const Rig& rig, const RigQuantization& q, const EncodeCache& cache) {
+  if (q.lossless != cache.lossless) return Error{"internal: the encode cache is for the other mode"};
   if (!q.lossless) {
     if (!(q.position_tolerance > 0) || !(q.translation_tolerance > 0)) return Error{"quantization tolerances must be positive"};
     if (q.rotation_bits < 4 || q.rotation_bits > 16) return Error{"rotation bits must be in 4..16"};
@@ -939,26 +1002,9 @@ Result<std::vector<uint8_t>> encode_rig_file(const Rig& rig, const RigQuantizati
   }
   bool frame_major = true;
   std::array<std::vector<uint8_t>, kSectionCount> sections;
-  sections[kTris] = encode_triangles(rig, q);
-  std::vector<uint32_t> storage_order;  // the skin's vertex order
-  {
-    // The positions are predicted along the triangles exactly as the loader will decode them.
-    Meta m;
-    m.version = kRigFileVersion;
-    m.V = uint32_t(rig.vertex_count()), m.T = uint32_t(rig.triangle_count());
-    Rig decoded;
-    if (Status st = decode_triangles(sections[kTris], m, decoded); !st) return Error{"internal: " + st.message()};
-    sections[kVpos] = encode_positions(rig, q, grid, decoded.triangles);
-    if (q.lossless) {
-      storage_order.resize(rig.vertex_count());
-      std::iota(storage_order.begin(), storage_order.end(), 0u);
-    } else {
-      std::vector<int32_t> scratch_q;
-      std::vector<uint8_t> seen;
-      traversal_order(decoded.triangles, rig.vertex_count(), storage_order, scratch_q, seen);
-    }
-  }
-  sections[kSkin] = encode_skin(rig, q, storage_order);
+  sections[kTris] = cache.triangles;
+  sections[kVpos] = encode_positions(rig, q, grid, cache.decoded_triangles);
+  sections[kSkin] = encode_skin(rig, q, cache.storage_order, cache.skin);
   sections[kSkel] = encode_skeleton(rig);
   sections[kTrak] = encode_tracks(rig, q, translation_step, frame_major);
   {
@@ -1004,12 +1050,20 @@ Result<std::vector<uint8_t>> encode_rig_file(const Rig& rig, const RigQuantizati
   return std::move(w.bytes);
 }
 
+}  // namespace
+
+Result<std::vector<uint8_t>> encode_rig_file(const Rig& rig, const RigQuantization& q) {
+  auto cache = encode_cache(rig, q.lossless);
+  if (!cache) return cache.error();
+  return encode_with_cache(rig, q, *cache);
+}
+
 namespace {
 
 // Encodes `rig` with out.quantization, loads the bytes back as the runtime would, and measures
 // them against `animation`: out.bytes and out.stored.
-Status store_and_measure(const Rig& rig, const MeshAnimation& animation, BudgetedRigFile& out) {
-  auto bytes = encode_rig_file(rig, out.quantization);
+Status store_and_measure(const Rig& rig, const MeshAnimation& animation, const EncodeCache& cache, BudgetedRigFile& out) {
+  auto bytes = encode_with_cache(rig, out.quantization, cache);
   if (!bytes) return bytes.error();
   auto stored = load_rig(*bytes);
   if (!stored) return Error{"the encoded rig does not load back: " + stored.message()};
@@ -1026,11 +1080,13 @@ Result<BudgetedRigFile> encode_rig_file_within_budget(const Rig& rig, const Mesh
                                                       const RigQuantization& start) {
   auto reference = rig_error(rig, animation);
   if (!reference) return reference.error();
+  auto cache = encode_cache(rig, start.lossless);
+  if (!cache) return cache.error();
   BudgetedRigFile out;
   out.float_erms = reference->erms;
   out.quantization = start;
   for (;;) {
-    if (Status st = store_and_measure(rig, animation, out); !st) return Error{st.message()};
+    if (Status st = store_and_measure(rig, animation, *cache, out); !st) return Error{st.message()};
     RigQuantization& q = out.quantization;
     const bool at_limit = q.rotation_bits >= 16 && q.weight_bits >= 16 && q.position_tolerance < 1e-7;
     if (q.lossless || out.stored.erms <= (1 + budget) * out.float_erms || out.tightenings >= 6 || at_limit) return out;
@@ -1063,6 +1119,8 @@ RigQuantization quantization_level(int level) {
 Result<LadderRigFile> encode_rig_file_smallest_within_budget(const Rig& rig, const MeshAnimation& animation, double budget) {
   auto reference = rig_error(rig, animation);
   if (!reference) return reference.error();
+  auto cache = encode_cache(rig, false);
+  if (!cache) return cache.error();
   LadderRigFile out;
   out.float_erms = reference->erms;
   const double limit = (1 + budget) * out.float_erms;
@@ -1070,7 +1128,7 @@ Result<LadderRigFile> encode_rig_file_smallest_within_budget(const Rig& rig, con
     out.quantization = quantization_level(level);
     out.level = level;
     out.tightenings = level;
-    if (Status st = store_and_measure(rig, animation, out); !st) return Error{st.message()};
+    if (Status st = store_and_measure(rig, animation, *cache, out); !st) return Error{st.message()};
     if (out.stored.erms <= limit) break;
   }
   if (!(out.stored.erms <= limit)) return out;
@@ -1088,7 +1146,7 @@ Result<LadderRigFile> encode_rig_file_smallest_within_budget(const Rig& rig, con
         case 2: trial.quantization.position_tolerance = pass.position_tolerance; break;
         default: trial.quantization.translation_tolerance = pass.translation_tolerance; break;
       }
-      if (Status st = store_and_measure(rig, animation, trial); !st) return Error{st.message()};
+      if (Status st = store_and_measure(rig, animation, *cache, trial); !st) return Error{st.message()};
       if (trial.stored.erms <= limit && trial.bytes.size() < out.bytes.size()) out = std::move(trial), out.loosenings = 1;
     }
   }
@@ -1108,7 +1166,7 @@ Result<LadderRigFile> encode_rig_file_smallest_within_budget(const Rig& rig, con
     for (int which = 0; which < 4; ++which) {
       LadderRigFile trial = out;
       trial.quantization = coarser(out.quantization, which);
-      if (Status st = store_and_measure(rig, animation, trial); !st) return Error{st.message()};
+      if (Status st = store_and_measure(rig, animation, *cache, trial); !st) return Error{st.message()};
       if (trial.stored.erms <= limit && trial.bytes.size() < out.bytes.size()) {
         out = std::move(trial);
         ++out.loosenings;
