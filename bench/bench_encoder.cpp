@@ -8,6 +8,9 @@
 #include <map>
 #include <random>
 
+#include <sys/resource.h>
+
+#include "ossify/encoder/encode.h"
 #include "ossify/encoder/face_clustering.h"
 #include "ossify/encoder/rigid_record.h"
 #include "ossify/formats/load_animation.h"
@@ -128,6 +131,43 @@ void BM_ClusterHorseSubdivided(benchmark::State& state) {
   cluster(state, subdivided(*a), 29);
 }
 BENCHMARK(BM_ClusterHorseSubdivided)->Unit(benchmark::kMillisecond)->Iterations(3);
+
+// The whole encoder (clustering, skin weights, refinement, skeleton; no file reading or writing)
+// at 30 bones on horse-gallop and on it subdivided once: 67,372 triangles x 48 frames, the size
+// class of DESIGN.md §8's elephant target (85k faces, 48 frames, < 5 s). Counters: each stage's
+// seconds, erms, and the process's peak resident memory so far (so run it alone:
+// --benchmark_filter=BM_EncodeHorse).
+void encode_case(benchmark::State& state, const MeshAnimation& a) {
+  encoder::EncodeResult last;
+  encoder::EncodeOptions options;
+  options.bones = 30;
+  for (auto _ : state) {
+    auto r = encoder::encode(a, options);
+    if (!r) {
+      state.SkipWithError(r.message().c_str());
+      return;
+    }
+    last = std::move(*r);
+  }
+  state.counters["clustering_s"] = last.time.clustering;
+  state.counters["skinning_s"] = last.time.skinning;
+  state.counters["refine_s"] = last.time.refine;
+  state.counters["erms"] = last.metrics.erms;
+  state.counters["triangles"] = double(a.triangle_count());
+  rusage usage{};
+  getrusage(RUSAGE_SELF, &usage);
+  state.counters["peak_rss_MB"] = double(usage.ru_maxrss) / 1024.0;
+}
+void BM_EncodeHorseGallop30(benchmark::State& state) {
+  const MeshAnimation* a = dataset(state, "horse-gallop");
+  if (a) encode_case(state, *a);
+}
+BENCHMARK(BM_EncodeHorseGallop30)->Unit(benchmark::kMillisecond)->Iterations(1)->UseRealTime();
+void BM_EncodeHorseSubdivided30(benchmark::State& state) {
+  const MeshAnimation* a = dataset(state, "horse-gallop");
+  if (a) encode_case(state, subdivided(*a));
+}
+BENCHMARK(BM_EncodeHorseSubdivided30)->Unit(benchmark::kMillisecond)->Iterations(1)->UseRealTime();
 
 void BM_ClusterHorseGallop29(benchmark::State& s) { cluster_dataset(s, "horse-gallop", 29); }
 void BM_ClusterCat24(benchmark::State& s) { cluster_dataset(s, "cat-poses", 24); }
