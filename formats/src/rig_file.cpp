@@ -726,7 +726,9 @@ Status decode_positions(std::span<const uint8_t> bytes, const Meta& m, Rig& rig)
         residual += 4;
       });
       if (bad) return Error{"section VPOS: a coordinate exceeds the stated " + std::to_string(m.grid.bits) + " bits"};
-      for (size_t k = 0; k < 3 * size_t(m.V); ++k) rig.rest_positions[k] = dequantize_position(m.grid, int(k % 3), uint16_t(qi[k]));
+      float* const rest = rig.rest_positions.data();
+      for (size_t i = 0; i < size_t(m.V); ++i)
+        for (int c = 0; c < 3; ++c) rest[3 * i + size_t(c)] = dequantize_position(m.grid, c, uint16_t(out[3 * i + size_t(c)]));
     }
   } else {
     return Error{"section VPOS: unknown mode " + std::to_string(mode)};
@@ -755,10 +757,15 @@ Status decode_triangles(std::span<const uint8_t> bytes, const Meta& m, Rig& rig)
     return Error{"section TRIS: unknown mode " + std::to_string(mode)};
   }
   if (!r.at_end()) return Error{"section TRIS: unexpected bytes after the triangles"};
-  // One reduction, then the message: the common case is a single vectorised pass.
-  uint32_t max_index = 0;
-  for (uint32_t v : rig.triangles) max_index = std::max(max_index, v);
-  if (max_index >= m.V) return Error{"section TRIS: vertex index " + std::to_string(max_index) + " is out of range"};
+  // An OR of comparisons, then the message: the common case is one vectorised pass without a
+  // loop-carried max (which x86-64's baseline SSE2 has no unsigned instruction for).
+  const uint32_t V = m.V;
+  uint32_t out_of_range = 0;
+  for (uint32_t v : rig.triangles) out_of_range |= uint32_t(v >= V);
+  if (out_of_range) {
+    const uint32_t max_index = *std::max_element(rig.triangles.begin(), rig.triangles.end());
+    return Error{"section TRIS: vertex index " + std::to_string(max_index) + " is out of range"};
+  }
   return {};
 }
 
