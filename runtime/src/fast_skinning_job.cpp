@@ -221,10 +221,10 @@ __attribute__((target("avx512f,avx512bw,avx512dq,avx512vl,fma"), always_inline))
   for (int k = 0; k < 4; ++k) m[k] = _mm512_permutex2var_ps(t0, idx[k], t1);
 }
 
-// Sixteen vertices: 48 position floats, 64 bone indices and 64 weights in, 48 floats out.
-__attribute__((target("avx512f,avx512bw,avx512dq,avx512vl,fma"), always_inline)) inline void skin16_tables(
-    const float* tables, __m512i last, const float* pos, const uint16_t* bones, const uint16_t* weights, float* out) {
-  // Deinterleave (x y z)·16 into x, y and z: lanes from the first two registers, then the third.
+// Sixteen vertices' (x y z)·16 positions as x, y and z registers: lanes from the first two
+// registers, then the third.
+__attribute__((target("avx512f,avx512bw,avx512dq,avx512vl,fma"), always_inline)) inline void deinterleave16(
+    const float* pos, __m512& x, __m512& y, __m512& z) {
   const __m512i x0 = _mm512_setr_epi32(0, 3, 6, 9, 12, 15, 18, 21, 24, 27, 30, 0, 0, 0, 0, 0);
   const __m512i x1 = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 17, 20, 23, 26, 29);
   const __m512i y0 = _mm512_setr_epi32(1, 4, 7, 10, 13, 16, 19, 22, 25, 28, 31, 0, 0, 0, 0, 0);
@@ -232,21 +232,51 @@ __attribute__((target("avx512f,avx512bw,avx512dq,avx512vl,fma"), always_inline))
   const __m512i z0 = _mm512_setr_epi32(2, 5, 8, 11, 14, 17, 20, 23, 26, 29, 0, 0, 0, 0, 0, 0);
   const __m512i z1 = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 16, 19, 22, 25, 28, 31);
   const __m512 a = _mm512_loadu_ps(pos), b = _mm512_loadu_ps(pos + 16), c = _mm512_loadu_ps(pos + 32);
-  const __m512 x = _mm512_permutex2var_ps(_mm512_permutex2var_ps(a, x0, b), x1, c);
-  const __m512 y = _mm512_permutex2var_ps(_mm512_permutex2var_ps(a, y0, b), y1, c);
-  const __m512 z = _mm512_permutex2var_ps(_mm512_permutex2var_ps(a, z0, b), z1, c);
-  // A vertex's four 16-bit indices are two dwords, (b0 | b1 << 16) and (b2 | b3 << 16). The
-  // permutes read only an index's low 5 bits, so b0 and b2 need no masking.
+  x = _mm512_permutex2var_ps(_mm512_permutex2var_ps(a, x0, b), x1, c);
+  y = _mm512_permutex2var_ps(_mm512_permutex2var_ps(a, y0, b), y1, c);
+  z = _mm512_permutex2var_ps(_mm512_permutex2var_ps(a, z0, b), z1, c);
+}
+
+// Sixteen vertices' bone indices (clamped to `last`) and unorm16 weights, one register per
+// influence slot. A vertex's four 16-bit values are two dwords, (v0 | v1 << 16) and (v2 | v3 << 16).
+__attribute__((target("avx512f,avx512bw,avx512dq,avx512vl,fma"), always_inline)) inline void load_skin16(
+    const uint16_t* bones, const uint16_t* weights, __m512i last, __m512i idx[4], __m512 u[4]) {
   const __m512i even = _mm512_setr_epi32(0, 2, 4, 6, 8, 10, 12, 14, 16, 18, 20, 22, 24, 26, 28, 30);
   const __m512i odd = _mm512_setr_epi32(1, 3, 5, 7, 9, 11, 13, 15, 17, 19, 21, 23, 25, 27, 29, 31);
+  const __m512i low = _mm512_set1_epi32(0xffff);
   const __m512i b0 = _mm512_min_epu16(_mm512_loadu_si512(bones), last), b1 = _mm512_min_epu16(_mm512_loadu_si512(bones + 32), last);
   const __m512i be = _mm512_permutex2var_epi32(b0, even, b1), bo = _mm512_permutex2var_epi32(b0, odd, b1);
-  const __m512i idx[4] = {be, _mm512_srli_epi32(be, 16), bo, _mm512_srli_epi32(bo, 16)};
+  idx[0] = _mm512_and_si512(be, low), idx[1] = _mm512_srli_epi32(be, 16);
+  idx[2] = _mm512_and_si512(bo, low), idx[3] = _mm512_srli_epi32(bo, 16);
   const __m512i w0 = _mm512_loadu_si512(weights), w1 = _mm512_loadu_si512(weights + 32);
   const __m512i we = _mm512_permutex2var_epi32(w0, even, w1), wo = _mm512_permutex2var_epi32(w0, odd, w1);
-  const __m512i low = _mm512_set1_epi32(0xffff);
-  const __m512 u[4] = {_mm512_cvtepi32_ps(_mm512_and_si512(we, low)), _mm512_cvtepi32_ps(_mm512_srli_epi32(we, 16)),
-                       _mm512_cvtepi32_ps(_mm512_and_si512(wo, low)), _mm512_cvtepi32_ps(_mm512_srli_epi32(wo, 16))};
+  u[0] = _mm512_cvtepi32_ps(_mm512_and_si512(we, low)), u[1] = _mm512_cvtepi32_ps(_mm512_srli_epi32(we, 16));
+  u[2] = _mm512_cvtepi32_ps(_mm512_and_si512(wo, low)), u[3] = _mm512_cvtepi32_ps(_mm512_srli_epi32(wo, 16));
+}
+
+// Rows (x', y', z') of sixteen vertices back to (x y z)·16: output float n is row n % 3 of vertex
+// n / 3.
+__attribute__((target("avx512f,avx512bw,avx512dq,avx512vl,fma"), always_inline)) inline void interleave16(
+    const __m512 row[3], float* out) {
+  alignas(64) static constexpr int32_t kFirst[3][16] = {{0, 16, 0, 1, 17, 0, 2, 18, 0, 3, 19, 0, 4, 20, 0, 5},
+                                                        {21, 0, 6, 22, 0, 7, 23, 0, 8, 24, 0, 9, 25, 0, 10, 26},
+                                                        {0, 11, 27, 0, 12, 28, 0, 13, 29, 0, 14, 30, 0, 15, 31, 0}};
+  alignas(64) static constexpr int32_t kSecond[3][16] = {{0, 1, 16, 3, 4, 17, 6, 7, 18, 9, 10, 19, 12, 13, 20, 15},
+                                                         {0, 21, 2, 3, 22, 5, 6, 23, 8, 9, 24, 11, 12, 25, 14, 15},
+                                                         {26, 1, 2, 27, 4, 5, 28, 7, 8, 29, 10, 11, 30, 13, 14, 31}};
+  for (int q = 0; q < 3; ++q) {
+    const __m512 xy = _mm512_permutex2var_ps(row[0], _mm512_load_si512(kFirst[q]), row[1]);
+    _mm512_storeu_ps(out + 16 * q, _mm512_permutex2var_ps(xy, _mm512_load_si512(kSecond[q]), row[2]));
+  }
+}
+
+// Sixteen vertices: 48 position floats, 64 bone indices and 64 weights in, 48 floats out.
+__attribute__((target("avx512f,avx512bw,avx512dq,avx512vl,fma"), always_inline)) inline void skin16_tables(
+    const float* tables, __m512i last, const float* pos, const uint16_t* bones, const uint16_t* weights, float* out) {
+  __m512 x, y, z, u[4];
+  __m512i idx[4];
+  deinterleave16(pos, x, y, z);
+  load_skin16(bones, weights, last, idx, u);
   __m512 row[3];
 #pragma GCC unroll 3
   for (int r = 0; r < 3; ++r) {
@@ -264,17 +294,7 @@ __attribute__((target("avx512f,avx512bw,avx512dq,avx512vl,fma"), always_inline))
     const __m512 s23 = _mm512_fmadd_ps(u[3], _mm512_fmadd_ps(m0[3], x, part[3]), _mm512_mul_ps(u[2], _mm512_fmadd_ps(m0[2], x, part[2])));
     row[r] = _mm512_add_ps(s01, s23);
   }
-  // Interleave back: output float n is row n % 3 of vertex n / 3.
-  alignas(64) static constexpr int32_t kFirst[3][16] = {{0, 16, 0, 1, 17, 0, 2, 18, 0, 3, 19, 0, 4, 20, 0, 5},
-                                                        {21, 0, 6, 22, 0, 7, 23, 0, 8, 24, 0, 9, 25, 0, 10, 26},
-                                                        {0, 11, 27, 0, 12, 28, 0, 13, 29, 0, 14, 30, 0, 15, 31, 0}};
-  alignas(64) static constexpr int32_t kSecond[3][16] = {{0, 1, 16, 3, 4, 17, 6, 7, 18, 9, 10, 19, 12, 13, 20, 15},
-                                                         {0, 21, 2, 3, 22, 5, 6, 23, 8, 9, 24, 11, 12, 25, 14, 15},
-                                                         {26, 1, 2, 27, 4, 5, 28, 7, 8, 29, 10, 11, 30, 13, 14, 31}};
-  for (int q = 0; q < 3; ++q) {
-    const __m512 xy = _mm512_permutex2var_ps(row[0], _mm512_load_si512(kFirst[q]), row[1]);
-    _mm512_storeu_ps(out + 16 * q, _mm512_permutex2var_ps(xy, _mm512_load_si512(kSecond[q]), row[2]));
-  }
+  interleave16(row, out);
 }
 
 // 33 to 64 bones: the entry tables as 16-bit halves, so that one word permute (vpermt2w, 64
@@ -301,33 +321,11 @@ float* build_word_tables(std::span<const Matrix3x4> palette, std::span<float> sc
 // Thirty-two vertices: 96 position floats, 128 bone indices and 128 weights in, 96 floats out.
 __attribute__((target("avx512f,avx512bw,avx512dq,avx512vl,fma"), always_inline)) inline void skin32_words(
     const float* tables, __m512i last, const float* pos, const uint16_t* bones, const uint16_t* weights, float* out) {
-  const __m512i x0 = _mm512_setr_epi32(0, 3, 6, 9, 12, 15, 18, 21, 24, 27, 30, 0, 0, 0, 0, 0);
-  const __m512i x1 = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 17, 20, 23, 26, 29);
-  const __m512i y0 = _mm512_setr_epi32(1, 4, 7, 10, 13, 16, 19, 22, 25, 28, 31, 0, 0, 0, 0, 0);
-  const __m512i y1 = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 18, 21, 24, 27, 30);
-  const __m512i z0 = _mm512_setr_epi32(2, 5, 8, 11, 14, 17, 20, 23, 26, 29, 0, 0, 0, 0, 0, 0);
-  const __m512i z1 = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 16, 19, 22, 25, 28, 31);
-  const __m512i even = _mm512_setr_epi32(0, 2, 4, 6, 8, 10, 12, 14, 16, 18, 20, 22, 24, 26, 28, 30);
-  const __m512i odd = _mm512_setr_epi32(1, 3, 5, 7, 9, 11, 13, 15, 17, 19, 21, 23, 25, 27, 29, 31);
-  const __m512i low = _mm512_set1_epi32(0xffff);
   __m512 x[2], y[2], z[2], u[2][4];
   __m512i idx[2][4];
   for (int g = 0; g < 2; ++g) {
-    const float* p = pos + 48 * g;
-    const __m512 a = _mm512_loadu_ps(p), b = _mm512_loadu_ps(p + 16), c = _mm512_loadu_ps(p + 32);
-    x[g] = _mm512_permutex2var_ps(_mm512_permutex2var_ps(a, x0, b), x1, c);
-    y[g] = _mm512_permutex2var_ps(_mm512_permutex2var_ps(a, y0, b), y1, c);
-    z[g] = _mm512_permutex2var_ps(_mm512_permutex2var_ps(a, z0, b), z1, c);
-    const uint16_t* bg = bones + 64 * g;
-    const __m512i b0 = _mm512_min_epu16(_mm512_loadu_si512(bg), last), b1 = _mm512_min_epu16(_mm512_loadu_si512(bg + 32), last);
-    const __m512i be = _mm512_permutex2var_epi32(b0, even, b1), bo = _mm512_permutex2var_epi32(b0, odd, b1);
-    idx[g][0] = _mm512_and_si512(be, low), idx[g][1] = _mm512_srli_epi32(be, 16);
-    idx[g][2] = _mm512_and_si512(bo, low), idx[g][3] = _mm512_srli_epi32(bo, 16);
-    const uint16_t* wg = weights + 64 * g;
-    const __m512i w0 = _mm512_loadu_si512(wg), w1 = _mm512_loadu_si512(wg + 32);
-    const __m512i we = _mm512_permutex2var_epi32(w0, even, w1), wo = _mm512_permutex2var_epi32(w0, odd, w1);
-    u[g][0] = _mm512_cvtepi32_ps(_mm512_and_si512(we, low)), u[g][1] = _mm512_cvtepi32_ps(_mm512_srli_epi32(we, 16));
-    u[g][2] = _mm512_cvtepi32_ps(_mm512_and_si512(wo, low)), u[g][3] = _mm512_cvtepi32_ps(_mm512_srli_epi32(wo, 16));
+    deinterleave16(pos + 48 * g, x[g], y[g], z[g]);
+    load_skin16(bones + 64 * g, weights + 64 * g, last, idx[g], u[g]);
   }
   // Word lane 8c + r of each 128-bit lane c holds vertex 4c + r of the first sixteen for r < 4,
   // of the second sixteen for r >= 4: the order the unpacks below put the floats back in.
@@ -354,17 +352,7 @@ __attribute__((target("avx512f,avx512bw,avx512dq,avx512vl,fma"), always_inline))
       row[g][r] = _mm512_add_ps(_mm512_fmadd_ps(u[g][1], part[g][1], _mm512_mul_ps(u[g][0], part[g][0])),
                                 _mm512_fmadd_ps(u[g][3], part[g][3], _mm512_mul_ps(u[g][2], part[g][2])));
   }
-  alignas(64) static constexpr int32_t kFirst[3][16] = {{0, 16, 0, 1, 17, 0, 2, 18, 0, 3, 19, 0, 4, 20, 0, 5},
-                                                        {21, 0, 6, 22, 0, 7, 23, 0, 8, 24, 0, 9, 25, 0, 10, 26},
-                                                        {0, 11, 27, 0, 12, 28, 0, 13, 29, 0, 14, 30, 0, 15, 31, 0}};
-  alignas(64) static constexpr int32_t kSecond[3][16] = {{0, 1, 16, 3, 4, 17, 6, 7, 18, 9, 10, 19, 12, 13, 20, 15},
-                                                         {0, 21, 2, 3, 22, 5, 6, 23, 8, 9, 24, 11, 12, 25, 14, 15},
-                                                         {26, 1, 2, 27, 4, 5, 28, 7, 8, 29, 10, 11, 30, 13, 14, 31}};
-  for (int g = 0; g < 2; ++g)
-    for (int q = 0; q < 3; ++q) {
-      const __m512 xy = _mm512_permutex2var_ps(row[g][0], _mm512_load_si512(kFirst[q]), row[g][1]);
-      _mm512_storeu_ps(out + 48 * g + 16 * q, _mm512_permutex2var_ps(xy, _mm512_load_si512(kSecond[q]), row[g][2]));
-    }
+  for (int g = 0; g < 2; ++g) interleave16(row[g], out + 48 * g);
 }
 
 __attribute__((target("avx512f,avx512bw,avx512dq,avx512vl,fma"))) void skin_avx512_words(
