@@ -355,59 +355,35 @@ __attribute__((target("avx512f,avx512bw,avx512dq,avx512vl,fma"), always_inline))
   for (int g = 0; g < 2; ++g) interleave16(row[g], out + 48 * g);
 }
 
-__attribute__((target("avx512f,avx512bw,avx512dq,avx512vl,fma"))) void skin_avx512_words(
+// Runs `Block` (kBlock vertices at a time) over [begin, end), prefetching the inputs 128
+// vertices ahead; the last 1 to kBlock − 1 vertices go through the same block, padded with zero
+// weights.
+using TableBlock = void (*)(const float*, __m512i, const float*, const uint16_t*, const uint16_t*, float*);
+template <size_t kBlock, TableBlock Block>
+__attribute__((target("avx512f,avx512bw,avx512dq,avx512vl,fma"))) void skin_in_blocks(
     const float* tables, uint32_t max_bone, const float* pos, const uint16_t* bones, const uint16_t* weights, float* out,
     size_t begin, size_t end) {
   constexpr size_t kPrefetchAhead = 128;  // vertices
   const __m512i last = _mm512_set1_epi16(int16_t(uint16_t(max_bone)));
   size_t i = begin;
-  for (; end - i >= 32; i += 32) {
-    if (end - i >= kPrefetchAhead + 32) {
+  for (; end - i >= kBlock; i += kBlock) {
+    if (end - i >= kPrefetchAhead + kBlock) {
       const char* p = reinterpret_cast<const char*>(pos + 3 * (i + kPrefetchAhead));
       const char* b = reinterpret_cast<const char*>(bones + 4 * (i + kPrefetchAhead));
       const char* w = reinterpret_cast<const char*>(weights + 4 * (i + kPrefetchAhead));
-      for (int l = 0; l < 6; ++l) _mm_prefetch(p + 64 * l, _MM_HINT_T0);
-      for (int l = 0; l < 4; ++l) _mm_prefetch(b + 64 * l, _MM_HINT_T0), _mm_prefetch(w + 64 * l, _MM_HINT_T0);
+      for (size_t l = 0; l < 12 * kBlock; l += 64) _mm_prefetch(p + l, _MM_HINT_T0);
+      for (size_t l = 0; l < 8 * kBlock; l += 64) _mm_prefetch(b + l, _MM_HINT_T0), _mm_prefetch(w + l, _MM_HINT_T0);
     }
-    skin32_words(tables, last, pos + 3 * i, bones + 4 * i, weights + 4 * i, out + 3 * i);
+    Block(tables, last, pos + 3 * i, bones + 4 * i, weights + 4 * i, out + 3 * i);
   }
   if (i == end) return;
   const size_t n = end - i;
-  alignas(64) float p[96] = {}, o[96];
-  alignas(64) uint16_t b[128] = {}, w[128] = {};
+  alignas(64) float p[3 * kBlock] = {}, o[3 * kBlock];
+  alignas(64) uint16_t b[4 * kBlock] = {}, w[4 * kBlock] = {};
   std::copy(pos + 3 * i, pos + 3 * end, p);
   std::copy(bones + 4 * i, bones + 4 * end, b);
   std::copy(weights + 4 * i, weights + 4 * end, w);
-  skin32_words(tables, last, p, b, w, o);
-  std::copy(o, o + 3 * n, out + 3 * i);
-}
-
-__attribute__((target("avx512f,avx512bw,avx512dq,avx512vl,fma"))) void skin_avx512_tables(
-    const float* tables, uint32_t max_bone, const float* pos, const uint16_t* bones, const uint16_t* weights, float* out,
-    size_t begin, size_t end) {
-  constexpr size_t kPrefetchAhead = 128;  // vertices
-  const __m512i last = _mm512_set1_epi16(int16_t(uint16_t(max_bone)));
-  size_t i = begin;
-  for (; end - i >= 16; i += 16) {
-    if (end - i >= kPrefetchAhead + 16) {
-      const char* p = reinterpret_cast<const char*>(pos + 3 * (i + kPrefetchAhead));
-      const char* b = reinterpret_cast<const char*>(bones + 4 * (i + kPrefetchAhead));
-      const char* w = reinterpret_cast<const char*>(weights + 4 * (i + kPrefetchAhead));
-      _mm_prefetch(p, _MM_HINT_T0), _mm_prefetch(p + 64, _MM_HINT_T0), _mm_prefetch(p + 128, _MM_HINT_T0);
-      _mm_prefetch(b, _MM_HINT_T0), _mm_prefetch(b + 64, _MM_HINT_T0);
-      _mm_prefetch(w, _MM_HINT_T0), _mm_prefetch(w + 64, _MM_HINT_T0);
-    }
-    skin16_tables(tables, last, pos + 3 * i, bones + 4 * i, weights + 4 * i, out + 3 * i);
-  }
-  if (i == end) return;
-  // The last 1-15 vertices go through the same block, padded with zero weights.
-  const size_t n = end - i;
-  alignas(64) float p[48] = {}, o[48];
-  alignas(64) uint16_t b[64] = {}, w[64] = {};
-  std::copy(pos + 3 * i, pos + 3 * end, p);
-  std::copy(bones + 4 * i, bones + 4 * end, b);
-  std::copy(weights + 4 * i, weights + 4 * end, w);
-  skin16_tables(tables, last, p, b, w, o);
+  Block(tables, last, p, b, w, o);
   std::copy(o, o + 3 * n, out + 3 * i);
 }
 #pragma GCC diagnostic pop
@@ -480,9 +456,9 @@ bool FastSkinningJob::Run() const {
   switch (Resolve(isa)) {
     case SkinningIsa::kAvx512:
       if (J <= 32) {
-        kernel = skin_avx512_tables, packed = build_tables(palette, scratch);
+        kernel = skin_in_blocks<16, skin16_tables>, packed = build_tables(palette, scratch);
       } else if (J <= kMaxTableBones) {
-        kernel = skin_avx512_words, packed = build_word_tables(palette, scratch);
+        kernel = skin_in_blocks<32, skin32_words>, packed = build_word_tables(palette, scratch);
       } else {
         kernel = skin_avx512;
       }
