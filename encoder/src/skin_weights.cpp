@@ -1,6 +1,5 @@
 #include "ossify/encoder/skin_weights.h"
 
-#include <Eigen/Dense>
 #include <algorithm>
 #include <cmath>
 #include <numeric>
@@ -24,11 +23,42 @@ double objective(const double* G, const double* h, size_t n, const double* w) {
   return e;
 }
 
-// The active set's systems have at most a few dozen unknowns: keep them, and the factorisation's
-// workspace, on the stack (heap traffic cost more than the solves).
+// The active set's systems have at most a few dozen unknowns (usually 1 to 4): keep them on the
+// stack. They are symmetric positive definite (a reduced Hessian plus a ridge), so a Cholesky
+// factorisation without pivoting is stable; Eigen's pivoting LDLT on dynamic sizes cost more
+// than the rest of the solve.
 constexpr size_t kMaxFree = 32;
-using SmallMatrix = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, kMaxFree, kMaxFree>;
-using SmallVector = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, kMaxFree, 1>;
+
+// Solves K y = b in place (b becomes y) for the m x m SPD matrix K (row-major, stride kMaxFree),
+// which is overwritten by its Cholesky factor. A pivot that rounding drove to zero or below is
+// clamped to the ridge's size, so a singular system still returns a finite solution.
+void cholesky_solve(double* K, double* b, size_t m, double floor) {
+  for (size_t c = 0; c < m; ++c) {
+    double* Kc = K + c * kMaxFree;
+    double d = Kc[c];
+    for (size_t q = 0; q < c; ++q) d -= Kc[q] * Kc[q];
+    d = std::sqrt(std::max(d, floor));
+    Kc[c] = d;
+    const double inv = 1.0 / d;
+    for (size_t r = c + 1; r < m; ++r) {
+      double* Kr = K + r * kMaxFree;
+      double x = Kr[c];
+      for (size_t q = 0; q < c; ++q) x -= Kr[q] * Kc[q];
+      Kr[c] = x * inv;
+    }
+  }
+  for (size_t r = 0; r < m; ++r) {  // L z = b
+    const double* Kr = K + r * kMaxFree;
+    double x = b[r];
+    for (size_t q = 0; q < r; ++q) x -= Kr[q] * b[q];
+    b[r] = x / Kr[r];
+  }
+  for (size_t r = m; r-- > 0;) {  // Lᵀ y = z
+    double x = b[r];
+    for (size_t q = r + 1; q < m; ++q) x -= K[q * kMaxFree + r] * b[q];
+    b[r] = x / K[r * kMaxFree + r];
+  }
+}
 
 // Minimises wᵀGw − 2hᵀw on the simplex over the allowed indices, into w (n). Active set: start at
 // the best single index; on the free set P solve the equality-constrained problem exactly (in
@@ -61,21 +91,20 @@ void simplex_solve(const double* G, const double* h, size_t n, const char* allow
       // reduced Hessian ZᵀGZ stays well scaled when bones move alike (a KKT or Schur-complement
       // solve would cancel two huge terms there), and the ridge picks one of the equal fits.
       const size_t r = P[p - 1];
-      const Eigen::Index m = Eigen::Index(p - 1);
-      SmallMatrix K(m, m);
-      SmallVector rhs(m);
-      for (size_t x = 0; x + 1 < p; ++x) {
+      const size_t m = p - 1;
+      double K[kMaxFree * kMaxFree], y[kMaxFree];
+      for (size_t x = 0; x < m; ++x) {
         const size_t ax = P[x];
-        for (size_t y = 0; y + 1 < p; ++y) {
-          const size_t ay = P[y];
-          K(Eigen::Index(x), Eigen::Index(y)) = G[ax * n + ay] - G[ax * n + r] - G[r * n + ay] + G[r * n + r];
+        for (size_t q = 0; q <= x; ++q) {  // the lower triangle is all the factorisation reads
+          const size_t aq = P[q];
+          K[x * kMaxFree + q] = G[ax * n + aq] - G[ax * n + r] - G[r * n + aq] + G[r * n + r];
         }
-        K(Eigen::Index(x), Eigen::Index(x)) += 2 * ridge;
-        rhs(Eigen::Index(x)) = (h[ax] - G[ax * n + r]) - (h[r] - G[r * n + r]);
+        K[x * kMaxFree + x] += 2 * ridge;
+        y[x] = (h[ax] - G[ax * n + r]) - (h[r] - G[r * n + r]);
       }
-      const SmallVector y = K.ldlt().solve(rhs);
+      cholesky_solve(K, y, m, ridge);
       double rest = 1;
-      for (size_t x = 0; x + 1 < p; ++x) z[x] = y(Eigen::Index(x)), rest -= z[x];
+      for (size_t x = 0; x < m; ++x) z[x] = y[x], rest -= z[x];
       z[p - 1] = rest;
     }
     bool feasible = true;
