@@ -1,8 +1,10 @@
 #include "ossify/encoder/skin_weights.h"
 
+#include <Eigen/Dense>
 #include <algorithm>
 #include <cmath>
 #include <numeric>
+#include <span>
 
 #include "parallel.h"
 #include "row_product.h"
@@ -23,42 +25,11 @@ double objective(const double* G, const double* h, size_t n, const double* w) {
   return e;
 }
 
-// The active set's systems have at most a few dozen unknowns (usually 1 to 4): keep them on the
-// stack. They are symmetric positive definite (a reduced Hessian plus a ridge), so a Cholesky
-// factorisation without pivoting is stable; Eigen's pivoting LDLT on dynamic sizes cost more
-// than the rest of the solve.
+// The active set's systems have at most a few dozen unknowns: keep them, and the factorisation's
+// workspace, on the stack (heap traffic cost more than the solves).
 constexpr size_t kMaxFree = 32;
-
-// Solves K y = b in place (b becomes y) for the m x m SPD matrix K (row-major, stride kMaxFree),
-// which is overwritten by its Cholesky factor. A pivot that rounding drove to zero or below is
-// clamped to the ridge's size, so a singular system still returns a finite solution.
-void cholesky_solve(double* K, double* b, size_t m, double floor) {
-  for (size_t c = 0; c < m; ++c) {
-    double* Kc = K + c * kMaxFree;
-    double d = Kc[c];
-    for (size_t q = 0; q < c; ++q) d -= Kc[q] * Kc[q];
-    d = std::sqrt(std::max(d, floor));
-    Kc[c] = d;
-    const double inv = 1.0 / d;
-    for (size_t r = c + 1; r < m; ++r) {
-      double* Kr = K + r * kMaxFree;
-      double x = Kr[c];
-      for (size_t q = 0; q < c; ++q) x -= Kr[q] * Kc[q];
-      Kr[c] = x * inv;
-    }
-  }
-  for (size_t r = 0; r < m; ++r) {  // L z = b
-    const double* Kr = K + r * kMaxFree;
-    double x = b[r];
-    for (size_t q = 0; q < r; ++q) x -= Kr[q] * b[q];
-    b[r] = x / Kr[r];
-  }
-  for (size_t r = m; r-- > 0;) {  // Lᵀ y = z
-    double x = b[r];
-    for (size_t q = r + 1; q < m; ++q) x -= K[q * kMaxFree + r] * b[q];
-    b[r] = x / K[r * kMaxFree + r];
-  }
-}
+using SmallMatrix = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, kMaxFree, kMaxFree>;
+using SmallVector = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, kMaxFree, 1>;
 
 // Minimises wᵀGw − 2hᵀw on the simplex over the allowed indices, into w (n). Active set: start at
 // the best single index; on the free set P solve the equality-constrained problem exactly (in
@@ -91,20 +62,21 @@ void simplex_solve(const double* G, const double* h, size_t n, const char* allow
       // reduced Hessian ZᵀGZ stays well scaled when bones move alike (a KKT or Schur-complement
       // solve would cancel two huge terms there), and the ridge picks one of the equal fits.
       const size_t r = P[p - 1];
-      const size_t m = p - 1;
-      double K[kMaxFree * kMaxFree], y[kMaxFree];
-      for (size_t x = 0; x < m; ++x) {
+      const Eigen::Index m = Eigen::Index(p - 1);
+      SmallMatrix K(m, m);
+      SmallVector rhs(m);
+      for (size_t x = 0; x + 1 < p; ++x) {
         const size_t ax = P[x];
-        for (size_t q = 0; q <= x; ++q) {  // the lower triangle is all the factorisation reads
-          const size_t aq = P[q];
-          K[x * kMaxFree + q] = G[ax * n + aq] - G[ax * n + r] - G[r * n + aq] + G[r * n + r];
+        for (size_t y = 0; y + 1 < p; ++y) {
+          const size_t ay = P[y];
+          K(Eigen::Index(x), Eigen::Index(y)) = G[ax * n + ay] - G[ax * n + r] - G[r * n + ay] + G[r * n + r];
         }
-        K[x * kMaxFree + x] += 2 * ridge;
-        y[x] = (h[ax] - G[ax * n + r]) - (h[r] - G[r * n + r]);
+        K(Eigen::Index(x), Eigen::Index(x)) += 2 * ridge;
+        rhs(Eigen::Index(x)) = (h[ax] - G[ax * n + r]) - (h[r] - G[r * n + r]);
       }
-      cholesky_solve(K, y, m, ridge);
+      const SmallVector y = K.ldlt().solve(rhs);
       double rest = 1;
-      for (size_t x = 0; x < m; ++x) z[x] = y[x], rest -= z[x];
+      for (size_t x = 0; x + 1 < p; ++x) z[x] = y(Eigen::Index(x)), rest -= z[x];
       z[p - 1] = rest;
     }
     bool feasible = true;
@@ -212,39 +184,42 @@ std::vector<double> solve_simplex_least_squares(const std::vector<double>& G, co
 
 namespace {
 
+// Which bones a vertex may take before any fit: those of its triangles, and their neighbours in the
+// cluster adjacency (bones that share a vertex).
 struct Topology {
-  std::vector<std::vector<uint32_t>> vertex_bones;    // bones of the triangles around each vertex
-  std::vector<std::vector<uint32_t>> bone_neighbours; // cluster adjacency
-  std::vector<std::vector<uint32_t>> vertex_adj;      // mesh edges
+  std::vector<uint32_t> begin, bones;                  // V + 1 and CSR: vertex i's triangles' bones, sorted, unique
+  std::vector<std::vector<uint32_t>> bone_neighbours;  // J lists, sorted
+
+  std::span<const uint32_t> vertex_bones(size_t i) const { return {bones.data() + begin[i], bones.data() + begin[i + 1]}; }
 };
 
 Topology build_topology(const MeshAnimation& a, const std::vector<uint32_t>& labels, size_t J) {
   Topology t;
   const size_t V = a.vertex_count(), T = a.triangle_count();
-  t.vertex_bones.resize(V);
-  t.vertex_adj.resize(V);
-  t.bone_neighbours.resize(J);
+  std::vector<uint32_t> at(V + 1, 0);
+  for (size_t n = 0; n < 3 * T; ++n) ++at[a.triangles[n] + 1];
+  for (size_t i = 0; i < V; ++i) at[i + 1] += at[i];
+  std::vector<uint32_t> all(3 * T);
+  std::vector<uint32_t> fill(at.begin(), at.end() - 1);
   for (size_t f = 0; f < T; ++f)
-    for (int m = 0; m < 3; ++m) {
-      uint32_t v = a.triangles[3 * f + size_t(m)], u = a.triangles[3 * f + size_t((m + 1) % 3)];
-      t.vertex_bones[v].push_back(labels[f]);
-      if (u != v) t.vertex_adj[v].push_back(u), t.vertex_adj[u].push_back(v);
-    }
-  for (size_t v = 0; v < V; ++v) {
-    auto& b = t.vertex_bones[v];
-    std::sort(b.begin(), b.end());
-    b.erase(std::unique(b.begin(), b.end()), b.end());
-    auto& n = t.vertex_adj[v];
-    std::sort(n.begin(), n.end());
-    n.erase(std::unique(n.begin(), n.end()), n.end());
-    for (uint32_t x : b)
-      for (uint32_t y : b)
-        if (x != y) t.bone_neighbours[x].push_back(y);
+    for (int m = 0; m < 3; ++m) all[fill[a.triangles[3 * f + size_t(m)]]++] = labels[f];
+  t.begin.assign(V + 1, 0);
+  t.bones.reserve(3 * T);
+  std::vector<char> adjacent(J * J, 0);
+  for (size_t i = 0; i < V; ++i) {
+    auto first = all.begin() + at[i], last = all.begin() + at[i + 1];
+    std::sort(first, last);
+    last = std::unique(first, last);
+    for (auto x = first; x != last; ++x)
+      for (auto y = first; y != last; ++y)
+        if (*x != *y) adjacent[size_t(*x) * J + *y] = 1;
+    t.bones.insert(t.bones.end(), first, last);
+    t.begin[i + 1] = uint32_t(t.bones.size());
   }
-  for (auto& n : t.bone_neighbours) {
-    std::sort(n.begin(), n.end());
-    n.erase(std::unique(n.begin(), n.end()), n.end());
-  }
+  t.bone_neighbours.resize(J);
+  for (size_t x = 0; x < J; ++x)
+    for (size_t y = 0; y < J; ++y)
+      if (adjacent[x * J + y]) t.bone_neighbours[x].push_back(uint32_t(y));
   return t;
 }
 
@@ -319,7 +294,7 @@ double vertex_objective(const BoneMoments& mo, const double v[3], const double* 
 // Per-thread buffers of the vertex solves, so the loop allocates only when a vertex has more
 // candidates than any before it.
 struct VertexScratch {
-  std::vector<double> G, h, w, trial_w, best_w, P, H;
+  std::vector<double> G, h, w, trial_w, best_w, P;
   std::vector<char> allowed;
   std::vector<size_t> support, pool, order;
   std::vector<std::pair<double, uint32_t>> fit;
@@ -410,8 +385,9 @@ SkinWeights solve_skin_weights(const MeshAnimation& a, const std::vector<uint32_
   std::vector<std::vector<uint32_t>> banned(V);
   auto candidates = [&](size_t i, const double* hrow, VertexScratch& sc) {
     std::vector<uint32_t>& c = sc.cands;
-    c = topo.vertex_bones[i];
-    for (uint32_t b : topo.vertex_bones[i]) c.insert(c.end(), topo.bone_neighbours[b].begin(), topo.bone_neighbours[b].end());
+    const auto own = topo.vertex_bones(i);
+    c.assign(own.begin(), own.end());
+    for (uint32_t b : own) c.insert(c.end(), topo.bone_neighbours[b].begin(), topo.bone_neighbours[b].end());
     if (o.extra_best_fit > 0 && J > 1) {
       sc.fit.resize(J);
       const double v[3] = {a.rest[3 * i], a.rest[3 * i + 1], a.rest[3 * i + 2]};
@@ -424,7 +400,7 @@ SkinWeights solve_skin_weights(const MeshAnimation& a, const std::vector<uint32_
     c.erase(std::unique(c.begin(), c.end()), c.end());
     const auto& ban = banned[i];
     c.erase(std::remove_if(c.begin(), c.end(), [&](uint32_t b) { return std::binary_search(ban.begin(), ban.end(), b); }), c.end());
-    if (c.empty() && !topo.vertex_bones[i].empty()) c.push_back(topo.vertex_bones[i][0]);  // its own bone is never banned
+    if (c.empty() && !own.empty()) c.push_back(own[0]);  // its own bone is never banned
     if (c.empty()) c.push_back(0);  // an unreferenced vertex: any bone reproduces it equally badly
     return c;
   };
@@ -433,120 +409,115 @@ SkinWeights solve_skin_weights(const MeshAnimation& a, const std::vector<uint32_
   s.bones.assign(V * 4, 0);
   s.weights.assign(V * 4, 0.0);
   constexpr size_t kBlock = 32;  // vertices per H block: P is kBlock x 12F
+  // H (V x Jp) is kept for the locality rounds' re-solves: it depends on the transforms only.
+  std::vector<double> h_all(V * mo.Jp);
+  auto solve_one = [&](size_t i, VertexScratch& sc) {
+    const double* hrow = &h_all[i * mo.Jp];
+    solve_vertex(a, i, candidates(i, hrow, sc), mo, hrow, max_inf, sc, &s.bones[4 * i], &s.weights[4 * i]);
+    if (!previous) return;
+    // The support search is a heuristic: never return worse weights than the caller's, unless
+    // locality has banned one of their bones.
+    const uint16_t* pb = &previous->bones[4 * i];
+    const double* pw = &previous->weights[4 * i];
+    bool usable = true;
+    for (int k = 0; k < 4; ++k)
+      if (pw[k] > 0) usable &= !std::binary_search(banned[i].begin(), banned[i].end(), uint32_t(pb[k]));
+    const double v[3] = {a.rest[3 * i], a.rest[3 * i + 1], a.rest[3 * i + 2]};
+    if (usable && vertex_objective(mo, v, hrow, pb, pw) < vertex_objective(mo, v, hrow, &s.bones[4 * i], &s.weights[4 * i])) {
+      std::copy(pb, pb + 4, &s.bones[4 * i]);
+      std::copy(pw, pw + 4, &s.weights[4 * i]);
+    }
+  };
+  detail::parallel_for_dynamic<VertexScratch>((V + kBlock - 1) / kBlock, o.threads, [&](size_t blk, VertexScratch& sc) {
+    const size_t b = blk * kBlock, e = std::min(V, b + kBlock);
+    sc.P.resize((e - b) * 12 * F);
+    for (size_t i = b; i < e; ++i) {
+      const float* v = &a.rest[3 * i];
+      double* row = &sc.P[(i - b) * 12 * F];
+      for (size_t k = 0; k < F; ++k) {
+        const float* f = &a.frame(k)[3 * i];
+        for (int r = 0; r < 3; ++r) {
+          double* out = row + 12 * k + 4 * size_t(r);
+          out[0] = double(f[r]) * v[0], out[1] = double(f[r]) * v[1], out[2] = double(f[r]) * v[2], out[3] = f[r];
+        }
+      }
+    }
+    detail::row_product(sc.P.data(), e - b, 12 * F, mo.Q.data(), mo.Jp, &h_all[b * mo.Jp]);
+    for (size_t i = b; i < e; ++i) solve_one(i, sc);
+  });
   auto solve_range = [&](const std::vector<uint32_t>& which) {
     const size_t blocks = (which.size() + kBlock - 1) / kBlock;
     detail::parallel_for_dynamic<VertexScratch>(blocks, o.threads, [&](size_t blk, VertexScratch& sc) {
-      const size_t b = blk * kBlock, e = std::min(which.size(), b + kBlock);
-      sc.P.resize((e - b) * 12 * F);
-      sc.H.resize((e - b) * mo.Jp);
-      for (size_t n = b; n < e; ++n) {
-        const size_t i = which[n];
-        const float* v = &a.rest[3 * i];
-        double* row = &sc.P[(n - b) * 12 * F];
-        for (size_t k = 0; k < F; ++k) {
-          const float* f = &a.frame(k)[3 * i];
-          for (int r = 0; r < 3; ++r) {
-            double* out = row + 12 * k + 4 * size_t(r);
-            out[0] = double(f[r]) * v[0], out[1] = double(f[r]) * v[1], out[2] = double(f[r]) * v[2], out[3] = f[r];
-          }
-        }
-      }
-      detail::row_product(sc.P.data(), e - b, 12 * F, mo.Q.data(), mo.Jp, sc.H.data());
-      for (size_t n = b; n < e; ++n) {
-        const size_t i = which[n];
-        const double* hrow = &sc.H[(n - b) * mo.Jp];
-        solve_vertex(a, i, candidates(i, hrow, sc), mo, hrow, max_inf, sc, &s.bones[4 * i], &s.weights[4 * i]);
-        if (!previous) continue;
-        // The support search is a heuristic: never return worse weights than the caller's, unless
-        // locality has banned one of their bones.
-        const uint16_t* pb = &previous->bones[4 * i];
-        const double* pw = &previous->weights[4 * i];
-        bool usable = true;
-        for (int k = 0; k < 4; ++k)
-          if (pw[k] > 0) usable &= !std::binary_search(banned[i].begin(), banned[i].end(), uint32_t(pb[k]));
-        const double v[3] = {a.rest[3 * i], a.rest[3 * i + 1], a.rest[3 * i + 2]};
-        if (usable && vertex_objective(mo, v, hrow, pb, pw) < vertex_objective(mo, v, hrow, &s.bones[4 * i], &s.weights[4 * i])) {
-          std::copy(pb, pb + 4, &s.bones[4 * i]);
-          std::copy(pw, pw + 4, &s.weights[4 * i]);
-        }
-      }
+      for (size_t n = blk * kBlock; n < std::min(which.size(), (blk + 1) * kBlock); ++n) solve_one(which[n], sc);
     });
   };
-  std::vector<uint32_t> all(V);
-  std::iota(all.begin(), all.end(), 0u);
-  solve_range(all);
   if (!o.enforce_locality) return s;
 
   // Locality: a weight on bone j is valid only if the vertex is joined to bone j's triangles by a
-  // path of vertices that all carry bone j. Flood-fill per bone from its triangles' vertices.
-  auto weight_of = [&](size_t i, uint32_t j) {
-    for (int k = 0; k < 4; ++k)
-      if (s.weights[4 * i + size_t(k)] > 0 && s.bones[4 * i + size_t(k)] == j) return true;
-    return false;
-  };
-  std::vector<std::vector<uint32_t>> seeds(J);
-  for (size_t f = 0; f < a.triangle_count(); ++f)
-    for (int m = 0; m < 3; ++m) seeds[labels[f]].push_back(a.triangles[3 * f + size_t(m)]);
-  for (auto& sd : seeds) {
-    std::sort(sd.begin(), sd.end());
-    sd.erase(std::unique(sd.begin(), sd.end()), sd.end());
-  }
-  // Only bones whose set of carrying vertices changed need a new flood: all of them at first,
-  // then the old and new bones of the vertices that were re-solved.
-  std::vector<uint32_t> dirty(J);
-  std::iota(dirty.begin(), dirty.end(), 0u);
-  std::vector<char> invalid(V * 4, 0);
-  struct FloodScratch {
-    std::vector<uint32_t> mark, stack;
-  };
-  for (int round = 0; round < 8 && !dirty.empty(); ++round) {
-    std::vector<std::vector<uint32_t>> slots(J);  // (4 i + slot) of every weight on a dirty bone
-    std::vector<char> is_dirty(J, 0);
-    for (uint32_t j : dirty) is_dirty[j] = 1;
-    for (size_t n = 0; n < 4 * V; ++n)
-      if (s.weights[n] > 0 && is_dirty[s.bones[n]]) slots[s.bones[n]].push_back(uint32_t(n));
-    std::fill(invalid.begin(), invalid.end(), 0);
-    // Bones are independent, and each writes only the flags of its own slots.
-    detail::parallel_for_dynamic<FloodScratch>(dirty.size(), o.threads, [&](size_t d, FloodScratch& fs) {
-      const uint32_t j = dirty[d], stamp = j + 1;
-      if (fs.mark.size() != V) fs.mark.assign(V, 0);
-      fs.stack.clear();
-      for (uint32_t v : seeds[j])
-        if (fs.mark[v] != stamp && weight_of(v, j)) fs.mark[v] = stamp, fs.stack.push_back(v);
-      while (!fs.stack.empty()) {
-        uint32_t v = fs.stack.back();
-        fs.stack.pop_back();
-        for (uint32_t u : topo.vertex_adj[v])
-          if (fs.mark[u] != stamp && weight_of(u, j)) fs.mark[u] = stamp, fs.stack.push_back(u);
+  // path of vertices that all carry bone j. The weights on one bone that are joined by mesh edges
+  // form components of a union-find over the 4V slots; a component is valid when it holds a vertex
+  // of one of the bone's triangles. One pass over the triangles' edges checks every bone at once.
+  const size_t T = a.triangle_count();
+  // Mesh edges, each once: CSR lists of the neighbours of every vertex.
+  std::vector<uint32_t> nbr_begin(V + 1, 0), nbr;
+  {
+    std::vector<std::pair<uint32_t, uint32_t>> edges;
+    edges.reserve(6 * T);
+    for (size_t f = 0; f < T; ++f)
+      for (int m = 0; m < 3; ++m) {
+        const uint32_t u = a.triangles[3 * f + size_t(m)], v = a.triangles[3 * f + size_t((m + 1) % 3)];
+        if (u != v) edges.push_back({u, v}), edges.push_back({v, u});
       }
-      for (uint32_t n : slots[j])
-        if (fs.mark[n / 4] != stamp) invalid[n] = 1;
-    });
+    std::sort(edges.begin(), edges.end());
+    edges.erase(std::unique(edges.begin(), edges.end()), edges.end());
+    nbr.reserve(edges.size());
+    for (auto [u, v] : edges) ++nbr_begin[u + 1], nbr.push_back(v);
+    for (size_t i = 0; i < V; ++i) nbr_begin[i + 1] += nbr_begin[i];
+  }
+  // A slot's key: its bone, or a value no other slot has when its weight is zero.
+  std::vector<uint32_t> key(4 * V);
+  std::vector<uint32_t> parent(4 * V);
+  auto root = [&](uint32_t x) {
+    while (parent[x] != x) x = parent[x] = parent[parent[x]];
+    return x;
+  };
+  std::vector<char> reached(4 * V);
+  for (int round = 0; round < 8; ++round) {
+    for (size_t x = 0; x < 4 * V; ++x) key[x] = s.weights[x] > 0 ? s.bones[x] : uint32_t(0x10000 + x);
+    std::iota(parent.begin(), parent.end(), 0u);
+    for (uint32_t u = 0; u < V; ++u)
+      for (uint32_t n = nbr_begin[u]; n < nbr_begin[u + 1]; ++n) {
+        const uint32_t v = nbr[n];
+        if (v < u) continue;
+        for (uint32_t x = 4 * u; x < 4 * u + 4; ++x)
+          for (uint32_t y = 4 * v; y < 4 * v + 4; ++y)
+            if (key[x] == key[y]) {
+              const uint32_t rx = root(x), ry = root(y);
+              if (rx != ry) parent[std::max(rx, ry)] = std::min(rx, ry);
+            }
+      }
+    std::fill(reached.begin(), reached.end(), 0);
+    for (size_t f = 0; f < T; ++f)
+      for (int m = 0; m < 3; ++m) {
+        const uint32_t v = a.triangles[3 * f + size_t(m)];
+        for (uint32_t x = 4 * v; x < 4 * v + 4; ++x)
+          if (key[x] == labels[f]) reached[root(x)] = 1;
+      }
     std::vector<uint32_t> redo;
-    std::vector<char> touched(J, 0);
     for (size_t i = 0; i < V; ++i) {
       bool any = false;
-      for (int k = 0; k < 4; ++k)
-        if (invalid[4 * i + size_t(k)]) {
+      for (uint32_t x = uint32_t(4 * i); x < 4 * i + 4; ++x)
+        if (s.weights[x] > 0 && !reached[root(x)]) {
           auto& ban = banned[i];
-          ban.insert(std::upper_bound(ban.begin(), ban.end(), uint32_t(s.bones[4 * i + size_t(k)])), s.bones[4 * i + size_t(k)]);
+          ban.insert(std::upper_bound(ban.begin(), ban.end(), uint32_t(s.bones[x])), s.bones[x]);
           ++s.locality_dropped;
           any = true;
         }
-      if (!any) continue;
-      redo.push_back(uint32_t(i));
-      for (int k = 0; k < 4; ++k)
-        if (s.weights[4 * i + size_t(k)] > 0) touched[s.bones[4 * i + size_t(k)]] = 1;
+      if (any) redo.push_back(uint32_t(i));
     }
     if (redo.empty()) break;
     s.locality_rounds = round + 1;
     solve_range(redo);
-    for (uint32_t i : redo)
-      for (int k = 0; k < 4; ++k)
-        if (s.weights[4 * i + size_t(k)] > 0) touched[s.bones[4 * i + size_t(k)]] = 1;
-    dirty.clear();
-    for (uint32_t j = 0; j < J; ++j)
-      if (touched[j]) dirty.push_back(j);
   }
   return s;
 }
