@@ -458,21 +458,30 @@ SkinWeights solve_skin_weights(const MeshAnimation& a, const std::vector<uint32_
   // form components of a union-find over the 4V slots; a component is valid when it holds a vertex
   // of one of the bone's triangles. One pass over the triangles' edges checks every bone at once.
   const size_t T = a.triangle_count();
-  // Mesh edges, each once: CSR lists of the neighbours of every vertex.
-  std::vector<uint32_t> nbr_begin(V + 1, 0), nbr;
+  // Mesh edges, each once: CSR lists of the neighbours of every vertex (each triangle gives its
+  // corners two neighbours; the short lists are then sorted and made unique in place).
+  std::vector<uint32_t> nbr_begin(V + 1, 0), nbr(6 * T);
   {
-    std::vector<std::pair<uint32_t, uint32_t>> edges;
-    edges.reserve(6 * T);
+    std::vector<uint32_t> at(V + 1, 0);
+    for (size_t n = 0; n < 3 * T; ++n) at[a.triangles[n] + 1] += 2;
+    for (size_t i = 0; i < V; ++i) at[i + 1] += at[i];
+    std::vector<uint32_t> fill(at.begin(), at.end() - 1);
     for (size_t f = 0; f < T; ++f)
       for (int m = 0; m < 3; ++m) {
-        const uint32_t u = a.triangles[3 * f + size_t(m)], v = a.triangles[3 * f + size_t((m + 1) % 3)];
-        if (u != v) edges.push_back({u, v}), edges.push_back({v, u});
+        const uint32_t u = a.triangles[3 * f + size_t(m)], v = a.triangles[3 * f + size_t((m + 1) % 3)],
+                       w = a.triangles[3 * f + size_t((m + 2) % 3)];
+        nbr[fill[u]++] = v, nbr[fill[u]++] = w;
       }
-    std::sort(edges.begin(), edges.end());
-    edges.erase(std::unique(edges.begin(), edges.end()), edges.end());
-    nbr.reserve(edges.size());
-    for (auto [u, v] : edges) ++nbr_begin[u + 1], nbr.push_back(v);
-    for (size_t i = 0; i < V; ++i) nbr_begin[i + 1] += nbr_begin[i];
+    uint32_t out = 0;
+    for (size_t i = 0; i < V; ++i) {
+      auto first = nbr.begin() + at[i], last = nbr.begin() + at[i + 1];
+      std::sort(first, last);
+      last = std::unique(first, last);
+      for (auto x = first; x != last; ++x)
+        if (*x != i) nbr[out++] = *x;
+      nbr_begin[i + 1] = out;
+    }
+    nbr.resize(out);
   }
   // A slot's key: its bone, or a value no other slot has when its weight is zero.
   std::vector<uint32_t> key(4 * V);
