@@ -43,80 +43,92 @@ namespace {
 // Step (a): every bone's transform in every frame, one bone at a time (Gauss-Seidel), each the
 // exact minimiser given the others. Frames are independent, so they run in parallel.
 //
-// Bone j's fit is the weighted Horn problem min Σ_i ‖w_i (R v_i + t) − r_i‖², with r_i the
-// residual e_i = v_ik − recon_i plus the bone's own share w_i (R_old v_i + t_old). Its record
-// splits into sums over the residual (Σ w v eᵀ, Σ w e: 12 numbers per member) and frame-free sums
-// of the rest pose (Σ w², Σ w² v, Σ w² v vᵀ), so no member needs its old position re-evaluated.
+// Bone j's fit in frame k is the weighted Horn problem min Σ_i ‖w_ij T ṽ_i − r_i‖², with
+// ṽ_i = (v_i, 1) and r_i = v_ik − Σ_{j'≠j} w_ij' T_j'k ṽ_i what the other bones leave. Its record
+// needs only Σ_i w_ij r_i ṽ_iᵀ (3x4) and Σ_i w_ij² ṽ_i ṽ_iᵀ, and the first is
+//   D_jk − Σ_{j'≠j} T_j'k C_j'j,  D_jk = Σ_i w_ij v_ik ṽ_iᵀ (3x4),  C_j'j = Σ_i w_ij' w_ij ṽ_i ṽ_iᵀ (4x4),
+// where C is frame-free and non-zero only for bones that share a vertex. So one pass over the
+// vertices per frame (for D) replaces the three per bone sweep over its members that re-evaluating
+// the residual took, and each bone's update costs a few small products.
 void update_transforms(const MeshAnimation& a, const SkinWeights& skin, size_t J, std::vector<RigidTransform>& tr,
                        int threads) {
   const size_t V = a.vertex_count(), F = a.frame_count();
-  std::vector<std::vector<std::pair<uint32_t, double>>> members(J);
-  for (size_t i = 0; i < V; ++i)
-    for (int s = 0; s < 4; ++s)
-      if (skin.weights[4 * i + size_t(s)] > 0) members[skin.bones[4 * i + size_t(s)]].push_back({uint32_t(i), skin.weights[4 * i + size_t(s)]});
-  struct RestSums {
-    double w2 = 0, v[3] = {0, 0, 0}, vv[9] = {0, 0, 0, 0, 0, 0, 0, 0, 0};
-  };
-  std::vector<RestSums> rest(J);
-  for (size_t j = 0; j < J; ++j)
-    for (auto [i, w] : members[j]) {
-      const float* v = &a.rest[3 * i];
-      const double w2 = w * w;
-      rest[j].w2 += w2;
-      for (int x = 0; x < 3; ++x) {
-        rest[j].v[x] += w2 * v[x];
-        for (int y = 0; y < 3; ++y) rest[j].vv[3 * x + y] += w2 * double(v[x]) * v[y];
+  // C (J x J x 16, row-major 4x4) over the pairs that share a vertex, and those pairs per bone.
+  std::vector<double> C(J * J * 16, 0.0);
+  std::vector<char> shares(J * J, 0);
+  for (size_t i = 0; i < V; ++i) {
+    const double v[4] = {a.rest[3 * i], a.rest[3 * i + 1], a.rest[3 * i + 2], 1.0};
+    double vv[16];
+    for (int x = 0; x < 4; ++x)
+      for (int y = 0; y < 4; ++y) vv[4 * x + y] = v[x] * v[y];
+    for (int s = 0; s < 4; ++s) {
+      const double ws = skin.weights[4 * i + size_t(s)];
+      if (ws <= 0) continue;
+      const size_t js = skin.bones[4 * i + size_t(s)];
+      for (int q = 0; q < 4; ++q) {
+        const double wq = skin.weights[4 * i + size_t(q)];
+        if (wq <= 0) continue;
+        const size_t jq = skin.bones[4 * i + size_t(q)];
+        double* c = &C[16 * (js * J + jq)];
+        for (int n = 0; n < 16; ++n) c[n] += ws * wq * vv[n];
+        shares[js * J + jq] = 1;
       }
     }
+  }
+  std::vector<std::vector<uint32_t>> partners(J);  // j' != j sharing a vertex with j
+  for (size_t j = 0; j < J; ++j)
+    for (size_t q = 0; q < J; ++q)
+      if (q != j && shares[j * J + q]) partners[j].push_back(uint32_t(q));
   detail::parallel_for(F, threads, [&](size_t kb, size_t ke) {
-    std::vector<double> e(3 * V), R(9 * J);
+    std::vector<double> D(12 * J), T(12 * J);  // frame k's D_jk and current T_jk = [R | t], row-major 3x4
     for (size_t k = kb; k < ke; ++k) {
-      for (size_t j = 0; j < J; ++j) detail::rotation_matrix(tr[k * J + j], &R[9 * j]);
+      std::fill(D.begin(), D.end(), 0.0);
       const float* f = a.frame(k).data();
-      for (size_t n = 0; n < 3 * V; ++n) e[n] = f[n];
-      for (size_t j = 0; j < J; ++j)
-        for (auto [i, w] : members[j]) {
-          double y[3];
-          detail::apply(&R[9 * j], tr[k * J + j], &a.rest[3 * i], y);
-          for (int c = 0; c < 3; ++c) e[3 * i + size_t(c)] -= w * y[c];
-        }
-      for (size_t j = 0; j < J; ++j) {
-        if (members[j].empty()) continue;
-        double we[3] = {0, 0, 0}, wve[9] = {0, 0, 0, 0, 0, 0, 0, 0, 0};
-        for (auto [i, w] : members[j]) {
-          const float* v = &a.rest[3 * i];
-          const double* ei = &e[3 * i];
-          for (int c = 0; c < 3; ++c) we[c] += w * ei[c];
-          for (int x = 0; x < 3; ++x) {
-            const double wv = w * v[x];
-            for (int y = 0; y < 3; ++y) wve[3 * x + y] += wv * ei[y];
+      for (size_t i = 0; i < V; ++i) {
+        const double v[4] = {a.rest[3 * i], a.rest[3 * i + 1], a.rest[3 * i + 2], 1.0};
+        for (int s = 0; s < 4; ++s) {
+          const double w = skin.weights[4 * i + size_t(s)];
+          if (w <= 0) continue;
+          double* d = &D[12 * skin.bones[4 * i + size_t(s)]];
+          for (int c = 0; c < 3; ++c) {
+            const double wp = w * double(f[3 * i + size_t(c)]);
+            for (int x = 0; x < 4; ++x) d[4 * c + x] += wp * v[x];
           }
         }
-        const double* Ro = &R[9 * j];
-        const auto& to = tr[k * J + j].translation;
-        const RestSums& rs = rest[j];
-        RigidRecord rec{};  // q is not needed for the transform
-        rec.area = rs.w2;
+      }
+      for (size_t j = 0; j < J; ++j) {
+        double R[9];
+        detail::rotation_matrix(tr[k * J + j], R);
         for (int c = 0; c < 3; ++c) {
-          rec.p0[c] = rs.v[c];
-          rec.pk[c] = we[c] + Ro[3 * c] * rs.v[0] + Ro[3 * c + 1] * rs.v[1] + Ro[3 * c + 2] * rs.v[2] + rs.w2 * to[size_t(c)];
+          for (int x = 0; x < 3; ++x) T[12 * j + 4 * size_t(c) + size_t(x)] = R[3 * c + x];
+          T[12 * j + 4 * size_t(c) + 3] = tr[k * J + j].translation[size_t(c)];
         }
-        for (int x = 0; x < 3; ++x)
-          for (int y = 0; y < 3; ++y)
-            rec.m[3 * x + y] = wve[3 * x + y] + rs.vv[3 * x] * Ro[3 * y] + rs.vv[3 * x + 1] * Ro[3 * y + 1] +
-                               rs.vv[3 * x + 2] * Ro[3 * y + 2] + rs.v[x] * to[size_t(y)];
-        const RigidTransform fresh = rigid_transform(rec);
-        double Rn[9], dR[9], dt[3];
-        detail::rotation_matrix(fresh, Rn);
-        for (int c = 0; c < 9; ++c) dR[c] = Rn[c] - Ro[c];
-        for (int c = 0; c < 3; ++c) dt[c] = fresh.translation[size_t(c)] - to[size_t(c)];
-        for (auto [i, w] : members[j]) {
-          const float* v = &a.rest[3 * i];
+      }
+      for (size_t j = 0; j < J; ++j) {
+        const double* Cjj = &C[16 * (j * J + j)];
+        if (!(Cjj[15] > 0)) continue;  // no vertex carries this bone
+        double S[12];
+        std::copy(&D[12 * j], &D[12 * j] + 12, S);
+        for (uint32_t q : partners[j]) {
+          const double* Tq = &T[12 * size_t(q)];
+          const double* Cq = &C[16 * (size_t(q) * J + j)];
           for (int c = 0; c < 3; ++c)
-            e[3 * i + size_t(c)] -= w * (dR[3 * c] * v[0] + dR[3 * c + 1] * v[1] + dR[3 * c + 2] * v[2] + dt[c]);
+            for (int x = 0; x < 4; ++x)
+              S[4 * c + x] -= Tq[4 * c] * Cq[x] + Tq[4 * c + 1] * Cq[4 + x] + Tq[4 * c + 2] * Cq[8 + x] + Tq[4 * c + 3] * Cq[12 + x];
         }
+        RigidRecord rec{};  // q is not needed for the transform
+        rec.area = Cjj[15];
+        for (int c = 0; c < 3; ++c) rec.p0[c] = Cjj[4 * c + 3], rec.pk[c] = S[4 * c + 3];
+        for (int x = 0; x < 3; ++x)
+          for (int y = 0; y < 3; ++y) rec.m[3 * x + y] = S[4 * y + x];
+        const RigidTransform fresh = rigid_transform(rec);
         tr[k * J + j] = fresh;
-        std::copy(Rn, Rn + 9, &R[9 * j]);
+        double R[9];
+        detail::rotation_matrix(fresh, R);
+        for (int c = 0; c < 3; ++c) {
+          for (int x = 0; x < 3; ++x) T[12 * j + 4 * size_t(c) + size_t(x)] = R[3 * c + x];
+          T[12 * j + 4 * size_t(c) + 3] = fresh.translation[size_t(c)];
+        }
       }
     }
   }, 1);
