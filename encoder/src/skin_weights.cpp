@@ -483,45 +483,55 @@ SkinWeights solve_skin_weights(const MeshAnimation& a, const std::vector<uint32_
     }
     nbr.resize(out);
   }
-  // A slot's key: its bone, or a value no other slot has when its weight is zero.
-  std::vector<uint32_t> key(4 * V);
-  std::vector<uint32_t> parent(4 * V);
-  auto root = [&](uint32_t x) {
-    while (parent[x] != x) x = parent[x] = parent[parent[x]];
-    return x;
-  };
-  std::vector<char> reached(4 * V);
+  // Per vertex, bit sets over the bones (W words each): the bones it carries, and of those the
+  // ones that reach a triangle of their bone through carriers. `valid` starts at the carried
+  // bones of the vertex's own triangles and spreads along edges to neighbours that carry the same
+  // bones; every bone floods at once, a word of bones per operation, and a vertex is revisited
+  // only when its set grows (at most 4 times), so a round costs a few passes over the edges.
+  // The result is the unique least fixed point, whatever the visiting order.
+  const size_t W = (J + 63) / 64;
+  std::vector<uint64_t> own_set(V * W, 0), carried(V * W), valid(V * W);
+  for (size_t i = 0; i < V; ++i)
+    for (uint32_t j : topo.vertex_bones(i)) own_set[i * W + j / 64] |= uint64_t(1) << (j % 64);
+  std::vector<uint32_t> queue;
+  std::vector<char> queued(V);
   for (int round = 0; round < 8; ++round) {
-    for (size_t x = 0; x < 4 * V; ++x) key[x] = s.weights[x] > 0 ? s.bones[x] : uint32_t(0x10000 + x);
-    std::iota(parent.begin(), parent.end(), 0u);
-    for (uint32_t u = 0; u < V; ++u)
+    std::fill(carried.begin(), carried.end(), 0);
+    for (size_t x = 0; x < 4 * V; ++x)
+      if (s.weights[x] > 0) carried[(x / 4) * W + s.bones[x] / 64] |= uint64_t(1) << (s.bones[x] % 64);
+    queue.clear();
+    for (size_t i = 0; i < V; ++i) {
+      bool any = false;
+      for (size_t q = 0; q < W; ++q) any |= (valid[i * W + q] = carried[i * W + q] & own_set[i * W + q]) != 0;
+      queued[i] = any;
+      if (any) queue.push_back(uint32_t(i));
+    }
+    for (size_t head = 0; head < queue.size(); ++head) {
+      const uint32_t u = queue[head];
+      queued[u] = 0;
       for (uint32_t n = nbr_begin[u]; n < nbr_begin[u + 1]; ++n) {
         const uint32_t v = nbr[n];
-        if (v < u) continue;
-        for (uint32_t x = 4 * u; x < 4 * u + 4; ++x)
-          for (uint32_t y = 4 * v; y < 4 * v + 4; ++y)
-            if (key[x] == key[y]) {
-              const uint32_t rx = root(x), ry = root(y);
-              if (rx != ry) parent[std::max(rx, ry)] = std::min(rx, ry);
-            }
+        bool grew = false;
+        for (size_t q = 0; q < W; ++q) {
+          const uint64_t add = valid[u * W + q] & carried[v * W + q] & ~valid[v * W + q];
+          valid[v * W + q] |= add;
+          grew |= add != 0;
+        }
+        if (grew && !queued[v]) queued[v] = 1, queue.push_back(v);
       }
-    std::fill(reached.begin(), reached.end(), 0);
-    for (size_t f = 0; f < T; ++f)
-      for (int m = 0; m < 3; ++m) {
-        const uint32_t v = a.triangles[3 * f + size_t(m)];
-        for (uint32_t x = 4 * v; x < 4 * v + 4; ++x)
-          if (key[x] == labels[f]) reached[root(x)] = 1;
-      }
+    }
     std::vector<uint32_t> redo;
     for (size_t i = 0; i < V; ++i) {
       bool any = false;
-      for (uint32_t x = uint32_t(4 * i); x < 4 * i + 4; ++x)
-        if (s.weights[x] > 0 && !reached[root(x)]) {
+      for (uint32_t x = uint32_t(4 * i); x < 4 * i + 4; ++x) {
+        const uint32_t j = s.bones[x];
+        if (s.weights[x] > 0 && !(valid[i * W + j / 64] >> (j % 64) & 1)) {
           auto& ban = banned[i];
-          ban.insert(std::upper_bound(ban.begin(), ban.end(), uint32_t(s.bones[x])), s.bones[x]);
+          ban.insert(std::upper_bound(ban.begin(), ban.end(), j), j);
           ++s.locality_dropped;
           any = true;
         }
+      }
       if (any) redo.push_back(uint32_t(i));
     }
     if (redo.empty()) break;
