@@ -79,23 +79,29 @@ void update_transforms(const MeshAnimation& a, const SkinWeights& skin, size_t J
   for (size_t j = 0; j < J; ++j)
     for (size_t q = 0; q < J; ++q)
       if (q != j && shares[j * J + q]) partners[j].push_back(uint32_t(q));
+  // D (J x F x 12), vertex by vertex so that each vertex's weights are read once: threads take
+  // ranges of frames, and each slot adds (w v_ik) ⊗ ṽ_i into its bone's rows for those frames.
+  std::vector<double> D(J * F * 12, 0.0);
   detail::parallel_for(F, threads, [&](size_t kb, size_t ke) {
-    std::vector<double> D(12 * J), T(12 * J);  // frame k's D_jk and current T_jk = [R | t], row-major 3x4
-    for (size_t k = kb; k < ke; ++k) {
-      std::fill(D.begin(), D.end(), 0.0);
-      const float* f = a.frame(k).data();
-      for (size_t i = 0; i < V; ++i) {
-        const double v[4] = {a.rest[3 * i], a.rest[3 * i + 1], a.rest[3 * i + 2], 1.0};
-        for (int s = 0; s < 4; ++s) {
-          const double w = skin.weights[4 * i + size_t(s)];
-          if (w <= 0) continue;
-          double* d = &D[12 * skin.bones[4 * i + size_t(s)]];
+    for (size_t i = 0; i < V; ++i) {
+      const double v[4] = {a.rest[3 * i], a.rest[3 * i + 1], a.rest[3 * i + 2], 1.0};
+      for (int s = 0; s < 4; ++s) {
+        const double w = skin.weights[4 * i + size_t(s)];
+        if (w <= 0) continue;
+        double* d = &D[(size_t(skin.bones[4 * i + size_t(s)]) * F + kb) * 12];
+        for (size_t k = kb; k < ke; ++k, d += 12) {
+          const float* f = &a.frame(k)[3 * i];
           for (int c = 0; c < 3; ++c) {
-            const double wp = w * double(f[3 * i + size_t(c)]);
+            const double wp = w * double(f[c]);
             for (int x = 0; x < 4; ++x) d[4 * c + x] += wp * v[x];
           }
         }
       }
+    }
+  }, 1);
+  detail::parallel_for(F, threads, [&](size_t kb, size_t ke) {
+    std::vector<double> T(12 * J);  // frame k's current T_jk = [R | t], row-major 3x4
+    for (size_t k = kb; k < ke; ++k) {
       for (size_t j = 0; j < J; ++j) {
         double R[9];
         detail::rotation_matrix(tr[k * J + j], R);
@@ -108,7 +114,7 @@ void update_transforms(const MeshAnimation& a, const SkinWeights& skin, size_t J
         const double* Cjj = &C[16 * (j * J + j)];
         if (!(Cjj[15] > 0)) continue;  // no vertex carries this bone
         double S[12];
-        std::copy(&D[12 * j], &D[12 * j] + 12, S);
+        std::copy(&D[(j * F + k) * 12], &D[(j * F + k) * 12] + 12, S);
         for (uint32_t q : partners[j]) {
           const double* Tq = &T[12 * size_t(q)];
           const double* Cq = &C[16 * (size_t(q) * J + j)];
