@@ -7,6 +7,7 @@ add_library(ossify_encoder STATIC
   src/row_product.cpp
   src/joint_attachment.cpp
   src/refinement.cpp
+  src/bone_reseeding.cpp
   src/skeleton.cpp
   src/skeleton_evaluation.cpp
   src/encode.cpp)

@@ -37,7 +37,22 @@ TEST(Cli, UsageErrorsExitTwo) {
   r = run_cli("encode x --joint-regularization -1");
   EXPECT_EQ(r.exit_code, 2);
   EXPECT_NE(r.err.find("--joint-regularization"), std::string::npos);
+  r = run_cli("encode x --reseed -1");
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("--reseed"), std::string::npos);
   EXPECT_EQ(run_cli("--help").exit_code, 0);
+}
+
+// --reseed N reports its rounds, and the rig it writes is a valid one.
+TEST(Cli, EncodeReseedReportsItsRounds) {
+  ScratchDir dir;
+  write_tiny_sequence(dir, "seq");
+  auto r = run_cli("encode " + q(dir / "seq") + " --bones 2 --reseed 2 -o " + q(dir / "r.oss") + " --json");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_NE(r.out.find("\"reseed_rounds_tried\":"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("\"reseed_rounds_kept\":"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("\"reseed\":"), std::string::npos) << r.out;
+  EXPECT_EQ(run_cli("info " + q(dir / "r.oss")).exit_code, 0);
 }
 
 TEST(Cli, InfoJsonOnASequence) {
@@ -120,6 +135,7 @@ TEST(Cli, EncodeWritesARigThatInfoDescribes) {
   EXPECT_NE(r.out.find("\"file_bytes\":"), std::string::npos) << r.out;
   EXPECT_NE(r.out.find("\"raw_bytes\":168"), std::string::npos) << r.out;  // 12·3·4 + 12·2
   EXPECT_NE(r.out.find("\"write\":"), std::string::npos) << r.out;
+  EXPECT_EQ(r.out.find("\"reseed_rounds_tried\""), std::string::npos) << r.out;  // off by default
   ASSERT_TRUE(std::filesystem::exists(dir / "tiny.oss"));
 
   r = run_cli("info " + q(dir / "tiny.oss") + " --json");

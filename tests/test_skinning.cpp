@@ -132,6 +132,69 @@ TEST(Skinning, ThoroughRefinementNeverIncreasesTheErrorWithinAPhase) {
   EXPECT_EQ(one->rig.rotations, two->rig.rotations);
 }
 
+// A start that spends two bones on the first segment of a four-segment tube and one bone on the
+// middle two: refinement alone cannot move a bone across the mesh, re-seeding can. The tube is
+// exactly rigid per segment, so four bones in the right places fit it to float precision.
+TEST(Skinning, ReseedingMovesARedundantBoneToTheWorstFittedPart) {
+  std::vector<int> part;
+  MeshAnimation a = test::jointed_tube(4, 12, &part);
+  const size_t T = a.triangle_count(), J = 4;
+  std::vector<uint32_t> labels(T);
+  for (size_t f = 0; f < T; ++f) {
+    const int p = part[f] < 0 ? 1 : part[f];
+    // Segment 0 split between bones 0 and 1 (by ring), segments 1 and 2 on bone 2, 3 on bone 3.
+    const bool first_half = a.rest[3 * a.triangles[3 * f]] < 0.5f;
+    labels[f] = p == 0 ? (first_half ? 0u : 1u) : p == 3 ? 3u : 2u;
+  }
+  std::vector<RigidTransform> tr = fit_cluster_transforms(a, labels, J);
+  RefineOptions ro;
+  SkinWeights skin = solve_skin_weights(a, labels, J, tr, ro.skinning);
+  ASSERT_TRUE(refine_rig(a, labels, J, tr, skin, ro));
+  const double before = skinning_squared_error(a, skin, tr, J);
+  ReseedOptions rs;
+  rs.refine = ro;
+  auto rep = reseed_bones(a, labels, J, tr, skin, rs);
+  ASSERT_TRUE(rep) << rep.message();
+  const double after = skinning_squared_error(a, skin, tr, J);
+  // The same refinement from the true segments, for scale.
+  std::vector<uint32_t> true_labels(T);
+  for (size_t f = 0; f < T; ++f) true_labels[f] = uint32_t(part[f] < 0 ? 1 : part[f]);
+  std::vector<RigidTransform> true_tr = fit_cluster_transforms(a, true_labels, J);
+  SkinWeights true_skin = solve_skin_weights(a, true_labels, J, true_tr, ro.skinning);
+  ASSERT_TRUE(refine_rig(a, true_labels, J, true_tr, true_skin, ro));
+  const double from_truth = skinning_squared_error(a, true_skin, true_tr, J);
+  std::printf("reseeding the tube: squared error %.4g -> %.4g (%.4g from the true segments), %d of %d rounds kept\n", before,
+              after, from_truth, rep->rounds_kept, rep->rounds_tried);
+  EXPECT_GE(rep->rounds_kept, 1);
+  EXPECT_LT(after, 1e-2 * before);
+  EXPECT_LT(after, 2 * from_truth + 1e-9);
+  EXPECT_DOUBLE_EQ(rep->squared_error.back(), after);
+  for (size_t n = 1; n < rep->squared_error.size(); ++n) EXPECT_LT(rep->squared_error[n], rep->squared_error[n - 1]);
+  for (size_t i = 0; i < a.vertex_count(); ++i) {
+    double sum = 0;
+    for (int s = 0; s < 4; ++s) {
+      sum += skin.weights[4 * i + size_t(s)];
+      EXPECT_GE(skin.weights[4 * i + size_t(s)], 0.0);
+    }
+    EXPECT_NEAR(sum, 1.0, 1e-6);
+  }
+}
+
+// A round that cannot help leaves the state exactly as it was.
+TEST(Skinning, ReseedingLeavesAnExactRigAlone) {
+  MeshAnimation a = test::jointed_tube(3, 10);
+  EncodeOptions o;
+  o.bones = 3;
+  auto plain = encode(a, o);
+  o.reseed_rounds = 2;
+  auto reseeded = encode(a, o);
+  ASSERT_TRUE(plain && reseeded);
+  ASSERT_TRUE(reseeded->reseed);
+  EXPECT_EQ(reseeded->reseed->rounds_kept, 0);
+  EXPECT_EQ(plain->rig.skin_weights, reseeded->rig.skin_weights);
+  EXPECT_EQ(plain->rig.rotations, reseeded->rig.rotations);
+}
+
 TEST(Skinning, DeterministicAtAnyThreadCount) {
   MeshAnimation a = test::jointed_tube(4, 8);
   EncodeOptions o;
@@ -316,6 +379,27 @@ TEST(RigPose, LocalToGlobalReproducesGlobalTransforms) {
   }
 }
 
+// The recovered weights against the true ones (V x B): each recovered bone is matched to the true
+// bone it overlaps most (weight products summed over vertices), the weights of the recovered bones
+// matched to one true bone are summed, and the absolute difference is averaged over V x B.
+double weight_difference(const Rig& rig, const std::vector<double>& W, size_t B) {
+  const size_t V = rig.vertex_count(), J = rig.bone_count();
+  std::vector<double> overlap(J * B, 0.0);
+  for (size_t i = 0; i < V; ++i)
+    for (int s = 0; s < 4; ++s)
+      for (size_t b = 0; b < B; ++b) overlap[rig.skin_bones[4 * i + size_t(s)] * B + b] += rig.skin_weights[4 * i + size_t(s)] * W[i * B + b];
+  std::vector<size_t> match(J);
+  for (size_t j = 0; j < J; ++j)
+    match[j] = size_t(std::max_element(overlap.begin() + long(j * B), overlap.begin() + long((j + 1) * B)) - (overlap.begin() + long(j * B)));
+  double mad = 0;
+  for (size_t i = 0; i < V; ++i) {
+    std::vector<double> mapped(B, 0.0);
+    for (int s = 0; s < 4; ++s) mapped[match[rig.skin_bones[4 * i + size_t(s)]]] += rig.skin_weights[4 * i + size_t(s)];
+    for (size_t b = 0; b < B; ++b) mad += std::fabs(mapped[b] - W[i * B + b]);
+  }
+  return mad / double(V * B);
+}
+
 TEST(SkinningData, CheburashkaAtElevenBones) {
   OSSIFY_REQUIRE_DATA(dir, "cheburashka-gt", true);
   auto a = test::load_cheburashka(dir);
@@ -331,31 +415,52 @@ TEST(SkinningData, CheburashkaAtElevenBones) {
   EXPECT_LT(r->metrics.erms, 1.5);
   EXPECT_LT(r->metrics.erms, r->paper_erms);
 
-  // The recovered weights against the true ones: each recovered bone is matched to the true bone
-  // it overlaps most (weight products summed over vertices), the weights of the recovered bones
-  // matched to one true bone are summed, and the absolute difference is averaged over V x B.
   size_t B = 0;
   const std::vector<double> W = test::load_cheburashka_weights(dir, a->vertex_count(), B);
   ASSERT_EQ(B, 11u);
-  const Rig& rig = r->rig;
-  const size_t V = rig.vertex_count(), J = rig.bone_count();
-  std::vector<double> overlap(J * B, 0.0);
-  for (size_t i = 0; i < V; ++i)
-    for (int s = 0; s < 4; ++s)
-      for (size_t b = 0; b < B; ++b) overlap[rig.skin_bones[4 * i + size_t(s)] * B + b] += rig.skin_weights[4 * i + size_t(s)] * W[i * B + b];
-  std::vector<size_t> match(J);
-  for (size_t j = 0; j < J; ++j)
-    match[j] = size_t(std::max_element(overlap.begin() + long(j * B), overlap.begin() + long((j + 1) * B)) - (overlap.begin() + long(j * B)));
-  double mad = 0;
-  for (size_t i = 0; i < V; ++i) {
-    std::vector<double> mapped(B, 0.0);
-    for (int s = 0; s < 4; ++s) mapped[match[rig.skin_bones[4 * i + size_t(s)]]] += rig.skin_weights[4 * i + size_t(s)];
-    for (size_t b = 0; b < B; ++b) mad += std::fabs(mapped[b] - W[i * B + b]);
-  }
-  mad /= double(V * B);
-  std::printf("cheburashka 11 bones: mean absolute weight difference %.4f over %zu x %zu\n", mad, V, B);
+  const double mad = weight_difference(r->rig, W, B);
+  std::printf("cheburashka 11 bones: mean absolute weight difference %.4f over %zu x %zu\n", mad, r->rig.vertex_count(), B);
   // The issue's target is 0.02; measured 0.0395 (the clustering finds 8 of the 11 true bones).
   EXPECT_LT(mad, 0.045);
+}
+
+// Re-seeding restarts the bones that the clustering spent twice on one part. Measured with 4
+// rounds: erms 0.765 and weight difference 0.031 (against 0.952 and 0.0395 without), 2 rounds kept.
+TEST(SkinningData, CheburashkaReseededFindsMoreOfTheTrueBones) {
+  OSSIFY_REQUIRE_DATA(dir, "cheburashka-gt", true);
+  auto a = test::load_cheburashka(dir);
+  ASSERT_TRUE(a) << a.message();
+  EncodeOptions o;
+  o.bones = 11;
+  o.reseed_rounds = 4;
+  auto r = encode(*a, o);
+  ASSERT_TRUE(r) << r.message();
+  expect_valid_skin(r->rig);
+  size_t B = 0;
+  const std::vector<double> W = test::load_cheburashka_weights(dir, a->vertex_count(), B);
+  const double mad = weight_difference(r->rig, W, B);
+  std::printf("cheburashka 11 bones, 4 re-seeding rounds (%d kept): erms %.4f, mean absolute weight difference %.4f\n",
+              r->reseed->rounds_kept, r->metrics.erms, mad);
+  EXPECT_GE(r->reseed->rounds_kept, 1);
+  EXPECT_LT(r->metrics.erms, 0.85);
+  EXPECT_LT(mad, 0.035);
+}
+
+// One round of re-seeding takes horse-gallop at 30 bones under issue 4's erms target. Measured:
+// erms 0.850 as fitted, 0.863 as stored (without: 1.049 and 1.068).
+TEST(SkinningData, HorseGallopReseededReachesOneErms) {
+  OSSIFY_REQUIRE_DATA(dir, "horse-gallop", true);
+  auto a = load_mesh_animation(dir);
+  ASSERT_TRUE(a) << a.message();
+  EncodeOptions o;
+  o.bones = 30;
+  o.reseed_rounds = 1;
+  auto r = encode(*a, o);
+  ASSERT_TRUE(r) << r.message();
+  expect_valid_skin(r->rig);
+  std::printf("horse-gallop 30 bones, 1 re-seeding round (%d kept): erms %.4f\n", r->reseed->rounds_kept, r->metrics.erms);
+  EXPECT_EQ(r->reseed->rounds_kept, 1);
+  EXPECT_LE(r->metrics.erms, 1.0);
 }
 
 // Every joint of the rig inside the bounding box of its rest positions.

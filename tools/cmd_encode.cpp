@@ -15,7 +15,7 @@ int run_encode(int argc, char** argv) {
   std::set<std::string> values = kInputOptions;
   values.insert({"--bones", "--tolerance", "--max-influences", "--refine", "--threads", "--stop-after", "-o",
                  "--position-tolerance", "--rotation-bits", "--translation-tolerance", "--weight-bits", "--quant-budget",
-                 "--joint-regularization"});
+                 "--joint-regularization", "--reseed"});
   auto args = parse_or_report("encode", argc, argv, values, {"--weld", "--no-locality", "--lossless", "--thorough", "--attach-joints"});
   if (!args) return 2;
   if (args->positional().size() != 1) {
@@ -35,6 +35,7 @@ int run_encode(int argc, char** argv) {
   eo.threads = int(args->integer("--threads", 0, 0, 256));
   eo.enforce_locality = !args->has("--no-locality");
   eo.thorough_refine = args->has("--thorough");
+  eo.reseed_rounds = int(args->integer("--reseed", eo.reseed_rounds, 0, 1000));
   eo.attach_joints = args->has("--attach-joints");
   eo.skeleton.joint_regularization =
       args->number("--joint-regularization", eo.skeleton.joint_regularization, 0.0, 1e6);
@@ -123,6 +124,8 @@ int run_encode(int argc, char** argv) {
         .field("erms_paper", result->paper_erms)
         .field("refine_iterations", result->refine.iterations)
         .field("root", size_t(0));
+    if (result->reseed)
+      j.field("reseed_rounds_tried", result->reseed->rounds_tried).field("reseed_rounds_kept", result->reseed->rounds_kept);
     if (result->joint_refit)
       j.field("erms_unattached", result->free_erms).field("attach_iterations", result->joint_refit->iterations);
     j.key("parents").begin_array();
@@ -133,6 +136,7 @@ int run_encode(int argc, char** argv) {
         .field("clustering", result->time.clustering)
         .field("skinning", result->time.skinning)
         .field("refine", result->time.refine)
+        .field("reseed", result->time.reseed)
         .field("skeleton", result->time.skeleton)
         .field("attach_joints", result->time.attach_joints)
         .field("write", write_s)
@@ -164,6 +168,9 @@ int run_encode(int argc, char** argv) {
     std::printf("  time: load %.3f s, clustering %.3f s, skinning %.3f s, refine %.3f s (%d iterations), skeleton %.4f s\n",
                 load_s, result->time.clustering, result->time.skinning, result->time.refine, result->refine.iterations,
                 result->time.skeleton);
+    if (result->reseed)
+      std::printf("  bone re-seeding in %.3f s: %d of %d rounds kept\n", result->time.reseed, result->reseed->rounds_kept,
+                  result->reseed->rounds_tried);
     if (result->joint_refit)
       std::printf("  joints attached in %.3f s (%d iterations): erms %.4f before\n", result->time.attach_joints,
                   result->joint_refit->iterations, result->free_erms);

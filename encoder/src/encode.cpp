@@ -27,6 +27,7 @@ struct Fit {
   std::vector<RigidTransform> transforms;
   SkinWeights skin;
   RefineReport refine;
+  std::optional<ReseedReport> reseed;
   double paper_sq = 0;
 };
 
@@ -57,6 +58,16 @@ Result<Fit> fit_bones(const MeshAnimation& a, std::vector<uint32_t> labels, size
   if (!rep) return rep.error();
   f.refine = std::move(*rep);
   time.refine += seconds_since(t);
+  if (o.reseed_rounds > 0 && o.refine_iterations > 0) {
+    t = std::chrono::steady_clock::now();
+    ReseedOptions rs;
+    rs.max_rounds = o.reseed_rounds;
+    rs.refine = ro;
+    auto re = reseed_bones(a, f.labels, J, f.transforms, f.skin, rs, progress);
+    if (!re) return re.error();
+    f.reseed = std::move(*re);
+    time.reseed += seconds_since(t);
+  }
   return f;
 }
 
@@ -152,6 +163,7 @@ Result<EncodeResult> encode(const MeshAnimation& input, const EncodeOptions& o, 
   }
   out.paper_erms = erms_of(a, fit.paper_sq, diag);
   out.refine = fit.refine;
+  out.reseed = fit.reseed;
 
   // Skeleton, then the rig in topological order.
   t = std::chrono::steady_clock::now();

@@ -4,6 +4,7 @@
 #include <optional>
 #include <vector>
 
+#include "ossify/encoder/bone_reseeding.h"
 #include "ossify/encoder/face_clustering.h"
 #include "ossify/encoder/joint_attachment.h"
 #include "ossify/encoder/refinement.h"
@@ -26,6 +27,14 @@ struct EncodeOptions {
   int refine_iterations = 40; // 0: the paper's pipeline alone
   bool enforce_locality = true;
   bool thorough_refine = false;  // RefineOptions::thorough
+  // After refining, this many rounds of reseed_bones (each a restart of the most redundant bone on
+  // the worst-fitted patch, then a refinement, kept only when it fits better). Each round costs
+  // about one more refinement. On the eleven peer rows of docs/results.md one round brought the
+  // geometric-mean erms from 0.985 of Dem Bones' to 0.926, two to 0.907. Off by default: a
+  // restarted bone sits where the fit was worst, not where an animator puts a bone, and the
+  // skeleton suffers (horse-gallop 30: joints leave the rest box; Fox Survey: 50% of the true
+  // edges against 67%), as does the ratio within the 2% quantization budget (59.3:1 against 60.6:1).
+  int reseed_rounds = 0;
   // attach_joints() after the skeleton: every child's joint stays on its parent in every frame
   // (fixed bone lengths), at some cost in error. Off by default.
   bool attach_joints = false;
@@ -36,7 +45,7 @@ struct EncodeOptions {
 };
 
 struct EncodeTimings {
-  double clustering = 0, skinning = 0, refine = 0, skeleton = 0, attach_joints = 0, total = 0;
+  double clustering = 0, skinning = 0, refine = 0, reseed = 0, skeleton = 0, attach_joints = 0, total = 0;
 };
 
 struct EncodeResult {
@@ -45,6 +54,7 @@ struct EncodeResult {
   double paper_erms = 0;           // erms before refinement (the paper's pipeline)
   EncodeTimings time;
   RefineReport refine;
+  std::optional<ReseedReport> reseed;  // with EncodeOptions::reseed_rounds
   std::optional<JointRefitReport> joint_refit;  // with EncodeOptions::attach_joints
   double free_erms = 0;            // with attach_joints: erms before the joints were attached
   int lloyd_moves = 0;

@@ -1,0 +1,49 @@
+// Beyond the paper, after Le & Deng's SSDR bone re-initialisation: the greedy clustering can spend
+// two bones on one rigid part and none on another. Each round retires the bone whose motion its
+// neighbour reproduces best, restarts it as the rigid motion of the worst-fitted patch of the
+// mesh, and refines again; the round is kept only when the refined rig fits better.
+// Index letters: i vertex, j bone, k frame.
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+#include "ossify/encoder/refinement.h"
+#include "ossify/encoder/rigid_record.h"
+#include "ossify/encoder/skin_weights.h"
+#include "ossify/formats/mesh_animation.h"
+#include "ossify/formats/progress.h"
+#include "ossify/formats/result.h"
+
+namespace ossify::encoder {
+
+struct ReseedOptions {
+  int max_rounds = 4;            // rounds tried, kept or not
+  double min_relative_gain = 1e-3;  // a round must lower the squared error by at least this fraction
+  RefineOptions refine;          // the refinement run after each restart
+};
+
+struct ReseedReport {
+  int rounds_tried = 0;
+  int rounds_kept = 0;
+  // Σ_k Σ_i ‖v − v′‖² before the first round, then after every kept round (decreasing).
+  std::vector<double> squared_error;
+  std::vector<uint32_t> restarted;  // the bone restarted in each kept round
+};
+
+// Updates `labels` (T), `transforms` (F x J) and `skin` in place when a round helps; leaves them
+// as they were otherwise. A round:
+//   1. picks the pair of bones that share vertices and whose motions differ least on those
+//      vertices (Σ_k Σ_i (w_ix + w_iy) ‖(T_xk − T_yk) ṽ_i‖²), and retires the lighter of the two,
+//      its triangles going to the other;
+//   2. restarts it on the patch around the vertex with the largest residual (outside the patches
+//      of earlier rounds that did not help): the V / 2J vertices nearest it breadth-first, fitted
+//      rigidly in every frame (Horn), their triangles labelled with the restarted bone;
+//   3. solves the weights and refines (refine_rig with `options.refine`).
+// A round that does not help is dropped and the next one tries the next patch.
+// Deterministic. Errors: cancelled via `progress`.
+Result<ReseedReport> reseed_bones(const MeshAnimation& animation, std::vector<uint32_t>& labels, size_t bone_count,
+                                  std::vector<RigidTransform>& transforms, SkinWeights& skin, const ReseedOptions& options,
+                                  const ProgressFn& progress = {});
+
+}  // namespace ossify::encoder

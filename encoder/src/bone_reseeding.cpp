@@ -1,0 +1,196 @@
+#include "ossify/encoder/bone_reseeding.h"
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+
+#include "transform_math.h"
+
+namespace ossify::encoder {
+
+namespace {
+
+// Σ_k ‖Σ_s w_s (R_jk v_i + t_jk) − v_ik‖² of every vertex (V).
+std::vector<double> vertex_residuals(const MeshAnimation& a, const SkinWeights& skin, const std::vector<RigidTransform>& tr,
+                                     size_t J) {
+  const size_t V = a.vertex_count(), F = a.frame_count();
+  std::vector<double> r(V, 0.0), R(9 * J);
+  for (size_t k = 0; k < F; ++k) {
+    for (size_t j = 0; j < J; ++j) detail::rotation_matrix(tr[k * J + j], &R[9 * j]);
+    const float* f = a.frame(k).data();
+    for (size_t i = 0; i < V; ++i) {
+      double p[3] = {0, 0, 0};
+      for (int s = 0; s < 4; ++s) {
+        const double w = skin.weights[4 * i + size_t(s)];
+        if (w <= 0) continue;
+        const size_t j = skin.bones[4 * i + size_t(s)];
+        double y[3];
+        detail::apply(&R[9 * j], tr[k * J + j], &a.rest[3 * i], y);
+        for (int c = 0; c < 3; ++c) p[c] += w * y[c];
+      }
+      for (int c = 0; c < 3; ++c) r[i] += (p[c] - f[3 * i + size_t(c)]) * (p[c] - f[3 * i + size_t(c)]);
+    }
+  }
+  return r;
+}
+
+// The pair of bones (retired, kept) whose motions differ least where they act; none for J < 2 or
+// when no two bones share a vertex.
+bool redundant_pair(const MeshAnimation& a, const SkinWeights& skin, const std::vector<RigidTransform>& tr, size_t J,
+                    uint32_t& retired, uint32_t& kept) {
+  const size_t V = a.vertex_count(), F = a.frame_count();
+  std::vector<std::array<double, 16>> M(J);  // Σ_i w_ij ṽ ṽᵀ
+  for (auto& m : M) m.fill(0.0);
+  std::vector<char> shares(J * J, 0);
+  for (size_t i = 0; i < V; ++i) {
+    const double v[4] = {a.rest[3 * i], a.rest[3 * i + 1], a.rest[3 * i + 2], 1.0};
+    for (int s = 0; s < 4; ++s) {
+      const double w = skin.weights[4 * i + size_t(s)];
+      if (w <= 0) continue;
+      const size_t j = skin.bones[4 * i + size_t(s)];
+      for (int x = 0; x < 4; ++x)
+        for (int y = 0; y < 4; ++y) M[j][size_t(4 * x + y)] += w * v[x] * v[y];
+      for (int q = 0; q < 4; ++q)
+        if (skin.weights[4 * i + size_t(q)] > 0) shares[j * J + skin.bones[4 * i + size_t(q)]] = 1;
+    }
+  }
+  double best = -1;
+  for (size_t x = 0; x < J; ++x)
+    for (size_t y = x + 1; y < J; ++y) {
+      if (!shares[x * J + y]) continue;
+      double cost = 0;
+      for (size_t k = 0; k < F; ++k) {
+        double Rx[9], Ry[9], D[12];
+        detail::rotation_matrix(tr[k * J + x], Rx);
+        detail::rotation_matrix(tr[k * J + y], Ry);
+        for (int c = 0; c < 3; ++c) {
+          for (int q = 0; q < 3; ++q) D[4 * c + q] = Rx[3 * c + q] - Ry[3 * c + q];
+          D[4 * c + 3] = tr[k * J + x].translation[size_t(c)] - tr[k * J + y].translation[size_t(c)];
+        }
+        for (int c = 0; c < 3; ++c)
+          for (int p = 0; p < 4; ++p)
+            for (int q = 0; q < 4; ++q) cost += D[4 * c + p] * (M[x][size_t(4 * p + q)] + M[y][size_t(4 * p + q)]) * D[4 * c + q];
+      }
+      if (best < 0 || cost < best) {
+        best = cost;
+        const bool x_lighter = M[x][15] < M[y][15] || (M[x][15] == M[y][15] && x > y);
+        retired = uint32_t(x_lighter ? x : y), kept = uint32_t(x_lighter ? y : x);
+      }
+    }
+  return best >= 0;
+}
+
+// The vertices of the breadth-first reach from `seed`, `count` of them at most, in visiting order.
+// reseed_bones asks for V / 2J: half a bone's share of the mesh. On the eleven peer rows of
+// docs/results.md, with 2 rounds, that gave a geometric-mean erms 0.907 of Dem Bones' against
+// 0.928 for V / J and 0.908 for V / 4J.
+std::vector<uint32_t> patch_around(const MeshAnimation& a, uint32_t seed, size_t count) {
+  const size_t V = a.vertex_count(), T = a.triangle_count();
+  std::vector<uint32_t> begin(V + 1, 0), adj(6 * T);
+  for (size_t n = 0; n < 3 * T; ++n) begin[a.triangles[n] + 1] += 2;
+  for (size_t i = 0; i < V; ++i) begin[i + 1] += begin[i];
+  std::vector<uint32_t> fill(begin.begin(), begin.end() - 1);
+  for (size_t f = 0; f < T; ++f)
+    for (int m = 0; m < 3; ++m) {
+      const uint32_t u = a.triangles[3 * f + size_t(m)];
+      adj[fill[u]++] = a.triangles[3 * f + size_t((m + 1) % 3)];
+      adj[fill[u]++] = a.triangles[3 * f + size_t((m + 2) % 3)];
+    }
+  std::vector<char> seen(V, 0);
+  std::vector<uint32_t> out{seed};
+  seen[seed] = 1;
+  for (size_t head = 0; head < out.size() && out.size() < count; ++head)
+    for (uint32_t n = begin[out[head]]; n < begin[out[head] + 1] && out.size() < count; ++n)
+      if (!seen[adj[n]]) seen[adj[n]] = 1, out.push_back(adj[n]);
+  return out;
+}
+
+// The rigid motion of a set of vertices in every frame (F), fitted on centred coordinates.
+std::vector<RigidTransform> patch_motion(const MeshAnimation& a, const std::vector<uint32_t>& patch) {
+  const size_t F = a.frame_count();
+  const double n = double(patch.size());
+  double c0[3] = {0, 0, 0};
+  for (uint32_t i : patch)
+    for (int c = 0; c < 3; ++c) c0[c] += a.rest[3 * i + size_t(c)] / n;
+  std::vector<RigidTransform> out(F);
+  for (size_t k = 0; k < F; ++k) {
+    const float* f = a.frame(k).data();
+    double ck[3] = {0, 0, 0};
+    for (uint32_t i : patch)
+      for (int c = 0; c < 3; ++c) ck[c] += f[3 * i + size_t(c)] / n;
+    RigidRecord rec{};
+    rec.area = n;
+    for (uint32_t i : patch) {
+      double p[3], q[3];
+      for (int c = 0; c < 3; ++c) p[c] = a.rest[3 * i + size_t(c)] - c0[c], q[c] = f[3 * i + size_t(c)] - ck[c];
+      for (int c = 0; c < 3; ++c) rec.p0[c] += p[c], rec.pk[c] += q[c];
+      for (int x = 0; x < 3; ++x)
+        for (int y = 0; y < 3; ++y) rec.m[3 * x + y] += p[x] * q[y];
+    }
+    RigidTransform t = rigid_transform(rec);
+    double R[9];
+    detail::rotation_matrix(t, R);
+    for (int c = 0; c < 3; ++c) t.translation[size_t(c)] += ck[c] - (R[3 * c] * c0[0] + R[3 * c + 1] * c0[1] + R[3 * c + 2] * c0[2]);
+    out[k] = t;
+  }
+  return out;
+}
+
+}  // namespace
+
+Result<ReseedReport> reseed_bones(const MeshAnimation& a, std::vector<uint32_t>& labels, size_t J,
+                                  std::vector<RigidTransform>& tr, SkinWeights& skin, const ReseedOptions& o,
+                                  const ProgressFn& progress) {
+  ReseedReport report;
+  const size_t V = a.vertex_count(), F = a.frame_count(), T = a.triangle_count();
+  double current = skinning_squared_error(a, skin, tr, J, o.refine.skinning.threads);
+  report.squared_error.push_back(current);
+  if (J < 2 || V == 0) return report;
+  std::vector<char> tried(V, 0);  // vertices of the patches of rounds that did not help
+  for (int round = 0; round < o.max_rounds; ++round) {
+    if (progress && !progress("reseed", double(round) / double(o.max_rounds))) return Error{a.name + ": bone re-seeding cancelled"};
+    uint32_t retired = 0, kept = 0;
+    if (!redundant_pair(a, skin, tr, J, retired, kept)) break;
+    ++report.rounds_tried;
+    std::vector<double> residual = vertex_residuals(a, skin, tr, J);
+    for (size_t i = 0; i < V; ++i)
+      if (tried[i]) residual[i] = -1;
+    const uint32_t worst = uint32_t(std::max_element(residual.begin(), residual.end()) - residual.begin());
+    if (residual[worst] < 0) break;
+    const std::vector<uint32_t> patch = patch_around(a, worst, std::max<size_t>(4, V / (2 * J)));
+    std::vector<char> in_patch(V, 0);
+    for (uint32_t i : patch) in_patch[i] = 1;
+
+    std::vector<uint32_t> next_labels = labels;
+    for (uint32_t& l : next_labels)
+      if (l == retired) l = kept;
+    size_t taken = 0;
+    for (size_t f = 0; f < T; ++f)
+      if (in_patch[a.triangles[3 * f]] && in_patch[a.triangles[3 * f + 1]] && in_patch[a.triangles[3 * f + 2]])
+        next_labels[f] = retired, ++taken;
+    if (taken == 0)
+      for (size_t f = 0; f < T; ++f)
+        for (int m = 0; m < 3; ++m)
+          if (a.triangles[3 * f + size_t(m)] == worst) next_labels[f] = retired;
+    std::vector<RigidTransform> next_tr = tr;
+    const std::vector<RigidTransform> motion = patch_motion(a, patch);
+    for (size_t k = 0; k < F; ++k) next_tr[k * J + retired] = motion[k];
+    SkinWeights next_skin = solve_skin_weights(a, next_labels, J, next_tr, o.refine.skinning);
+    auto rep = refine_rig(a, next_labels, J, next_tr, next_skin, o.refine);
+    if (!rep) return rep.error();
+    const double next = rep->squared_error.back();
+    if (!(next < current * (1.0 - o.min_relative_gain))) {
+      for (uint32_t i : patch) tried[i] = 1;
+      continue;
+    }
+    labels = std::move(next_labels), tr = std::move(next_tr), skin = std::move(next_skin);
+    current = next;
+    report.squared_error.push_back(current);
+    report.restarted.push_back(retired);
+    ++report.rounds_kept;
+  }
+  if (progress) progress("reseed", 1.0);
+  return report;
+}
+
+}  // namespace ossify::encoder
