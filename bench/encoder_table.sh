@@ -11,8 +11,8 @@ data="$build/data"
 bash "$root/scripts/extract_data.sh" "$data" "$root/../shared/data" >/dev/null
 ossify="$build/tools/ossify"
 mkdir -p "$build/tables"
-echo "| dataset | frames | vertices | bones | erms (file) | erms (float rig) | erms (paper pipeline) | Dem Bones noreg erms (s) | Le SSD affine erms | kg | max_err | ratio | bpvf | baseline ratio | clustering s | skinning s | refine s | skeleton s | total s |"
-echo "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+echo "| dataset | frames | vertices | bones | erms (file) | erms (float rig) | erms (paper pipeline) | Dem Bones noreg erms (s) | Le SSD affine erms | kg | max_err | ratio | bpvf | baseline ratio | clustering s | skinning s | refine s | reseed s | skeleton s | total s |"
+echo "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
 run() {
   local name="$1" bones="$2"; shift 2
   "$ossify" encode "$@" "${extra[@]}" --bones "$bones" -o "$build/tables/$name-$bones.oss" --json --quiet | python3 -c '
@@ -23,7 +23,7 @@ peers={("horse-gallop",10):("4.15 (10)","2.83"),("horse-gallop",20):("1.89 (15)"
        ("cat-poses",10):("4.63 (14)","3.51"),("cat-poses",15):("3.39 (16)","2.36"),("cat-poses",20):("2.58 (9)","1.73"),("cat-poses",25):("1.92 (27)","1.32"),
        ("lion-poses",10):("4.93 (4)","3.17"),("lion-poses",21):("2.58 (6)","1.66")}
 r=json.load(sys.stdin); t=r["time_s"]; dem,le=peers.get((sys.argv[1],r["bones"]),("-","-"))
-print("| %s | %d | %d | %d | %.3f | %.3f | %.3f | %s | %s | %.3f | %.4g | %.1f:1 | %.3f | %.2f:1 | %.3f | %.3f | %.3f | %.4f | %.3f |" % (sys.argv[1], r["frames"], r["vertices"], r["bones"], r["erms"], r["erms_float"], r["erms_paper"], dem, le, r["kg"], r["max_err"], r["ratio"], r["bpvf"], r["baseline"]["ratio"], t["clustering"], t["skinning"], t["refine"], t["skeleton"], t["total"]))' "$name"
+print("| %s | %d | %d | %d | %.3f | %.3f | %.3f | %s | %s | %.3f | %.4g | %.1f:1 | %.3f | %.2f:1 | %.3f | %.3f | %.3f | %.3f | %.4f | %.3f |" % (sys.argv[1], r["frames"], r["vertices"], r["bones"], r["erms"], r["erms_float"], r["erms_paper"], dem, le, r["kg"], r["max_err"], r["ratio"], r["bpvf"], r["baseline"]["ratio"], t["clustering"], t["skinning"], t["refine"], t["reseed"], t["skeleton"], t["total"]))' "$name"
 }
 for b in 10 20 30; do run horse-gallop $b "$data/horse-gallop"; done
 for b in 10 20; do run horse-collapse $b "$data/horse-collapse"; done

@@ -33,7 +33,7 @@ struct EncodeOptions {
   // geometric-mean erms from 0.985 of Dem Bones' to 0.926, two to 0.907. Off by default: a
   // restarted bone sits where the fit was worst, not where an animator puts a bone, and the
   // skeleton suffers (horse-gallop 30: joints leave the rest box; Fox Survey: 50% of the true
-  // edges against 67%), as does the ratio within the 2% quantization budget (59.3:1 against 60.6:1).
+  // edges against 60%), as does the ratio within the 2% quantization budget (59.3:1 against 60.6:1).
   int reseed_rounds = 0;
   // attach_joints() after the skeleton: every child's joint stays on its parent in every frame
   // (fixed bone lengths), at some cost in error. Off by default.
