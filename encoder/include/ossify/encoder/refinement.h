@@ -18,7 +18,7 @@ struct RefineOptions {
   // The thorough schedule: with locality enforced, first settle the bones without it (phase 1
   // below); in both phases a failed weight step falls back to one that keeps every vertex's
   // bones, and only the relative gain ends a phase. It fits better (horse-gallop 30 bones: erms
-  // 0.947 against 1.049, in about 1.8x the refinement time), but its spread weights store less well within
+  // 0.947 against 1.049, in about 1.5x the refinement time), but its spread weights store less well within
   // the 2% quantization budget (59.1:1 against 60.6:1), and on CesiumMan its weights give a
   // worse tree (67% of the true edges against 82%), so it is off by default.
   bool thorough = false;
