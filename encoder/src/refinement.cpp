@@ -48,8 +48,8 @@ namespace {
 // needs only Σ_i w_ij r_i ṽ_iᵀ (3x4) and Σ_i w_ij² ṽ_i ṽ_iᵀ, and the first is
 //   D_jk − Σ_{j'≠j} T_j'k C_j'j,  D_jk = Σ_i w_ij v_ik ṽ_iᵀ (3x4),  C_j'j = Σ_i w_ij' w_ij ṽ_i ṽ_iᵀ (4x4),
 // where C is frame-free and non-zero only for bones that share a vertex. So one pass over the
-// vertices per frame (for D) replaces the three per bone sweep over its members that re-evaluating
-// the residual took, and each bone's update costs a few small products.
+// vertices (for D) replaces the three sweeps per bone and frame over the bone's members that
+// re-evaluating the residual took, and each bone's update costs a few small products.
 void update_transforms(const MeshAnimation& a, const SkinWeights& skin, size_t J, std::vector<RigidTransform>& tr,
                        int threads) {
   const size_t V = a.vertex_count(), F = a.frame_count();

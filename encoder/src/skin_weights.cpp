@@ -454,9 +454,7 @@ SkinWeights solve_skin_weights(const MeshAnimation& a, const std::vector<uint32_
   if (!o.enforce_locality) return s;
 
   // Locality: a weight on bone j is valid only if the vertex is joined to bone j's triangles by a
-  // path of vertices that all carry bone j. The weights on one bone that are joined by mesh edges
-  // form components of a union-find over the 4V slots; a component is valid when it holds a vertex
-  // of one of the bone's triangles. One pass over the triangles' edges checks every bone at once.
+  // path of vertices that all carry bone j.
   const size_t T = a.triangle_count();
   // Mesh edges, each once: CSR lists of the neighbours of every vertex (each triangle gives its
   // corners two neighbours; the short lists are then sorted and made unique in place).
