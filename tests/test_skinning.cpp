@@ -195,6 +195,19 @@ TEST(Skinning, ReseedingLeavesAnExactRigAlone) {
   EXPECT_EQ(plain->rig.rotations, reseeded->rig.rotations);
 }
 
+// The progress callback can stop re-seeding, inside a round's refinement too.
+TEST(Skinning, ReseedingCanBeCancelled) {
+  MeshAnimation a = bulging_tube();
+  EncodeOptions o;
+  o.bones = 3;
+  o.reseed_rounds = 2;
+  int reseed_calls = 0;
+  auto r = encode(a, o, [&](std::string_view stage, double) { return stage != "reseed" || ++reseed_calls < 3; });
+  ASSERT_FALSE(r);
+  EXPECT_NE(r.message().find("cancelled"), std::string::npos) << r.message();
+  EXPECT_EQ(reseed_calls, 3);
+}
+
 TEST(Skinning, DeterministicAtAnyThreadCount) {
   MeshAnimation a = test::jointed_tube(4, 8);
   EncodeOptions o;

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <string_view>
 
 #include "transform_math.h"
 
@@ -176,7 +177,11 @@ Result<ReseedReport> reseed_bones(const MeshAnimation& a, std::vector<uint32_t>&
     const std::vector<RigidTransform> motion = patch_motion(a, patch);
     for (size_t k = 0; k < F; ++k) next_tr[k * J + retired] = motion[k];
     SkinWeights next_skin = solve_skin_weights(a, next_labels, J, next_tr, o.refine.skinning);
-    auto rep = refine_rig(a, next_labels, J, next_tr, next_skin, o.refine);
+    // The round's refinement reports as part of this stage, so that a cancel stops it too.
+    const ProgressFn within = [&](std::string_view, double f) {
+      return !progress || progress("reseed", (double(round) + f) / double(o.max_rounds));
+    };
+    auto rep = refine_rig(a, next_labels, J, next_tr, next_skin, o.refine, within);
     if (!rep) return rep.error();
     const double next = rep->squared_error.back();
     if (!(next < current * (1.0 - o.min_relative_gain))) {
