@@ -438,7 +438,7 @@ TEST(SkinningData, CheburashkaAtElevenBones) {
 }
 
 // Re-seeding restarts the bones that the clustering spent twice on one part. Measured with 4
-// rounds: erms 0.765 and weight difference 0.031 (against 0.952 and 0.0395 without), 2 rounds kept.
+// rounds: erms 0.830 and weight difference 0.0325 (against 0.952 and 0.0395 without), 1 round kept.
 TEST(SkinningData, CheburashkaReseededFindsMoreOfTheTrueBones) {
   OSSIFY_REQUIRE_DATA(dir, "cheburashka-gt", true);
   auto a = test::load_cheburashka(dir);

@@ -181,7 +181,9 @@ Result<ReseedReport> reseed_bones(const MeshAnimation& a, std::vector<uint32_t>&
     const ProgressFn within = [&](std::string_view, double f) {
       return !progress || progress("reseed", (double(round) + f) / double(o.max_rounds));
     };
-    auto rep = refine_rig(a, next_labels, J, next_tr, next_skin, o.refine, within);
+    RefineOptions trial = o.refine;
+    if (o.trial_iterations > 0) trial.max_iterations = std::min(trial.max_iterations, o.trial_iterations);
+    auto rep = refine_rig(a, next_labels, J, next_tr, next_skin, trial, within);
     if (!rep) return rep.error();
     const double next = rep->squared_error.back();
     if (!(next < current * (1.0 - o.min_relative_gain))) {
@@ -193,6 +195,14 @@ Result<ReseedReport> reseed_bones(const MeshAnimation& a, std::vector<uint32_t>&
     report.squared_error.push_back(current);
     report.restarted.push_back(retired);
     ++report.rounds_kept;
+  }
+  if (report.rounds_kept > 0 && o.trial_iterations > 0 && o.trial_iterations < o.refine.max_iterations) {
+    const ProgressFn last = [&](std::string_view, double f) { return !progress || progress("reseed", 1.0 - 0.01 * (1.0 - f)); };
+    auto rep = refine_rig(a, labels, J, tr, skin, o.refine, last);
+    if (!rep) return rep.error();
+    // A full refinement never ends above where it started.
+    current = rep->squared_error.back();
+    report.squared_error.back() = current;
   }
   if (progress) progress("reseed", 1.0);
   return report;

@@ -20,13 +20,19 @@ namespace ossify::encoder {
 struct ReseedOptions {
   int max_rounds = 4;            // rounds tried, kept or not
   double min_relative_gain = 1e-3;  // a round must lower the squared error by at least this fraction
-  RefineOptions refine;          // the refinement run after each restart
+  RefineOptions refine;          // the refinement after the rounds, when one was kept
+  // Each round's own refinement runs at most this many iterations per phase (0: refine's own
+  // cap): enough to tell whether a restart helps, and the full refinement finishes the last kept
+  // one. With --thorough --reseed 4, 10 kept every Dem Bones row at or below Dem Bones and cut
+  // the time by 20-37% (horse-collapse 10: 15.1 -> 9.5 s).
+  int trial_iterations = 10;
 };
 
 struct ReseedReport {
   int rounds_tried = 0;
   int rounds_kept = 0;
-  // Σ_k Σ_i ‖v − v′‖² before the first round, then after every kept round (decreasing).
+  // Σ_k Σ_i ‖v − v′‖² before the first round, then after every kept round (decreasing); the last
+  // entry is after the final full refinement when one ran.
   std::vector<double> squared_error;
   std::vector<uint32_t> restarted;  // the bone restarted in each kept round
 };
@@ -39,8 +45,10 @@ struct ReseedReport {
 //   2. restarts it on the patch around the vertex with the largest residual (outside the patches
 //      of earlier rounds that did not help): the V / 2J vertices nearest it breadth-first, fitted
 //      rigidly in every frame (Horn), their triangles labelled with the restarted bone;
-//   3. solves the weights and refines (refine_rig with `options.refine`).
-// A round that does not help is dropped and the next one tries the next patch.
+//   3. solves the weights and refines (refine_rig with `options.refine`, at most
+//      `trial_iterations` per phase).
+// A round that does not help is dropped and the next one tries the next patch. After the rounds,
+// if one was kept, a full refinement (`options.refine`) finishes the fit.
 // Deterministic. Errors: cancelled via `progress`.
 Result<ReseedReport> reseed_bones(const MeshAnimation& animation, std::vector<uint32_t>& labels, size_t bone_count,
                                   std::vector<RigidTransform>& transforms, SkinWeights& skin, const ReseedOptions& options,
