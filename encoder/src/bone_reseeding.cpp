@@ -83,8 +83,8 @@ bool redundant_pair(const MeshAnimation& a, const SkinWeights& skin, const std::
 
 // The vertices of the breadth-first reach from `seed`, `count` of them at most, in visiting order.
 // reseed_bones asks for V / 2J: half a bone's share of the mesh. On the eleven peer rows of
-// docs/results.md, with 2 rounds, that gave a geometric-mean erms 0.907 of Dem Bones' against
-// 0.928 for V / J and 0.908 for V / 4J.
+// docs/results.md, with 2 rounds (before the per-round iteration cap), that gave a geometric-mean
+// erms 0.907 of Dem Bones' against 0.928 for V / J and 0.908 for V / 4J.
 std::vector<uint32_t> patch_around(const MeshAnimation& a, uint32_t seed, size_t count) {
   const size_t V = a.vertex_count(), T = a.triangle_count();
   std::vector<uint32_t> begin(V + 1, 0), adj(6 * T);

@@ -24,7 +24,7 @@ struct ReseedOptions {
   // Each round's own refinement runs at most this many iterations per phase (0: refine's own
   // cap): enough to tell whether a restart helps, and the full refinement finishes the last kept
   // one. With --thorough --reseed 4, 10 kept every Dem Bones row at or below Dem Bones and cut
-  // the time by 20-37% (horse-collapse 10: 15.1 -> 9.5 s).
+  // the time by 19-37% on the horse rows (horse-collapse 10: 15.1 -> 9.5 s).
   int trial_iterations = 10;
 };
 

@@ -30,8 +30,8 @@ struct EncodeOptions {
   // After refining, this many rounds of reseed_bones (each a restart of the most redundant bone on
   // the worst-fitted patch, then a refinement, kept only when it fits better). Each round costs
   // about one more refinement; none runs with refine_iterations = 0. On the eleven peer rows of
-  // docs/results.md one round brought the geometric-mean erms from 0.985 of Dem Bones' to 0.926,
-  // two to 0.907. Off by default: a
+  // docs/results.md one round brought the geometric-mean erms from 0.985 of Dem Bones' to 0.929,
+  // two to 0.912, four to 0.890. Off by default: a
   // restarted bone sits where the fit was worst, not where an animator puts a bone, and the
   // skeleton suffers (horse-gallop 30: joints leave the rest box; Fox Survey: 50% of the true
   // edges against 60%), as does the ratio within the 2% quantization budget (59.3:1 against 60.6:1).
