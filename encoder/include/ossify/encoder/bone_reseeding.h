@@ -39,8 +39,9 @@ struct ReseedReport {
 
 // Updates `labels` (T), `transforms` (F x J) and `skin` in place when a round helps; leaves them
 // as they were otherwise. A round:
-//   1. picks the pair of bones that share vertices and whose motions differ least on those
-//      vertices (Σ_k Σ_i (w_ix + w_iy) ‖(T_xk − T_yk) ṽ_i‖²), and retires the lighter of the two,
+//   1. picks, among the pairs of bones that share a vertex, the one whose motions differ least
+//      on the vertices either carries (Σ_k Σ_i (w_ix + w_iy) ‖(T_xk − T_yk) ṽ_i‖²), and retires
+//      the lighter of the two (by Σ_i w_ij),
 //      its triangles going to the other;
 //   2. restarts it on the patch around the vertex with the largest residual (outside the patches
 //      of earlier rounds that did not help): the V / 2J vertices nearest it breadth-first, fitted
