@@ -128,11 +128,7 @@ std::vector<RigidTransform> patch_motion(const MeshAnimation& a, const std::vect
       for (int x = 0; x < 3; ++x)
         for (int y = 0; y < 3; ++y) rec.m[3 * x + y] += p[x] * q[y];
     }
-    RigidTransform t = rigid_transform(rec);
-    double R[9];
-    detail::rotation_matrix(t, R);
-    for (int c = 0; c < 3; ++c) t.translation[size_t(c)] += ck[c] - (R[3 * c] * c0[0] + R[3 * c + 1] * c0[1] + R[3 * c + 2] * c0[2]);
-    out[k] = t;
+    out[k] = detail::uncentred(rigid_transform(rec), c0, ck);
   }
   return out;
 }

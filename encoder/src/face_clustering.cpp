@@ -55,16 +55,6 @@ struct RecordArray {
   RigidRecord& operator[](size_t n) { return data[n]; }
 };
 
-// A transform fitted on frames centred at c0 (rest) and ck (frame k), in scene coordinates:
-// pk = R (p0' + c0) + T' + ck  =>  T = T' + ck − R c0.
-RigidTransform uncentred(RigidTransform tr, const std::array<double, 3>& c0, const std::array<double, 3>& ck) {
-  double R[9];
-  detail::rotation_matrix(tr, R);
-  for (int d = 0; d < 3; ++d)
-    tr.translation[size_t(d)] += ck[size_t(d)] - (R[3 * d] * c0[0] + R[3 * d + 1] * c0[1] + R[3 * d + 2] * c0[2]);
-  return tr;
-}
-
 // triangle_record(a, b) with the rest-pose half (area, ∫p⁰, Σ a_m, ∫|p⁰|²) computed once per
 // triangle instead of once per frame.
 struct RestTriangle {
@@ -252,13 +242,7 @@ std::vector<RigidTransform> fit_cluster_transforms(const MeshAnimation& a, const
         acc[labels[t]] += triangle_record(ra, rb);
       }
       for (size_t j = 0; j < J; ++j) {
-        RigidTransform tr = rigid_transform(acc[j]);
-        // Undo the centring: pk = R (p0' + c0) + T' + ck  =>  T = T' + ck - R c0.
-        double R[9];
-        detail::rotation_matrix(tr, R);
-        for (int d = 0; d < 3; ++d)
-          tr.translation[size_t(d)] += ck[size_t(d)] - (R[3 * d] * c0[0] + R[3 * d + 1] * c0[1] + R[3 * d + 2] * c0[2]);
-        out[k * J + j] = tr;
+        out[k * J + j] = detail::uncentred(rigid_transform(acc[j]), c0.data(), ck.data());
       }
     }
   }, 1);
@@ -427,7 +411,7 @@ Result<ClusteringResult> cluster_faces(const MeshAnimation& a, const ClusteringO
     result.transforms.assign(F * J, RigidTransform{});
     detail::parallel_for(J, options.threads, [&](size_t jb, size_t je) {
       for (size_t j = jb; j < je; ++j)
-        for (size_t k = 0; k < F; ++k) result.transforms[k * J + j] = uncentred(rigid_transform(crec[j * F + k]), centring.rest, centring.frames[k]);
+        for (size_t k = 0; k < F; ++k) result.transforms[k * J + j] = detail::uncentred(rigid_transform(crec[j * F + k]), centring.rest.data(), centring.frames[k].data());
     }, 1);
   };
   auto records_error = [&] {

@@ -102,14 +102,7 @@ void update_transforms(const MeshAnimation& a, const SkinWeights& skin, size_t J
   detail::parallel_for(F, threads, [&](size_t kb, size_t ke) {
     std::vector<double> T(12 * J);  // frame k's current T_jk = [R | t], row-major 3x4
     for (size_t k = kb; k < ke; ++k) {
-      for (size_t j = 0; j < J; ++j) {
-        double R[9];
-        detail::rotation_matrix(tr[k * J + j], R);
-        for (int c = 0; c < 3; ++c) {
-          for (int x = 0; x < 3; ++x) T[12 * j + 4 * size_t(c) + size_t(x)] = R[3 * c + x];
-          T[12 * j + 4 * size_t(c) + 3] = tr[k * J + j].translation[size_t(c)];
-        }
-      }
+      for (size_t j = 0; j < J; ++j) detail::matrix3x4(tr[k * J + j], &T[12 * j]);
       for (size_t j = 0; j < J; ++j) {
         const double* Cjj = &C[16 * (j * J + j)];
         if (!(Cjj[15] > 0)) continue;  // no vertex carries this bone
@@ -129,12 +122,7 @@ void update_transforms(const MeshAnimation& a, const SkinWeights& skin, size_t J
           for (int y = 0; y < 3; ++y) rec.m[3 * x + y] = S[4 * y + x];
         const RigidTransform fresh = rigid_transform(rec);
         tr[k * J + j] = fresh;
-        double R[9];
-        detail::rotation_matrix(fresh, R);
-        for (int c = 0; c < 3; ++c) {
-          for (int x = 0; x < 3; ++x) T[12 * j + 4 * size_t(c) + size_t(x)] = R[3 * c + x];
-          T[12 * j + 4 * size_t(c) + 3] = fresh.translation[size_t(c)];
-        }
+        detail::matrix3x4(fresh, &T[12 * j]);
       }
     }
   }, 1);
