@@ -459,6 +459,91 @@ TEST(SkinningData, CheburashkaReseededFindsMoreOfTheTrueBones) {
   EXPECT_LT(mad, 0.035);
 }
 
+// Where the 4-influence model stands on cheburashka, apart from finding the bones. Its true rig
+// blends up to 11 bones per vertex (a third of the vertices carry more than 4), so no skin of at
+// most 4 influences reproduces it: the true weights cut to their 4 largest (renormalised) on the
+// true transforms give erms 1.08, and the best 4-sparse weights on those transforms 0.73. From the
+// true transforms, the weight solver and the refinement reach erms 0.415 and recover the true
+// weights to a mean absolute difference of 0.0062: the gap to the full encode (0.952, 0.0395)
+// is the clustering's choice of bones, not the solvers.
+TEST(SkinningData, CheburashkaFromItsTrueBonesRecoversTheTrueWeights) {
+  OSSIFY_REQUIRE_DATA(dir, "cheburashka-gt", true);
+  auto a = test::load_cheburashka(dir);
+  ASSERT_TRUE(a) << a.message();
+  const size_t V = a->vertex_count(), F = a->frame_count();
+  size_t J = 0;
+  const std::vector<double> W = test::load_cheburashka_weights(dir, V, J);
+  ASSERT_EQ(J, 11u);
+  std::vector<RigidTransform> truth(F * J);
+  for (size_t k = 0; k < F; ++k) {
+    const std::vector<double> m = test::load_cheburashka_pose_transforms(dir, k + 1, J);
+    ASSERT_EQ(m.size(), J * 12) << "pose " << k + 1;
+    for (size_t j = 0; j < J; ++j) {
+      Eigen::Matrix3d R;
+      for (int r = 0; r < 3; ++r)
+        for (int c = 0; c < 3; ++c) R(r, c) = m[j * 12 + size_t(4 * r + c)];
+      ASSERT_NEAR(R.determinant(), 1.0, 1e-6) << "the true bones are rigid";
+      const Eigen::Quaterniond q(R);
+      truth[k * J + j].quat = {q.w(), q.x(), q.y(), q.z()};
+      truth[k * J + j].translation = {m[j * 12 + 3], m[j * 12 + 7], m[j * 12 + 11]};
+    }
+  }
+  const double d = bounding_box_diagonal(a->rest);
+  auto erms = [&](double squared) { return 1000.0 * std::sqrt(squared / (3.0 * double(F * V))) / d; };
+
+  // The true weights cut to 4 influences.
+  SkinWeights cut;
+  cut.bones.assign(4 * V, 0);
+  cut.weights.assign(4 * V, 0.0);
+  size_t beyond_four = 0;
+  for (size_t i = 0; i < V; ++i) {
+    std::vector<uint16_t> order(J);
+    std::iota(order.begin(), order.end(), uint16_t(0));
+    std::sort(order.begin(), order.end(), [&](uint16_t x, uint16_t y) { return W[i * J + x] > W[i * J + y]; });
+    if (W[i * J + order[4]] > 1e-4) ++beyond_four;
+    double sum = 0;
+    for (int s = 0; s < 4; ++s) sum += W[i * J + order[size_t(s)]];
+    for (int s = 0; s < 4; ++s) cut.bones[4 * i + size_t(s)] = order[size_t(s)], cut.weights[4 * i + size_t(s)] = W[i * J + order[size_t(s)]] / sum;
+  }
+  const double cut_erms = erms(skinning_squared_error(*a, cut, truth, J));
+  std::printf("cheburashka: %zu of %zu vertices carry more than 4 true bones; the true weights cut to 4: erms %.4f\n",
+              beyond_four, V, cut_erms);
+  EXPECT_GT(beyond_four, V / 4);
+  EXPECT_GT(cut_erms, 0.5) << "the true rig is not a 4-influence rig";
+
+  // Triangles on their heaviest true bone seed the locality rule.
+  std::vector<uint32_t> labels(a->triangle_count());
+  for (size_t t = 0; t < labels.size(); ++t) {
+    double most = -1;
+    for (size_t j = 0; j < J; ++j) {
+      double w = 0;
+      for (int c = 0; c < 3; ++c) w += W[a->triangles[3 * t + size_t(c)] * J + j];
+      if (w > most) most = w, labels[t] = uint32_t(j);
+    }
+  }
+  SkinningOptions so;
+  SkinWeights skin = solve_skin_weights(*a, labels, J, truth, so);
+  const double solved_erms = erms(skinning_squared_error(*a, skin, truth, J));
+  std::vector<RigidTransform> tr = truth;
+  RefineOptions ro;
+  ro.skinning = so;
+  auto report = refine_rig(*a, labels, J, tr, skin, ro);
+  ASSERT_TRUE(report) << report.message();
+  const double refined_erms = erms(report->squared_error.back());
+  double mad = 0;
+  for (size_t i = 0; i < V; ++i) {
+    std::vector<double> w(J, 0.0);
+    for (int s = 0; s < 4; ++s) w[skin.bones[4 * i + size_t(s)]] += skin.weights[4 * i + size_t(s)];
+    for (size_t j = 0; j < J; ++j) mad += std::fabs(w[j] - W[i * J + j]);
+  }
+  mad /= double(V * J);
+  std::printf("cheburashka from the true bones: solved erms %.4f, refined %.4f (%d iterations), weight difference %.4f\n",
+              solved_erms, refined_erms, report->iterations, mad);
+  EXPECT_LT(solved_erms, cut_erms) << "the best 4-sparse weights beat the cut true ones";
+  EXPECT_LT(refined_erms, 0.5);
+  EXPECT_LT(mad, 0.01) << "issue 4's target is 0.02";
+}
+
 // One round of re-seeding takes horse-gallop at 30 bones under issue 4's erms target. Measured:
 // erms 0.850 as fitted, 0.863 as stored (without: 1.049 and 1.068).
 TEST(SkinningData, HorseGallopReseededReachesOneErms) {

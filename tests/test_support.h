@@ -60,6 +60,34 @@ inline std::vector<double> load_cheburashka_weights(const std::string& dir, size
   return w;
 }
 
+// The true bone transforms of cheburashka pose k (1-based), from poses/cheburashka-KK.Tmat: libigl's
+// stacked transposes, a 4 x 3 block [Rᵀ; tᵀ] per bone. Returned as B x 12, row-major [R | t] per
+// bone; empty when unreadable or when it holds other than `bones` blocks.
+inline std::vector<double> load_cheburashka_pose_transforms(const std::string& dir, size_t pose, size_t bones) {
+  char name[64];
+  std::snprintf(name, sizeof name, "/poses/cheburashka-%02zu.Tmat", pose);
+  FILE* f = std::fopen((dir + name).c_str(), "r");
+  if (!f) return {};
+  std::vector<double> m(bones * 12);
+  for (size_t b = 0; b < bones && !m.empty(); ++b) {
+    double block[12];
+    for (double& x : block)
+      if (std::fscanf(f, "%lf", &x) != 1) {
+        m.clear();
+        break;
+      }
+    if (m.empty()) break;
+    for (int r = 0; r < 3; ++r) {
+      for (int c = 0; c < 3; ++c) m[b * 12 + size_t(4 * r + c)] = block[3 * c + r];
+      m[b * 12 + size_t(4 * r + 3)] = block[9 + r];
+    }
+  }
+  double extra;
+  if (!m.empty() && std::fscanf(f, "%lf", &extra) == 1) m.clear();
+  std::fclose(f);
+  return m;
+}
+
 // The cheburashka ground-truth poses with their rest mesh, from the extracted folder `dir`.
 inline Result<MeshAnimation> load_cheburashka(const std::string& dir) {
   LoadOptions lo;
