@@ -35,12 +35,13 @@ using SmallVector = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, kMaxFree, 1>;
 // the best single index; on the free set P solve the equality-constrained problem exactly (in
 // the constraint's null space); step back to feasibility or free the index that most violates
 // the KKT conditions.
-void simplex_solve(const double* G, const double* h, size_t n, const char* allowed, double* w) {
+// `scale` sets the ridge and the tolerance: the mean diagonal of the caller's full G, so that a
+// problem gathered down to a few of its indices solves exactly as the masked full one would.
+void simplex_solve_scaled(const double* G, const double* h, size_t n, const char* allowed, double scale, double* w) {
   std::fill(w, w + n, 0.0);
   size_t start = n;
-  double best = 0, trace = 0;
+  double best = 0;
   for (size_t j = 0; j < n; ++j) {
-    trace += G[j * n + j];
     if (!allowed[j]) continue;
     double e = G[j * n + j] - 2 * h[j];
     if (start == n || e < best) best = e, start = j;
@@ -50,7 +51,6 @@ void simplex_solve(const double* G, const double* h, size_t n, const char* allow
   size_t P[kMaxFree];
   size_t p = 1;
   P[0] = start;
-  const double scale = trace / double(n) + 1e-300;
   const double ridge = 1e-13 * scale;  // two bones with identical motion make G_PP singular
   const double tol = 1e-12 * scale;
   double z[kMaxFree];
@@ -126,6 +126,16 @@ void simplex_solve(const double* G, const double* h, size_t n, const char* allow
   double s = 0;
   for (size_t j = 0; j < n; ++j) s += std::max(0.0, w[j]);
   for (size_t j = 0; j < n; ++j) w[j] = s > 0 ? std::max(0.0, w[j]) / s : 0.0;
+}
+
+double mean_diagonal(const double* G, size_t n) {
+  double trace = 0;
+  for (size_t j = 0; j < n; ++j) trace += G[j * n + j];
+  return trace / double(n) + 1e-300;
+}
+
+void simplex_solve(const double* G, const double* h, size_t n, const char* allowed, double* w) {
+  simplex_solve_scaled(G, h, n, allowed, mean_diagonal(G, n), w);
 }
 
 }  // namespace
@@ -331,9 +341,24 @@ void solve_vertex(const MeshAnimation& a, size_t i, const std::vector<uint32_t>&
     auto& pool = sc.pool;
     support.resize(size_t(max_inf));
     sc.trial_w.resize(n);
+    // Each trial solves on at most 4 indices: gather them (in index order, with the full
+    // problem's scale) so that the solve and its objective cost O(16), not O(n) per step. The
+    // result is the masked full solve's, bit for bit.
+    const double scale = mean_diagonal(G, n);
     auto solve_on = [&](std::vector<double>& ws) {
-      simplex_solve(G, h, n, sc.allowed.data(), ws.data());
-      return objective(G, h, n, ws.data());
+      size_t idx[4], m = 0;
+      for (size_t c = 0; c < n; ++c)
+        if (sc.allowed[c]) idx[m++] = c;
+      double Gs[16], hs[4], wsub[4];
+      const char all[4] = {1, 1, 1, 1};
+      for (size_t x = 0; x < m; ++x) {
+        hs[x] = h[idx[x]];
+        for (size_t y = 0; y < m; ++y) Gs[x * m + y] = G[idx[x] * n + idx[y]];
+      }
+      simplex_solve_scaled(Gs, hs, m, all, scale, wsub);
+      std::fill(ws.begin(), ws.end(), 0.0);
+      for (size_t x = 0; x < m; ++x) ws[idx[x]] = wsub[x];
+      return objective(Gs, hs, m, wsub);
     };
     std::fill(sc.allowed.begin(), sc.allowed.end(), 0);
     for (size_t c : support) sc.allowed[c] = 1;
