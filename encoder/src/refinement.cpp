@@ -79,21 +79,31 @@ void update_transforms(const MeshAnimation& a, const SkinWeights& skin, size_t J
   for (size_t j = 0; j < J; ++j)
     for (size_t q = 0; q < J; ++q)
       if (q != j && shares[j * J + q]) partners[j].push_back(uint32_t(q));
-  // D (J x F x 12), vertex by vertex so that each vertex's weights are read once: threads take
-  // ranges of frames, and each slot adds (w v_ik) ⊗ ṽ_i into its bone's rows for those frames.
-  std::vector<double> D(J * F * 12, 0.0);
+  // D (F x J x 12). Threads take ranges of frames, and each slot adds (w v_ik) ⊗ ṽ_i into its
+  // bone's row. Blocks of vertices, frame by frame within a block: the frame's positions are then
+  // read in order and the block's weights and the frame's J rows stay in L1 (a vertex's frames
+  // lie a frame's size apart, and reading them vertex by vertex was bound by cache misses).
+  // Frame-major, so that each thread writes one block of memory (bone-major rows put every bone's
+  // boundary row between two threads on a shared cache line). Each entry still sums its
+  // vertices in index order.
+  std::vector<double> D(F * J * 12, 0.0);
+  constexpr size_t kVertexBlock = 128;
   detail::parallel_for(F, threads, [&](size_t kb, size_t ke) {
-    for (size_t i = 0; i < V; ++i) {
-      const double v[4] = {a.rest[3 * i], a.rest[3 * i + 1], a.rest[3 * i + 2], 1.0};
-      for (int s = 0; s < 4; ++s) {
-        const double w = skin.weights[4 * i + size_t(s)];
-        if (w <= 0) continue;
-        double* d = &D[(size_t(skin.bones[4 * i + size_t(s)]) * F + kb) * 12];
-        for (size_t k = kb; k < ke; ++k, d += 12) {
-          const float* f = &a.frame(k)[3 * i];
-          for (int c = 0; c < 3; ++c) {
-            const double wp = w * double(f[c]);
-            for (int x = 0; x < 4; ++x) d[4 * c + x] += wp * v[x];
+    for (size_t ib = 0; ib < V; ib += kVertexBlock) {
+      const size_t ie = std::min(V, ib + kVertexBlock);
+      for (size_t k = kb; k < ke; ++k) {
+        const float* f = a.frame(k).data();
+        double* Dk = &D[k * J * 12];
+        for (size_t i = ib; i < ie; ++i) {
+          const double v[4] = {a.rest[3 * i], a.rest[3 * i + 1], a.rest[3 * i + 2], 1.0};
+          for (int s = 0; s < 4; ++s) {
+            const double w = skin.weights[4 * i + size_t(s)];
+            if (w <= 0) continue;
+            double* d = &Dk[size_t(skin.bones[4 * i + size_t(s)]) * 12];
+            for (int c = 0; c < 3; ++c) {
+              const double wp = w * double(f[3 * i + size_t(c)]);
+              for (int x = 0; x < 4; ++x) d[4 * c + x] += wp * v[x];
+            }
           }
         }
       }
@@ -107,7 +117,7 @@ void update_transforms(const MeshAnimation& a, const SkinWeights& skin, size_t J
         const double* Cjj = &C[16 * (j * J + j)];
         if (!(Cjj[15] > 0)) continue;  // no vertex carries this bone
         double S[12];
-        std::copy(&D[(j * F + k) * 12], &D[(j * F + k) * 12] + 12, S);
+        std::copy(&D[(k * J + j) * 12], &D[(k * J + j) * 12] + 12, S);
         for (uint32_t q : partners[j]) {
           const double* Tq = &T[12 * size_t(q)];
           const double* Cq = &C[16 * (size_t(q) * J + j)];
