@@ -117,6 +117,36 @@ bool has_avx512() {
 // -Wmaybe-uninitialized flags (GCC bug 105593); nothing here reads an undefined lane.
 #pragma GCC diagnostic push
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+// Four vertices (k .. k+3 of the block): blend each one's four matrices with broadcast weights,
+// multiply by (x x x x y y y y z z z z 1 1 1 1), then sum the four vertices' columns at once by a
+// 4x4 transpose of 128-bit lanes: lanes 4v..4v+3 of the result are vertex v's (x, y, z, ·).
+__attribute__((target("avx512f,avx512bw,avx512dq,avx512vl,avx2,fma"), always_inline)) inline __m512 group4(
+    const char* base, const uint32_t* offset, const float* weight, size_t k, __m512 p, const __m512i* spread, __m512 ones) {
+  __m512 r[4];
+#pragma GCC unroll 4
+  for (int v = 0; v < 4; ++v) {
+    const uint32_t* o = offset + 4 * k + 4 * size_t(v);
+    const float* w = weight + 4 * k + 4 * size_t(v);
+    // Two offsets per 64-bit load: the loop is bound by its loads (about 13 per vertex).
+    uint64_t o01, o23;
+    std::memcpy(&o01, o, 8);
+    std::memcpy(&o23, o + 2, 8);
+    const __m512 m0 = _mm512_load_ps(reinterpret_cast<const float*>(base + uint32_t(o01)));
+    const __m512 m1 = _mm512_load_ps(reinterpret_cast<const float*>(base + (o01 >> 32)));
+    const __m512 m2 = _mm512_load_ps(reinterpret_cast<const float*>(base + uint32_t(o23)));
+    const __m512 m3 = _mm512_load_ps(reinterpret_cast<const float*>(base + (o23 >> 32)));
+    const __m512 m01 = _mm512_fmadd_ps(_mm512_set1_ps(w[1]), m1, _mm512_mul_ps(_mm512_set1_ps(w[0]), m0));
+    const __m512 m23 = _mm512_fmadd_ps(_mm512_set1_ps(w[3]), m3, _mm512_mul_ps(_mm512_set1_ps(w[2]), m2));
+    r[v] = _mm512_mul_ps(_mm512_add_ps(m01, m23), _mm512_permutex2var_ps(p, spread[v], ones));
+  }
+  // Lanes (c0·x | c1·y | c2·z | t) per vertex; sum them across the four vertices at once.
+  const __m512 s0 = _mm512_add_ps(_mm512_shuffle_f32x4(r[0], r[1], _MM_SHUFFLE(1, 0, 1, 0)),
+                                  _mm512_shuffle_f32x4(r[0], r[1], _MM_SHUFFLE(3, 2, 3, 2)));
+  const __m512 s1 = _mm512_add_ps(_mm512_shuffle_f32x4(r[2], r[3], _MM_SHUFFLE(1, 0, 1, 0)),
+                                  _mm512_shuffle_f32x4(r[2], r[3], _MM_SHUFFLE(3, 2, 3, 2)));
+  return _mm512_add_ps(_mm512_shuffle_f32x4(s0, s1, _MM_SHUFFLE(2, 0, 2, 0)), _mm512_shuffle_f32x4(s0, s1, _MM_SHUFFLE(3, 1, 3, 1)));
+}
+
 __attribute__((target("avx512f,avx512bw,avx512dq,avx512vl,avx2,fma"))) void skin_avx512(
     const float* packed, uint32_t max_bone, const float* pos, const uint16_t* bones, const uint16_t* weights, float* out,
     size_t begin, size_t end) {
@@ -134,6 +164,10 @@ __attribute__((target("avx512f,avx512bw,avx512dq,avx512vl,avx2,fma"))) void skin
                              _mm512_setr_epi32(9, 9, 9, 9, 10, 10, 10, 10, 11, 11, 11, 11, 16, 16, 16, 16)};
   const __m512i compact = _mm512_setr_epi32(0, 1, 2, 4, 5, 6, 8, 9, 10, 12, 13, 14, 15, 15, 15, 15);
   constexpr __mmask16 kTwelve = 0x0fff;  // 4 vertices x 3 floats
+  // Sixteen vertices' (x, y, z) from four groups' (x, y, z, ·) lanes, 16 floats per register pair.
+  const __m512i pack[3] = {_mm512_setr_epi32(0, 1, 2, 4, 5, 6, 8, 9, 10, 12, 13, 14, 16, 17, 18, 20),
+                           _mm512_setr_epi32(5, 6, 8, 9, 10, 12, 13, 14, 16, 17, 18, 20, 21, 22, 24, 25),
+                           _mm512_setr_epi32(10, 12, 13, 14, 16, 17, 18, 20, 21, 22, 24, 25, 26, 28, 29, 30)};
   size_t i = begin;
   while (end - i >= 4) {
     const size_t n = std::min(kBlock, (end - i) & ~size_t(3));
@@ -153,35 +187,26 @@ __attribute__((target("avx512f,avx512bw,avx512dq,avx512vl,avx2,fma"))) void skin
       const __m256i w = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(weights + 4 * (i + k)));
       _mm512_store_ps(weight + 4 * k, _mm512_mul_ps(_mm512_cvtepi32_ps(_mm512_cvtepu16_epi32(w)), unit));
     }
-    for (size_t k = 0; k < n; k += 4) {
+    size_t k = 0;
+    // Sixteen vertices at a time where their 16-float position loads stay inside the range: their
+    // 48 output floats leave as three whole stores, two-register permutes packing the four
+    // groups' (x, y, z, ·) lanes. One 16-float store per 4 vertices, each crossing a cache line
+    // and overlapping the next, held the loop back.
+    for (; k + 16 <= n && i + k + 18 <= end; k += 16) {
+      const float* pk = pos + 3 * (i + k);
+      const __m512 g0 = group4(base, offset, weight, k, _mm512_loadu_ps(pk), spread, ones), g1 = group4(base, offset, weight, k + 4, _mm512_loadu_ps(pk + 12), spread, ones);
+      const __m512 g2 = group4(base, offset, weight, k + 8, _mm512_loadu_ps(pk + 24), spread, ones), g3 = group4(base, offset, weight, k + 12, _mm512_loadu_ps(pk + 36), spread, ones);
+      float* ok = out + 3 * (i + k);
+      _mm512_storeu_ps(ok, _mm512_permutex2var_ps(g0, pack[0], g1));
+      _mm512_storeu_ps(ok + 16, _mm512_permutex2var_ps(g1, pack[1], g2));
+      _mm512_storeu_ps(ok + 32, _mm512_permutex2var_ps(g2, pack[2], g3));
+    }
+    for (; k < n; k += 4) {
       // Whole 16-float loads and stores reach 4 floats past the group: safe (inside this range,
       // and rewritten by the next group) unless the range ends within 2 vertices.
       const bool whole = i + k + 6 <= end;
       const __m512 p = whole ? _mm512_loadu_ps(pos + 3 * (i + k)) : _mm512_maskz_loadu_ps(kTwelve, pos + 3 * (i + k));
-      __m512 r[4];
-#pragma GCC unroll 4
-      for (int v = 0; v < 4; ++v) {
-        const uint32_t* o = offset + 4 * k + 4 * size_t(v);
-        const float* w = weight + 4 * k + 4 * size_t(v);
-        // Two offsets per 64-bit load: the loop is bound by its loads (about 13 per vertex).
-        uint64_t o01, o23;
-        std::memcpy(&o01, o, 8);
-        std::memcpy(&o23, o + 2, 8);
-        const __m512 m0 = _mm512_load_ps(reinterpret_cast<const float*>(base + uint32_t(o01)));
-        const __m512 m1 = _mm512_load_ps(reinterpret_cast<const float*>(base + (o01 >> 32)));
-        const __m512 m2 = _mm512_load_ps(reinterpret_cast<const float*>(base + uint32_t(o23)));
-        const __m512 m3 = _mm512_load_ps(reinterpret_cast<const float*>(base + (o23 >> 32)));
-        const __m512 m01 = _mm512_fmadd_ps(_mm512_set1_ps(w[1]), m1, _mm512_mul_ps(_mm512_set1_ps(w[0]), m0));
-        const __m512 m23 = _mm512_fmadd_ps(_mm512_set1_ps(w[3]), m3, _mm512_mul_ps(_mm512_set1_ps(w[2]), m2));
-        r[v] = _mm512_mul_ps(_mm512_add_ps(m01, m23), _mm512_permutex2var_ps(p, spread[v], ones));
-      }
-      // Lanes (c0·x | c1·y | c2·z | t) per vertex; sum them across the four vertices at once.
-      const __m512 s0 = _mm512_add_ps(_mm512_shuffle_f32x4(r[0], r[1], _MM_SHUFFLE(1, 0, 1, 0)),
-                                      _mm512_shuffle_f32x4(r[0], r[1], _MM_SHUFFLE(3, 2, 3, 2)));
-      const __m512 s1 = _mm512_add_ps(_mm512_shuffle_f32x4(r[2], r[3], _MM_SHUFFLE(1, 0, 1, 0)),
-                                      _mm512_shuffle_f32x4(r[2], r[3], _MM_SHUFFLE(3, 2, 3, 2)));
-      const __m512 sum = _mm512_add_ps(_mm512_shuffle_f32x4(s0, s1, _MM_SHUFFLE(2, 0, 2, 0)),
-                                       _mm512_shuffle_f32x4(s0, s1, _MM_SHUFFLE(3, 1, 3, 1)));
+      const __m512 sum = group4(base, offset, weight, k, p, spread, ones);
       if (whole)
         _mm512_storeu_ps(out + 3 * (i + k), _mm512_permutexvar_ps(compact, sum));
       else
