@@ -55,6 +55,20 @@ TEST(Cli, EncodeReseedReportsItsRounds) {
   EXPECT_EQ(run_cli("info " + q(dir / "r.oss")).exit_code, 0);
 }
 
+TEST(Cli, EncodeTakesSupportSteps) {
+  ScratchDir dir;
+  write_tiny_sequence(dir, "seq");
+  auto r = run_cli("encode " + q(dir / "seq") + " --bones 2 --support-steps 2 --refine 30 -o " + q(dir / "r.oss") + " --json");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  auto info = run_cli("info " + q(dir / "r.oss"));
+  EXPECT_EQ(info.exit_code, 0);
+  EXPECT_NE(info.out.find("support_steps=2"), std::string::npos) << info.out;
+  auto bad = run_cli("encode " + q(dir / "seq") + " --bones 2 --support-steps -1 -o " + q(dir / "bad.oss"));
+  EXPECT_EQ(bad.exit_code, 2) << bad.err;
+  EXPECT_NE(bad.err.find("--support-steps"), std::string::npos) << bad.err;
+  EXPECT_FALSE(std::filesystem::exists(dir / "bad.oss"));
+}
+
 TEST(Cli, InfoJsonOnASequence) {
   ScratchDir dir;
   write_tiny_sequence(dir, "seq");

@@ -109,6 +109,28 @@ TEST(SkeletonData, FoxEveryClip) {
   }
 }
 
+// Support steps fit the Fox's clips much closer, at a cost to the skeleton that keeps them off
+// by default. Measured at 24 bones, erms without / with 2 support steps (60 iterations): Survey
+// 0.320 / 0.189, Walk 0.267 / 0.188, Run 0.191 / 0.162; Survey's tree 60% / 47% of the true
+// edges, Run's mean joint error 1.4% / 3.1%.
+TEST(SkeletonData, FoxSupportStepsFitCloser) {
+  OSSIFY_REQUIRE_DATA(path, "gltf-Fox/Fox.glb", false);
+  LoadOptions lo;
+  lo.clip = "0";
+  lo.weld = true;
+  auto a = load_mesh_animation(path, lo);
+  ASSERT_TRUE(a) << a.message();
+  encoder::EncodeOptions o;
+  o.bones = 24;
+  auto plain = encoder::encode(*a, o);
+  o.support_steps = 2;
+  o.refine_iterations = 60;
+  auto closer = encoder::encode(*a, o);
+  ASSERT_TRUE(plain && closer);
+  std::printf("Fox Survey, 24 bones: erms %.3f, with 2 support steps %.3f\n", plain->metrics.erms, closer->metrics.erms);
+  EXPECT_LT(closer->metrics.erms, 0.8 * plain->metrics.erms);
+}
+
 // --attach-joints on the Fox's walk, where attaching by refitted rotations alone twisted bones
 // about joints they do not turn on (erms 3.1) and the joint moves, unbounded, flew joints off by
 // hundreds of diagonals. The attached joints depend on the refined rig to its last bits (changing

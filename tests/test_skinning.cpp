@@ -132,6 +132,34 @@ TEST(Skinning, ThoroughRefinementNeverIncreasesTheErrorWithinAPhase) {
   EXPECT_EQ(one->rig.rotations, two->rig.rotations);
 }
 
+// Support steps between full weight steps: the error still never rises, the skin keeps its
+// constraints and locality, the fit is at least as close, and the result does not depend on the
+// thread count.
+TEST(Skinning, SupportStepsNeverIncreaseTheError) {
+  MeshAnimation a = bulging_tube();
+  EncodeOptions o;
+  o.bones = 3;
+  auto plain = encode(a, o);
+  o.support_steps = 2;
+  o.refine_iterations = 60;
+  auto r = encode(a, o);
+  ASSERT_TRUE(plain && r);
+  expect_valid_skin(r->rig);
+  expect_non_increasing(r->refine.squared_error);
+  EXPECT_GT(r->refine.iterations, 3) << "support steps ran";
+  EXPECT_LE(r->metrics.erms, plain->metrics.erms * (1 + 1e-9));
+  EXPECT_NE(r->rig.encoder_settings.find("support_steps=2"), std::string::npos) << r->rig.encoder_settings;
+  o.threads = 1;
+  auto one = encode(a, o);
+  o.threads = 2;
+  auto two = encode(a, o);
+  ASSERT_TRUE(one && two);
+  EXPECT_EQ(one->rig.skin_weights, two->rig.skin_weights);
+  EXPECT_EQ(one->rig.rotations, two->rig.rotations);
+  o.support_steps = -1;
+  EXPECT_FALSE(encode(a, o));
+}
+
 // A start that spends two bones on the first segment of a four-segment tube and one bone on the
 // middle two: refinement alone cannot move a bone across the mesh, re-seeding can. The tube is
 // exactly rigid per segment, so four bones in the right places fit it to float precision.

@@ -15,7 +15,7 @@ int run_encode(int argc, char** argv) {
   std::set<std::string> values = kInputOptions;
   values.insert({"--bones", "--tolerance", "--max-influences", "--refine", "--threads", "--stop-after", "-o",
                  "--position-tolerance", "--rotation-bits", "--translation-tolerance", "--weight-bits", "--quant-budget",
-                 "--joint-regularization", "--reseed"});
+                 "--joint-regularization", "--reseed", "--support-steps"});
   auto args = parse_or_report("encode", argc, argv, values, {"--weld", "--no-locality", "--lossless", "--thorough", "--attach-joints"});
   if (!args) return 2;
   if (args->positional().size() != 1) {
@@ -31,11 +31,12 @@ int run_encode(int argc, char** argv) {
   eo.bones = int(args->integer("--bones", 0, 1, 65535));
   eo.tolerance = args->number("--tolerance", -1, 1e-9, 1e9);
   eo.max_influences = int(args->integer("--max-influences", 4, 1, 4));
-  eo.refine_iterations = int(args->integer("--refine", 40, 0, 10000));
+  eo.refine_iterations = int(args->integer("--refine", encoder::EncodeOptions{}.refine_iterations, 0, 10000));
   eo.threads = int(args->integer("--threads", 0, 0, 256));
   eo.enforce_locality = !args->has("--no-locality");
   eo.thorough_refine = args->has("--thorough");
   eo.reseed_rounds = int(args->integer("--reseed", eo.reseed_rounds, 0, 1000));
+  eo.support_steps = int(args->integer("--support-steps", eo.support_steps, 0, 100));
   eo.attach_joints = args->has("--attach-joints");
   eo.skeleton.joint_regularization =
       args->number("--joint-regularization", eo.skeleton.joint_regularization, 0.0, 1e6);

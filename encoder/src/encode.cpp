@@ -53,6 +53,7 @@ Result<Fit> fit_bones(const MeshAnimation& a, std::vector<uint32_t> labels, size
   RefineOptions ro;
   ro.max_iterations = o.refine_iterations;
   ro.thorough = o.thorough_refine;
+  ro.support_steps = o.support_steps;
   ro.skinning = so;
   auto rep = refine_rig(a, f.labels, J, f.transforms, f.skin, ro, progress);
   if (!rep) return rep.error();
@@ -85,6 +86,7 @@ Result<EncodeResult> encode(const MeshAnimation& input, const EncodeOptions& o, 
   const MeshAnimation& a = welded ? weld.animation : input;
   if (o.max_influences < 1 || o.max_influences > 4) return Error{"--max-influences must be 1..4"};
   if (o.refine_iterations < 0) return Error{"--refine must be >= 0"};
+  if (o.support_steps < 0) return Error{"--support-steps must be >= 0"};
   const double diag = bounding_box_diagonal(input.rest);
   const size_t T = a.triangle_count();
   EncodeResult out;
@@ -194,10 +196,11 @@ Result<EncodeResult> encode(const MeshAnimation& input, const EncodeOptions& o, 
   rig.fps = a.fps;
   rig.source_name = a.name;
   {
-    char settings[160];
-    std::snprintf(settings, sizeof settings, "ossify encode bones=%zu max_influences=%d refine=%d locality=%s%s%s", J,
+    char settings[192], support[32] = "";
+    if (o.support_steps > 0) std::snprintf(support, sizeof support, " support_steps=%d", o.support_steps);
+    std::snprintf(settings, sizeof settings, "ossify encode bones=%zu max_influences=%d refine=%d locality=%s%s%s%s", J,
                   o.max_influences, o.refine_iterations, o.enforce_locality ? "on" : "off",
-                  o.thorough_refine ? " thorough" : "", o.attach_joints ? " attach-joints" : "");
+                  o.thorough_refine ? " thorough" : "", support, o.attach_joints ? " attach-joints" : "");
     rig.encoder_settings = settings;
   }
   rig.skin_bones.resize(4 * V);

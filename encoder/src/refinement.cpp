@@ -183,18 +183,36 @@ namespace {
 constexpr int kMaxFailedWeightSteps = 4;
 
 // One alternation loop from the current state: (a) the transforms, then (b) the weights, with
-// locality if `so` enforces it. Appends the error after each iteration to `trace`.
+// locality if `so` enforces it: a full weight step every support_steps + 1 iterations, support
+// steps between. Appends the error after each iteration to `trace`.
 Result<int> alternate(const MeshAnimation& a, std::vector<uint32_t>& labels, size_t J, std::vector<RigidTransform>& tr,
-                      SkinWeights& skin, const SkinningOptions& so, int max_iterations, double min_gain, bool support_fallback,
-                      double& current, std::vector<double>& trace, const ProgressFn& progress, double progress_from,
-                      double progress_span) {
+                      SkinWeights& skin, const SkinningOptions& so, int max_iterations, int support_steps, double min_gain,
+                      bool support_fallback, double& current, std::vector<double>& trace, const ProgressFn& progress,
+                      double progress_from, double progress_span) {
   const int threads = so.threads;
   int iterations = 0, failed = 0;
+  // The last full weight step: its iteration and the error after it (the input state at first).
+  int last_full = -1;
+  double last_full_error = current;
   for (int it = 0; it < max_iterations; ++it) {
     if (progress && !progress("refine", progress_from + progress_span * double(it) / double(max_iterations)))
       return Error{a.name + ": refinement cancelled"};
     const std::vector<RigidTransform> saved = tr;
     update_transforms(a, skin, J, tr, threads);
+    if (support_steps > 0 && it % (support_steps + 1) != 0) {
+      // A support step: the weights re-solved on the bones each vertex already has. It costs a
+      // fraction of a full step (no candidates, no support search, no locality rounds, which it
+      // cannot break), and lets the transforms and weights settle between full steps. Each part
+      // is a minimiser, so only rounding can raise the error; then the step is undone.
+      const SkinWeights before = skin;
+      refit_weights_on_support(a, J, tr, skin, threads);
+      double next = skinning_squared_error(a, skin, tr, J, threads);
+      if (!(next <= current)) tr = saved, skin = before, next = current;
+      trace.push_back(next);
+      iterations = it + 1;
+      current = next;
+      continue;
+    }
     std::vector<uint32_t> lab = so.enforce_locality ? relabel_triangles(a, skin, J, labels) : labels;
     SkinWeights next_skin = solve_skin_weights(a, lab, J, tr, so, &skin);
     double next = skinning_squared_error(a, next_skin, tr, J, threads);
@@ -224,7 +242,10 @@ Result<int> alternate(const MeshAnimation& a, std::vector<uint32_t>& labels, siz
     }
     trace.push_back(next);
     iterations = it + 1;
-    const double gain = current > 0 ? (current - next) / current : 0.0;
+    // The gain per iteration since the last full step: support steps alone would stall, so the
+    // stopping rule judges the whole cycle.
+    const double gain = last_full_error > 0 ? (last_full_error - next) / last_full_error / double(it - last_full) : 0.0;
+    last_full = it, last_full_error = next;
     current = next;
     // A failed step's small gain says little about the next full step, unless failures repeat.
     if (support_fallback ? gain < min_gain : (failed >= kMaxFailedWeightSteps || (failed == 0 && gain < min_gain))) break;
@@ -252,7 +273,7 @@ Result<RefineReport> refine_rig(const MeshAnimation& a, std::vector<uint32_t>& l
     SkinWeights free_skin = skin;
     double free_error = current;
     report.unconstrained_error.push_back(free_error);
-    auto n = alternate(a, free_labels, J, free_tr, free_skin, free, o.max_iterations, o.min_relative_improvement,
+    auto n = alternate(a, free_labels, J, free_tr, free_skin, free, o.max_iterations, o.support_steps, o.min_relative_improvement,
                        o.thorough, free_error, report.unconstrained_error, progress, 0.0, local ? 0.5 : 1.0);
     if (!n) return n.error();
     report.unconstrained_iterations = *n;
@@ -276,7 +297,7 @@ Result<RefineReport> refine_rig(const MeshAnimation& a, std::vector<uint32_t>& l
   }
   // Phase 2, with locality inside the loop, so that the transforms adapt to the valid weights.
   const double from = o.thorough ? 0.5 : 0.0;
-  auto n = alternate(a, labels, J, tr, skin, o.skinning, o.max_iterations, o.min_relative_improvement, o.thorough, current,
+  auto n = alternate(a, labels, J, tr, skin, o.skinning, o.max_iterations, o.support_steps, o.min_relative_improvement, o.thorough, current,
                      report.squared_error, progress, from, 1.0 - from);
   if (!n) return n.error();
   report.iterations = *n;

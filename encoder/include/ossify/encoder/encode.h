@@ -24,7 +24,13 @@ struct EncodeOptions {
   double tolerance = -1;      // > 0: smallest bone count whose rig meets this erms
   int max_bones = kMaxSearchBones;
   int max_influences = 4;
-  int refine_iterations = 40; // 0: the paper's pipeline alone
+  int refine_iterations = 40; // per phase, support steps included; 0: the paper's pipeline alone
+  // RefineOptions::support_steps: cheap steps that refit weights on each vertex's bones between
+  // two full weight steps. Off by default: on the eleven Dem Bones rows, 2 (with --refine 60)
+  // lowers the geometric mean of erms over Dem Bones' from 0.985 to 0.954, and Fox's erms by
+  // 15-41%, but the rigs' skeletons suffer (Fox Survey: 47% of the true edges against 60%; Fox
+  // Run: mean joint error 3.1% against 1.4%).
+  int support_steps = 0;
   bool enforce_locality = true;
   bool thorough_refine = false;  // RefineOptions::thorough
   // After refining, this many rounds of reseed_bones (each a restart of the most redundant bone on

@@ -14,7 +14,15 @@
 namespace ossify::encoder {
 
 struct RefineOptions {
-  int max_iterations = 40;            // per phase; 0 gives the paper's pipeline alone
+  int max_iterations = 40;            // per phase, support steps included; 0 gives the paper's pipeline alone
+  // Support steps between two full weight steps. A support step refits each vertex's weights on
+  // the bones it already has (refit_weights_on_support) after the transform step: about a third
+  // of a full step's cost, and it lets transforms and weights settle before the next support
+  // search. On the eleven Dem Bones rows, 2 (with 60 iterations) gives a geometric mean of erms
+  // over Dem Bones' of 0.954 against 0.985 for full steps only (40 iterations), 7 rows at or
+  // below it against 4, at about the same time; but the bones fit the motion more and the
+  // skeleton less (EncodeOptions::support_steps), so 0, every step full, is the default.
+  int support_steps = 0;
   // The thorough schedule: with locality enforced, first settle the bones without it (phase 1
   // below); in both phases a failed weight step falls back to one that keeps every vertex's
   // bones, and only the relative gain ends a phase. It fits better (horse-gallop 30 bones: erms
@@ -42,8 +50,9 @@ double skinning_squared_error(const MeshAnimation& animation, const SkinWeights&
 
 // Refines `transforms` (F x J), `skin` and `labels` (T) in place, in two phases of alternation:
 // (a) the transforms given the weights, then (b) the weights given the transforms.
-//   1. Without locality, up to max_iterations, until the relative gain falls below
-//      min_relative_improvement. Without locality enforced this is the whole refinement; with
+//   1. Without locality, up to max_iterations, until the relative gain per iteration since the
+//      previous full weight step falls below min_relative_improvement (judged at full steps;
+//      `support_steps` cheaper steps run between two full ones). Without locality enforced this is the whole refinement; with
 //      it, this phase runs only with `thorough`.
 //   2. The weights are validated (locality) and the transforms refitted; from that state, or the
 //      input one if it fits better, the loop runs (again) with locality inside each iteration,
