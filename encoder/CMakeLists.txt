@@ -11,6 +11,9 @@ add_library(ossify_encoder STATIC
   src/skeleton.cpp
   src/skeleton_evaluation.cpp
   src/encode.cpp)
+# merged_rigid_errors' AVX2 lanes reproduce the scalar rigid_error bit for bit only if neither
+# side fuses a multiply and an add (a -march build would let the compiler do it to either).
+set_source_files_properties(src/rigid_record.cpp PROPERTIES COMPILE_OPTIONS "-ffp-contract=off")
 target_include_directories(ossify_encoder PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
   $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)

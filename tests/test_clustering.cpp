@@ -1,4 +1,5 @@
 #include <Eigen/Geometry>
+#include <cstring>
 #include <map>
 #include <numeric>
 #include <set>
@@ -135,6 +136,47 @@ TEST(RigidRecord, NonRigidMotionHasPositiveError) {
   EXPECT_EQ(rigid_error(degenerate), 0.0);
   RigidTransform id = rigid_transform(degenerate);
   EXPECT_EQ(id.quat[0], 1.0);
+}
+
+// The clustering's batched merge cost must be rigid_error of the summed records to the last bit
+// (it decides the merge order), whichever loop the CPU runs: rigid, non-rigid, planar, rank-1,
+// empty and degenerate records, at counts around the four-frame groups.
+TEST(RigidRecord, MergedErrorsAreTheScalarErrorsBitForBit) {
+  std::mt19937 rng(17);
+  std::uniform_real_distribution<double> u(-1, 1);
+  const size_t n = 203;
+  std::vector<RigidRecord> a(n), b(n);
+  for (size_t k = 0; k < n; ++k) {
+    const int kind = int(k % 7);
+    Eigen::Quaterniond q(Eigen::Vector4d(u(rng), u(rng), u(rng), u(rng)).normalized());
+    const Eigen::Matrix3d R = q.toRotationMatrix();
+    for (RigidRecord* r : {&a[k], &b[k]}) {
+      std::vector<std::array<Eigen::Vector3d, 3>> rest(kind == 0 ? 1 : 3), pose(rest.size());
+      for (size_t t = 0; t < rest.size(); ++t)
+        for (size_t m = 0; m < 3; ++m) {
+          Eigen::Vector3d p(u(rng), u(rng), kind == 1 ? 0.5 : u(rng));
+          if (kind == 2) p = Eigen::Vector3d(u(rng), 0, 0);  // collinear: no area
+          rest[t][m] = p;
+          pose[t][m] = R * p + Eigen::Vector3d(0.1, -0.2, 0.3);
+          if (kind >= 4) pose[t][m] += 0.05 * double(kind - 3) * Eigen::Vector3d(u(rng), u(rng), u(rng));  // non-rigid
+        }
+      *r = record_of(rest, pose);
+    }
+    if (kind == 3) b[k] = RigidRecord{};  // one side empty
+    if (kind == 6 && k % 2 == 0) a[k] = b[k] = RigidRecord{};  // both empty
+  }
+  for (size_t count : {size_t(0), size_t(1), size_t(3), size_t(4), size_t(5), size_t(8), size_t(9), n}) {
+    std::vector<double> batched(count + 1, -1.0);
+    merged_rigid_errors(a.data(), b.data(), count, batched.data());
+    for (size_t k = 0; k < count; ++k) {
+      RigidRecord m = a[k];
+      m += b[k];
+      const double scalar = rigid_error(m);
+      EXPECT_EQ(std::memcmp(&batched[k], &scalar, sizeof(double)), 0) << "record " << k << " of " << count << ": " << batched[k]
+                                                                       << " against " << scalar;
+    }
+    EXPECT_EQ(batched[count], -1.0) << "writes only `count` values";
+  }
 }
 
 TEST(Clustering, JointedTubeRecoversEveryPart) {

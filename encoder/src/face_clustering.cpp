@@ -265,11 +265,11 @@ Result<ClusteringResult> cluster_faces(const MeshAnimation& a, const ClusteringO
   auto merged_cost = [&](uint32_t x, uint32_t y, size_t kb = 0, size_t ke = size_t(-1)) {
     const RigidRecord* rx = cluster_rec(x);
     const RigidRecord* ry = cluster_rec(y);
-    double e = 0;
-    for (size_t k = kb; k < std::min(ke, F); ++k) {
-      RigidRecord m = rx[k];
-      m += ry[k];
-      e += rigid_error(m);
+    double e = 0, frame_error[64];
+    for (size_t k = kb; k < std::min(ke, F); k += 64) {
+      const size_t n = std::min<size_t>(64, std::min(ke, F) - k);
+      merged_rigid_errors(rx + k, ry + k, n, frame_error);
+      for (size_t f = 0; f < n; ++f) e += frame_error[f];
     }
     return e;
   };

@@ -6,6 +6,11 @@
 
 #include "transform_math.h"
 
+#if defined(__x86_64__) || defined(__i386__)
+#include <immintrin.h>
+#define OSSIFY_RIGID_X86 1
+#endif
+
 namespace ossify::encoder {
 
 RigidRecord triangle_record(const double a[3][3], const double b[3][3]) {
@@ -109,6 +114,128 @@ double rigid_error(const RigidRecord& r) {
   // λ_max <= Q̂/2 because the error is non-negative: a tight start for Newton.
   const double lambda = horn_lambda_max(m, 0.5 * qhat);
   return std::max(0.0, qhat - 2.0 * lambda);
+}
+
+namespace {
+
+void merged_rigid_errors_scalar(const RigidRecord* a, const RigidRecord* b, size_t count, double* out) {
+  for (size_t k = 0; k < count; ++k) {
+    RigidRecord m = a[k];
+    m += b[k];
+    out[k] = rigid_error(m);
+  }
+}
+
+#ifdef OSSIFY_RIGID_X86
+// Field `f` (in doubles from the record's start) of a[k..k+3] + b[k..k+3].
+__attribute__((target("avx2"), always_inline)) inline __m256d summed_field(const RigidRecord* a, const RigidRecord* b,
+                                                                          size_t f) {
+  constexpr size_t S = sizeof(RigidRecord) / sizeof(double);
+  const double* x = reinterpret_cast<const double*>(a) + f;
+  const double* y = reinterpret_cast<const double*>(b) + f;
+  return _mm256_add_pd(_mm256_set_pd(x[3 * S], x[2 * S], x[S], x[0]), _mm256_set_pd(y[3 * S], y[2 * S], y[S], y[0]));
+}
+
+__attribute__((target("avx2"), always_inline)) inline __m256d mul(__m256d x, __m256d y) { return _mm256_mul_pd(x, y); }
+// x0 x1 − y0 y1, as the scalar 2x2 minors are written.
+__attribute__((target("avx2"), always_inline)) inline __m256d sub2(__m256d x0, __m256d x1, __m256d y0, __m256d y1) {
+  return _mm256_sub_pd(_mm256_mul_pd(x0, x1), _mm256_mul_pd(y0, y1));
+}
+
+// rigid_error, centred() and horn_lambda_max above, four records per register: every expression
+// keeps the scalar code's operands and association, a lane leaves the Newton loop exactly where
+// the scalar loop would break, and FMA contraction is off for this file (encoder/CMakeLists.txt),
+// so each lane's bits are the scalar function's.
+__attribute__((target("avx2"))) void merged_rigid_errors_avx2(const RigidRecord* a, const RigidRecord* b, size_t count,
+                                                              double* out) {
+  const __m256d zero = _mm256_setzero_pd(), one = _mm256_set1_pd(1.0);
+  const __m256d sign = _mm256_set1_pd(-0.0);
+  size_t k = 0;
+  for (; k + 4 <= count; k += 4) {
+    const RigidRecord* ra = a + k;
+    const RigidRecord* rb = b + k;
+    const __m256d area = summed_field(ra, rb, 0);
+    __m256d p0[3], pk[3], mr[9];
+    for (int c = 0; c < 3; ++c) p0[c] = summed_field(ra, rb, 1 + size_t(c)), pk[c] = summed_field(ra, rb, 4 + size_t(c));
+    for (int c = 0; c < 9; ++c) mr[c] = summed_field(ra, rb, 7 + size_t(c));
+    const __m256d q = summed_field(ra, rb, 16);
+    const __m256d has_area = _mm256_cmp_pd(area, zero, _CMP_GT_OQ);
+    // centred()
+    const __m256d inv = _mm256_div_pd(one, area);
+    __m256d s[9];
+    for (int x = 0; x < 3; ++x)
+      for (int y = 0; y < 3; ++y)
+        s[3 * x + y] = _mm256_sub_pd(mr[3 * x + y], _mm256_mul_pd(_mm256_mul_pd(p0[x], pk[y]), inv));
+    __m256d sq = _mm256_mul_pd(p0[0], p0[0]);
+    sq = _mm256_add_pd(sq, _mm256_mul_pd(p0[1], p0[1]));
+    sq = _mm256_add_pd(sq, _mm256_mul_pd(p0[2], p0[2]));
+    sq = _mm256_add_pd(sq, _mm256_mul_pd(pk[0], pk[0]));
+    sq = _mm256_add_pd(sq, _mm256_mul_pd(pk[1], pk[1]));
+    sq = _mm256_add_pd(sq, _mm256_mul_pd(pk[2], pk[2]));
+    const __m256d qhat = _mm256_sub_pd(q, _mm256_mul_pd(sq, inv));
+    const __m256d has_q = _mm256_cmp_pd(qhat, zero, _CMP_GT_OQ);
+    // horn_lambda_max(s, 0.5 * qhat)
+    __m256d f2 = _mm256_mul_pd(s[0], s[0]);
+    for (int c = 1; c < 9; ++c) f2 = _mm256_add_pd(f2, _mm256_mul_pd(s[c], s[c]));
+    const __m256d has_f2 = _mm256_cmp_pd(f2, zero, _CMP_GT_OQ);
+    const __m256d Sxx = s[0], Sxy = s[1], Sxz = s[2], Syx = s[3], Syy = s[4], Syz = s[5], Szx = s[6], Szy = s[7], Szz = s[8];
+    const __m256d nSxx = _mm256_xor_pd(Sxx, sign);
+    const __m256d n[16] = {_mm256_add_pd(_mm256_add_pd(Sxx, Syy), Szz), _mm256_sub_pd(Syz, Szy), _mm256_sub_pd(Szx, Sxz),
+                           _mm256_sub_pd(Sxy, Syx), _mm256_sub_pd(Syz, Szy), _mm256_sub_pd(_mm256_sub_pd(Sxx, Syy), Szz),
+                           _mm256_add_pd(Sxy, Syx), _mm256_add_pd(Szx, Sxz), _mm256_sub_pd(Szx, Sxz), _mm256_add_pd(Sxy, Syx),
+                           _mm256_sub_pd(_mm256_add_pd(nSxx, Syy), Szz), _mm256_add_pd(Syz, Szy), _mm256_sub_pd(Sxy, Syx),
+                           _mm256_add_pd(Szx, Sxz), _mm256_add_pd(Syz, Szy), _mm256_add_pd(_mm256_sub_pd(nSxx, Syy), Szz)};
+    // det3(s)
+    const __m256d det3 = _mm256_add_pd(_mm256_sub_pd(mul(s[0], sub2(s[4], s[8], s[5], s[7])), mul(s[1], sub2(s[3], s[8], s[5], s[6]))),
+                                       mul(s[2], sub2(s[3], s[7], s[4], s[6])));
+    // det4(n)
+    const __m256d s0 = sub2(n[0], n[5], n[4], n[1]), s1 = sub2(n[0], n[6], n[4], n[2]), s2 = sub2(n[0], n[7], n[4], n[3]);
+    const __m256d s3 = sub2(n[1], n[6], n[5], n[2]), s4 = sub2(n[1], n[7], n[5], n[3]), s5 = sub2(n[2], n[7], n[6], n[3]);
+    const __m256d c5 = sub2(n[10], n[15], n[14], n[11]), c4 = sub2(n[9], n[15], n[13], n[11]), c3 = sub2(n[9], n[14], n[13], n[10]);
+    const __m256d c2_ = sub2(n[8], n[15], n[12], n[11]), c1_ = sub2(n[8], n[14], n[12], n[10]), c0_ = sub2(n[8], n[13], n[12], n[9]);
+    __m256d det4 = _mm256_sub_pd(mul(s0, c5), mul(s1, c4));
+    det4 = _mm256_add_pd(det4, mul(s2, c3));
+    det4 = _mm256_add_pd(det4, mul(s3, c2_));
+    det4 = _mm256_sub_pd(det4, mul(s4, c1_));
+    det4 = _mm256_add_pd(det4, mul(s5, c0_));
+    const __m256d c2 = mul(_mm256_set1_pd(-2.0), f2), c1 = mul(_mm256_set1_pd(-8.0), det3), c0 = det4;
+    const __m256d ub = mul(_mm256_set1_pd(0.5), qhat);
+    const __m256d root = _mm256_sqrt_pd(mul(_mm256_set1_pd(3.0), f2));
+    __m256d lambda = _mm256_blendv_pd(ub, root, _mm256_cmp_pd(root, ub, _CMP_LT_OQ));  // std::min(ub, root)
+    lambda = _mm256_blendv_pd(root, lambda, _mm256_cmp_pd(lambda, zero, _CMP_GT_OQ));
+    __m256d active = _mm256_and_pd(_mm256_and_pd(has_area, has_q), has_f2);
+    const __m256d four = _mm256_set1_pd(4.0), two = _mm256_set1_pd(2.0), tol = _mm256_set1_pd(1e-8);
+    const __m256d two_c2 = mul(two, c2);
+    for (int it = 0; it < 60 && _mm256_movemask_pd(active) != 0; ++it) {
+      const __m256d l2 = mul(lambda, lambda);
+      const __m256d f = _mm256_add_pd(_mm256_add_pd(mul(_mm256_add_pd(l2, c2), l2), mul(c1, lambda)), c0);
+      const __m256d df = _mm256_add_pd(_mm256_add_pd(mul(mul(four, l2), lambda), mul(two_c2, lambda)), c1);
+      active = _mm256_and_pd(active, _mm256_cmp_pd(df, zero, _CMP_GT_OQ));
+      const __m256d step = _mm256_div_pd(f, df);
+      lambda = _mm256_blendv_pd(lambda, _mm256_sub_pd(lambda, step), active);
+      const __m256d done = _mm256_cmp_pd(_mm256_andnot_pd(sign, step), mul(tol, _mm256_andnot_pd(sign, lambda)), _CMP_LE_OQ);
+      active = _mm256_andnot_pd(done, active);
+    }
+    lambda = _mm256_and_pd(lambda, has_f2);  // horn_lambda_max returns 0 when f2 is not > 0
+    const __m256d e = _mm256_max_pd(_mm256_sub_pd(qhat, mul(two, lambda)), zero);  // std::max(0.0, ·)
+    _mm256_storeu_pd(out + k, _mm256_and_pd(e, _mm256_and_pd(has_area, has_q)));
+  }
+  merged_rigid_errors_scalar(a + k, b + k, count - k, out + k);
+}
+
+bool has_avx2() {
+  static const bool yes = __builtin_cpu_supports("avx2");
+  return yes;
+}
+#endif
+
+}  // namespace
+
+void merged_rigid_errors(const RigidRecord* a, const RigidRecord* b, size_t count, double* out) {
+#ifdef OSSIFY_RIGID_X86
+  if (has_avx2()) return merged_rigid_errors_avx2(a, b, count, out);
+#endif
+  merged_rigid_errors_scalar(a, b, count, out);
 }
 
 RigidTransform rigid_transform(const RigidRecord& r) {

@@ -4,6 +4,7 @@
 #pragma once
 
 #include <array>
+#include <cstddef>
 
 namespace ossify::encoder {
 
@@ -51,6 +52,12 @@ struct RigidTransform {
 // characteristic polynomial of Horn's matrix with Newton's method (no eigen-decomposition): this is
 // the clustering's inner loop. Returns 0 for an empty record.
 double rigid_error(const RigidRecord& r);
+
+// out[k] = rigid_error(a[k] + b[k]) for k < count: the clustering's merge cost, frame by frame.
+// Bit for bit the scalar function's values (the same operations in the same order, per lane); on
+// a CPU with AVX2 four frames run at once, so the Newton iterations of different frames overlap
+// instead of waiting on each other's divisions.
+void merged_rigid_errors(const RigidRecord* a, const RigidRecord* b, size_t count, double* out);
 
 // The minimiser of rigid_error: the top eigenvector of Horn's 4x4 matrix, and T = p̄k - R p̄0.
 // Always a proper rotation, also for planar clusters and single triangles; identity when the record
