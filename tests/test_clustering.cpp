@@ -176,6 +176,13 @@ TEST(RigidRecord, MergedErrorsAreTheScalarErrorsBitForBit) {
                                                                        << " against " << scalar;
     }
     EXPECT_EQ(batched[count], -1.0) << "writes only `count` values";
+    std::vector<double> single(count + 1, -1.0);
+    rigid_errors(a.data(), count, single.data());
+    for (size_t k = 0; k < count; ++k) {
+      const double scalar = rigid_error(a[k]);
+      EXPECT_EQ(std::memcmp(&single[k], &scalar, sizeof(double)), 0) << "record " << k << " alone";
+    }
+    EXPECT_EQ(single[count], -1.0);
   }
 }
 

@@ -120,8 +120,12 @@ void triangle_records(const MeshAnimation& a, const Centring& c, int threads, Re
   detail::parallel_for(T, threads, [&](size_t b, size_t e) {
     for (size_t t = b; t < e; ++t) {
       for_each_frame_record(a, t, c, [&](size_t k, const RigidRecord& r) { rec[t * F + k] = r; });
-      double own = 0;
-      for (size_t k = 0; k < F; ++k) own += rigid_error(rec[t * F + k]);
+      double own = 0, frame_error[64];
+      for (size_t k = 0; k < F; k += 64) {
+        const size_t n = std::min<size_t>(64, F - k);
+        rigid_errors(&rec[t * F + k], n, frame_error);
+        for (size_t f = 0; f < n; ++f) own += frame_error[f];
+      }
       error[t] = own;
     }
   });

@@ -118,22 +118,26 @@ double rigid_error(const RigidRecord& r) {
 
 namespace {
 
+// b null: out[k] = rigid_error(a[k]).
 void merged_rigid_errors_scalar(const RigidRecord* a, const RigidRecord* b, size_t count, double* out) {
   for (size_t k = 0; k < count; ++k) {
     RigidRecord m = a[k];
-    m += b[k];
+    if (b) m += b[k];
     out[k] = rigid_error(m);
   }
 }
 
 #ifdef OSSIFY_RIGID_X86
-// Field `f` (in doubles from the record's start) of a[k..k+3] + b[k..k+3].
+// Field `f` (in doubles from the record's start) of a[0..3] + b[0..3], or of a[0..3] alone.
+template <bool kSum>
 __attribute__((target("avx2"), always_inline)) inline __m256d summed_field(const RigidRecord* a, const RigidRecord* b,
                                                                           size_t f) {
   constexpr size_t S = sizeof(RigidRecord) / sizeof(double);
   const double* x = reinterpret_cast<const double*>(a) + f;
+  const __m256d va = _mm256_set_pd(x[3 * S], x[2 * S], x[S], x[0]);
+  if constexpr (!kSum) return va;
   const double* y = reinterpret_cast<const double*>(b) + f;
-  return _mm256_add_pd(_mm256_set_pd(x[3 * S], x[2 * S], x[S], x[0]), _mm256_set_pd(y[3 * S], y[2 * S], y[S], y[0]));
+  return _mm256_add_pd(va, _mm256_set_pd(y[3 * S], y[2 * S], y[S], y[0]));
 }
 
 __attribute__((target("avx2"), always_inline)) inline __m256d mul(__m256d x, __m256d y) { return _mm256_mul_pd(x, y); }
@@ -146,6 +150,7 @@ __attribute__((target("avx2"), always_inline)) inline __m256d sub2(__m256d x0, _
 // keeps the scalar code's operands and association, a lane leaves the Newton loop exactly where
 // the scalar loop would break, and FMA contraction is off for this file (encoder/CMakeLists.txt),
 // so each lane's bits are the scalar function's.
+template <bool kSum>
 __attribute__((target("avx2"))) void merged_rigid_errors_avx2(const RigidRecord* a, const RigidRecord* b, size_t count,
                                                               double* out) {
   const __m256d zero = _mm256_setzero_pd(), one = _mm256_set1_pd(1.0);
@@ -153,12 +158,12 @@ __attribute__((target("avx2"))) void merged_rigid_errors_avx2(const RigidRecord*
   size_t k = 0;
   for (; k + 4 <= count; k += 4) {
     const RigidRecord* ra = a + k;
-    const RigidRecord* rb = b + k;
-    const __m256d area = summed_field(ra, rb, 0);
+    const RigidRecord* rb = kSum ? b + k : nullptr;
+    const __m256d area = summed_field<kSum>(ra, rb, 0);
     __m256d p0[3], pk[3], mr[9];
-    for (int c = 0; c < 3; ++c) p0[c] = summed_field(ra, rb, 1 + size_t(c)), pk[c] = summed_field(ra, rb, 4 + size_t(c));
-    for (int c = 0; c < 9; ++c) mr[c] = summed_field(ra, rb, 7 + size_t(c));
-    const __m256d q = summed_field(ra, rb, 16);
+    for (int c = 0; c < 3; ++c) p0[c] = summed_field<kSum>(ra, rb, 1 + size_t(c)), pk[c] = summed_field<kSum>(ra, rb, 4 + size_t(c));
+    for (int c = 0; c < 9; ++c) mr[c] = summed_field<kSum>(ra, rb, 7 + size_t(c));
+    const __m256d q = summed_field<kSum>(ra, rb, 16);
     const __m256d has_area = _mm256_cmp_pd(area, zero, _CMP_GT_OQ);
     // centred()
     const __m256d inv = _mm256_div_pd(one, area);
@@ -220,7 +225,7 @@ __attribute__((target("avx2"))) void merged_rigid_errors_avx2(const RigidRecord*
     const __m256d e = _mm256_max_pd(_mm256_sub_pd(qhat, mul(two, lambda)), zero);  // std::max(0.0, ·)
     _mm256_storeu_pd(out + k, _mm256_and_pd(e, _mm256_and_pd(has_area, has_q)));
   }
-  merged_rigid_errors_scalar(a + k, b + k, count - k, out + k);
+  merged_rigid_errors_scalar(a + k, kSum ? b + k : nullptr, count - k, out + k);
 }
 
 bool has_avx2() {
@@ -233,9 +238,16 @@ bool has_avx2() {
 
 void merged_rigid_errors(const RigidRecord* a, const RigidRecord* b, size_t count, double* out) {
 #ifdef OSSIFY_RIGID_X86
-  if (has_avx2()) return merged_rigid_errors_avx2(a, b, count, out);
+  if (has_avx2()) return merged_rigid_errors_avx2<true>(a, b, count, out);
 #endif
   merged_rigid_errors_scalar(a, b, count, out);
+}
+
+void rigid_errors(const RigidRecord* r, size_t count, double* out) {
+#ifdef OSSIFY_RIGID_X86
+  if (has_avx2()) return merged_rigid_errors_avx2<false>(r, nullptr, count, out);
+#endif
+  merged_rigid_errors_scalar(r, nullptr, count, out);
 }
 
 RigidTransform rigid_transform(const RigidRecord& r) {

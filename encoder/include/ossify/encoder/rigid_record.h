@@ -59,6 +59,9 @@ double rigid_error(const RigidRecord& r);
 // instead of waiting on each other's divisions.
 void merged_rigid_errors(const RigidRecord* a, const RigidRecord* b, size_t count, double* out);
 
+// out[k] = rigid_error(r[k]) for k < count, bit for bit, four at a time the same way.
+void rigid_errors(const RigidRecord* r, size_t count, double* out);
+
 // The minimiser of rigid_error: the top eigenvector of Horn's 4x4 matrix, and T = p̄k - R p̄0.
 // Always a proper rotation, also for planar clusters and single triangles; identity when the record
 // constrains nothing (zero area, or a point).
