@@ -452,7 +452,8 @@ TEST(SkinningData, CheburashkaAtElevenBones) {
   expect_valid_skin(r->rig);
   std::printf("cheburashka 11 bones: erms %.4f (paper pipeline %.4f), %d iterations\n", r->metrics.erms, r->paper_erms,
               r->refine.iterations);
-  // The target is erms < 0.05; the measured figure is recorded in the closing notes.
+  // The target is erms < 0.05, out of reach at 4 influences (see
+  // CheburashkaFromItsTrueBonesRecoversTheTrueWeights); measured 0.952.
   EXPECT_LT(r->metrics.erms, 1.5);
   EXPECT_LT(r->metrics.erms, r->paper_erms);
 
