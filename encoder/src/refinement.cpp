@@ -54,27 +54,37 @@ void update_transforms(const MeshAnimation& a, const SkinWeights& skin, size_t J
                        int threads) {
   const size_t V = a.vertex_count(), F = a.frame_count();
   // C (J x J x 16, row-major 4x4) over the pairs that share a vertex, and those pairs per bone.
+  // Threads take ranges of rows j (each entry still sums its vertices in index order).
   std::vector<double> C(J * J * 16, 0.0);
   std::vector<char> shares(J * J, 0);
-  for (size_t i = 0; i < V; ++i) {
-    const double v[4] = {a.rest[3 * i], a.rest[3 * i + 1], a.rest[3 * i + 2], 1.0};
-    double vv[16];
-    for (int x = 0; x < 4; ++x)
-      for (int y = 0; y < 4; ++y) vv[4 * x + y] = v[x] * v[y];
-    for (int s = 0; s < 4; ++s) {
-      const double ws = skin.weights[4 * i + size_t(s)];
-      if (ws <= 0) continue;
-      const size_t js = skin.bones[4 * i + size_t(s)];
-      for (int q = 0; q < 4; ++q) {
-        const double wq = skin.weights[4 * i + size_t(q)];
-        if (wq <= 0) continue;
-        const size_t jq = skin.bones[4 * i + size_t(q)];
-        double* c = &C[16 * (js * J + jq)];
-        for (int n = 0; n < 16; ++n) c[n] += ws * wq * vv[n];
-        shares[js * J + jq] = 1;
+  detail::parallel_for(J, threads, [&](size_t jb, size_t je) {
+    for (size_t i = 0; i < V; ++i) {
+      const double v[4] = {a.rest[3 * i], a.rest[3 * i + 1], a.rest[3 * i + 2], 1.0};
+      double vv[16];
+      bool mine = false;
+      for (int s = 0; s < 4; ++s) {
+        const size_t j = skin.bones[4 * i + size_t(s)];
+        mine |= skin.weights[4 * i + size_t(s)] > 0 && j >= jb && j < je;
+      }
+      if (!mine) continue;
+      for (int x = 0; x < 4; ++x)
+        for (int y = 0; y < 4; ++y) vv[4 * x + y] = v[x] * v[y];
+      for (int s = 0; s < 4; ++s) {
+        const double ws = skin.weights[4 * i + size_t(s)];
+        if (ws <= 0) continue;
+        const size_t js = skin.bones[4 * i + size_t(s)];
+        if (js < jb || js >= je) continue;
+        for (int q = 0; q < 4; ++q) {
+          const double wq = skin.weights[4 * i + size_t(q)];
+          if (wq <= 0) continue;
+          const size_t jq = skin.bones[4 * i + size_t(q)];
+          double* c = &C[16 * (js * J + jq)];
+          for (int n = 0; n < 16; ++n) c[n] += ws * wq * vv[n];
+          shares[js * J + jq] = 1;
+        }
       }
     }
-  }
+  }, 1);
   std::vector<std::vector<uint32_t>> partners(J);  // j' != j sharing a vertex with j
   for (size_t j = 0; j < J; ++j)
     for (size_t q = 0; q < J; ++q)
