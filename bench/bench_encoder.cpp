@@ -99,6 +99,44 @@ MeshAnimation subdivided(const MeshAnimation& a) {
   return b;
 }
 
+// `count` triangles, spread evenly over the mesh, each split into 3 at its centroid (in the rest
+// pose and every frame): +2 triangles each, and no T-junction, so the mesh stays manifold.
+MeshAnimation centroid_split(const MeshAnimation& a, size_t count) {
+  MeshAnimation b = a;
+  const size_t V = a.vertex_count(), F = a.frame_count(), T = a.triangle_count();
+  count = std::min(count, T);
+  std::vector<uint32_t> split;
+  for (size_t n = 0; n < count; ++n) split.push_back(uint32_t(n * T / count));
+  b.name = a.name + " centroid-split";
+  b.triangles.clear();
+  std::vector<char> is_split(T, 0);
+  for (uint32_t t : split) is_split[t] = 1;
+  uint32_t next = uint32_t(V);
+  for (size_t t = 0; t < T; ++t) {
+    const uint32_t* v = &a.triangles[3 * t];
+    if (!is_split[t]) {
+      b.triangles.insert(b.triangles.end(), v, v + 3);
+      continue;
+    }
+    const uint32_t c = next++;
+    for (uint32_t x : {v[0], v[1], c, v[1], v[2], c, v[2], v[0], c}) b.triangles.push_back(x);
+  }
+  auto extend = [&](std::span<const float> p, std::vector<float>& out) {
+    out.insert(out.end(), p.begin(), p.end());
+    for (uint32_t t : split)
+      for (int d = 0; d < 3; ++d) {
+        float s = 0;
+        for (int m = 0; m < 3; ++m) s += p[3 * a.triangles[3 * t + size_t(m)] + size_t(d)];
+        out.push_back(s / 3.0f);
+      }
+  };
+  b.rest.clear();
+  b.frames.clear();
+  extend(a.rest, b.rest);
+  for (size_t k = 0; k < F; ++k) extend(a.frame(k), b.frames);
+  return b;
+}
+
 void cluster(benchmark::State& state, const MeshAnimation& a, int bones) {
   for (auto _ : state) {
     auto r = encoder::cluster_faces(a, {.target_clusters = bones});
@@ -134,7 +172,8 @@ BENCHMARK(BM_ClusterHorseSubdivided)->Unit(benchmark::kMillisecond)->Iterations(
 
 // The whole encoder (clustering, skin weights, refinement, skeleton; no file reading or writing)
 // at 30 bones on horse-gallop and on it subdivided once: 67,372 triangles x 48 frames, the size
-// class of DESIGN.md §8's elephant target (85k faces, 48 frames, < 5 s). Counters: each stage's
+// class of DESIGN.md §8's elephant target (85k faces, 48 frames, < 5 s; BM_EncodeHorse85kFaces30
+// below is that size). Counters: each stage's
 // seconds, erms, and the process's peak resident memory so far (so run it alone:
 // --benchmark_filter=BM_EncodeHorse).
 void encode_case(benchmark::State& state, const MeshAnimation& a) {
@@ -153,6 +192,7 @@ void encode_case(benchmark::State& state, const MeshAnimation& a) {
   state.counters["skinning_s"] = last.time.skinning;
   state.counters["refine_s"] = last.time.refine;
   state.counters["erms"] = last.metrics.erms;
+  state.counters["refine_iterations"] = last.refine.iterations;
   state.counters["triangles"] = double(a.triangle_count());
   rusage usage{};
   getrusage(RUSAGE_SELF, &usage);
@@ -168,6 +208,13 @@ void BM_EncodeHorseSubdivided30(benchmark::State& state) {
   if (a) encode_case(state, subdivided(*a));
 }
 BENCHMARK(BM_EncodeHorseSubdivided30)->Unit(benchmark::kMillisecond)->Iterations(1)->UseRealTime();
+// DESIGN.md §8's elephant size itself: the subdivided horse with 8,800 of its triangles split at
+// their centroids, 84,972 triangles x 48 frames.
+void BM_EncodeHorse85kFaces30(benchmark::State& state) {
+  const MeshAnimation* a = dataset(state, "horse-gallop");
+  if (a) encode_case(state, centroid_split(subdivided(*a), 8800));
+}
+BENCHMARK(BM_EncodeHorse85kFaces30)->Unit(benchmark::kMillisecond)->Iterations(1)->UseRealTime();
 
 void BM_ClusterHorseGallop29(benchmark::State& s) { cluster_dataset(s, "horse-gallop", 29); }
 void BM_ClusterCat24(benchmark::State& s) { cluster_dataset(s, "cat-poses", 24); }
