@@ -63,6 +63,10 @@ TEST(Cli, EncodeTakesSupportSteps) {
   auto info = run_cli("info " + q(dir / "r.oss"));
   EXPECT_EQ(info.exit_code, 0);
   EXPECT_NE(info.out.find("support_steps=2"), std::string::npos) << info.out;
+  auto polished = run_cli("encode " + q(dir / "seq") + " --bones 2 --polish 0 -o " + q(dir / "p.oss") + " --json");
+  ASSERT_EQ(polished.exit_code, 0) << polished.err;
+  EXPECT_NE(polished.out.find("\"polish_iterations\":0"), std::string::npos) << polished.out;
+  EXPECT_NE(run_cli("info " + q(dir / "p.oss")).out.find("polish=0"), std::string::npos);
   auto bad = run_cli("encode " + q(dir / "seq") + " --bones 2 --support-steps -1 -o " + q(dir / "bad.oss"));
   EXPECT_EQ(bad.exit_code, 2) << bad.err;
   EXPECT_NE(bad.err.find("--support-steps"), std::string::npos) << bad.err;

@@ -132,6 +132,35 @@ TEST(Skinning, ThoroughRefinementNeverIncreasesTheErrorWithinAPhase) {
   EXPECT_EQ(one->rig.rotations, two->rig.rotations);
 }
 
+// The polish after the skeleton: the fit never gets worse, no vertex gains or loses a bone, and the
+// skeleton (tree, root, joints) is the one the unpolished rig gets.
+TEST(Skinning, PolishKeepsTheBonesAndTheSkeleton) {
+  MeshAnimation a = bulging_tube();
+  EncodeOptions o;
+  o.bones = 3;
+  o.polish_iterations = 0;
+  auto plain = encode(a, o);
+  o.polish_iterations = EncodeOptions{}.polish_iterations;
+  auto r = encode(a, o);
+  ASSERT_TRUE(plain && r);
+  expect_valid_skin(r->rig);
+  EXPECT_EQ(plain->polish.iterations, 0);
+  EXPECT_GT(r->polish.iterations, 0);
+  expect_non_increasing(r->polish.squared_error);
+  EXPECT_LT(r->metrics.erms, plain->metrics.erms);
+  EXPECT_EQ(r->rig.parents, plain->rig.parents);
+  EXPECT_EQ(r->rig.joints, plain->rig.joints);
+  auto bones_of = [](const Rig& rig, size_t i) {
+    std::set<uint16_t> b;
+    for (size_t s = 0; s < 4; ++s)
+      if (rig.skin_weights[4 * i + s] > 0) b.insert(rig.skin_bones[4 * i + s]);
+    return b;
+  };
+  for (size_t i = 0; i < r->rig.vertex_count(); ++i) EXPECT_EQ(bones_of(r->rig, i), bones_of(plain->rig, i)) << "vertex " << i;
+  o.polish_iterations = -1;
+  EXPECT_FALSE(encode(a, o));
+}
+
 // Support steps between full weight steps: the error still never rises, the skin keeps its
 // constraints and locality, the fit is at least as close, and the result does not depend on the
 // thread count.
@@ -322,7 +351,9 @@ TEST(JointAttachment, ExactHingedTubeStaysExactWithFixedBoneLengths) {
   MeshAnimation a = test::jointed_tube(3, 10);
   EncodeOptions o;
   o.bones = 3;
+  o.polish_iterations = 0;  // the refined rig that attaching starts from: attaching never polishes
   auto free = encode(a, o);
+  o.polish_iterations = EncodeOptions{}.polish_iterations;
   o.attach_joints = true;
   auto attached = encode(a, o);
   ASSERT_TRUE(free && attached);

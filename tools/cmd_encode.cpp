@@ -15,7 +15,7 @@ int run_encode(int argc, char** argv) {
   std::set<std::string> values = kInputOptions;
   values.insert({"--bones", "--tolerance", "--max-influences", "--refine", "--threads", "--stop-after", "-o",
                  "--position-tolerance", "--rotation-bits", "--translation-tolerance", "--weight-bits", "--quant-budget",
-                 "--joint-regularization", "--reseed", "--support-steps"});
+                 "--joint-regularization", "--reseed", "--support-steps", "--polish"});
   auto args = parse_or_report("encode", argc, argv, values, {"--weld", "--no-locality", "--lossless", "--thorough", "--attach-joints"});
   if (!args) return 2;
   if (args->positional().size() != 1) {
@@ -37,6 +37,7 @@ int run_encode(int argc, char** argv) {
   eo.thorough_refine = args->has("--thorough");
   eo.reseed_rounds = int(args->integer("--reseed", eo.reseed_rounds, 0, 1000));
   eo.support_steps = int(args->integer("--support-steps", eo.support_steps, 0, 100));
+  eo.polish_iterations = int(args->integer("--polish", eo.polish_iterations, 0, 10000));
   eo.attach_joints = args->has("--attach-joints");
   eo.skeleton.joint_regularization =
       args->number("--joint-regularization", eo.skeleton.joint_regularization, 0.0, 1e6);
@@ -124,6 +125,7 @@ int run_encode(int argc, char** argv) {
         .field("quantization_level", quant_level)
         .field("erms_paper", result->paper_erms)
         .field("refine_iterations", result->refine.iterations)
+        .field("polish_iterations", result->polish.iterations)
         .field("root", size_t(0));
     if (result->reseed)
       j.field("reseed_rounds_tried", result->reseed->rounds_tried).field("reseed_rounds_kept", result->reseed->rounds_kept);
@@ -140,6 +142,7 @@ int run_encode(int argc, char** argv) {
         .field("reseed", result->time.reseed)
         .field("skeleton", result->time.skeleton)
         .field("attach_joints", result->time.attach_joints)
+        .field("polish", result->time.polish)
         .field("write", write_s)
         .field("total", load_s + result->time.total + write_s)
         .end_object();

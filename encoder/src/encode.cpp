@@ -3,6 +3,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 
 #include "ossify/formats/rig_pose.h"
 #include "ossify/formats/rig_reconstruction.h"
@@ -16,6 +17,10 @@ namespace {
 double seconds_since(std::chrono::steady_clock::time_point t) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
 }
+
+// The polish's stop. 1e-4 gave the same eleven-row geometric mean (0.9613 against 0.9614) with
+// more iterations.
+constexpr double kPolishMinGain = 3e-4;
 
 double erms_of(const MeshAnimation& a, double squared_error, double diag) {
   const double n = 3.0 * double(a.frame_count()) * double(a.vertex_count());
@@ -87,6 +92,7 @@ Result<EncodeResult> encode(const MeshAnimation& input, const EncodeOptions& o, 
   if (o.max_influences < 1 || o.max_influences > 4) return Error{"--max-influences must be 1..4"};
   if (o.refine_iterations < 0) return Error{"--refine must be >= 0"};
   if (o.support_steps < 0) return Error{"--support-steps must be >= 0"};
+  if (o.polish_iterations < 0) return Error{"--polish must be >= 0"};
   const double diag = bounding_box_diagonal(input.rest);
   const size_t T = a.triangle_count();
   EncodeResult out;
@@ -182,6 +188,13 @@ Result<EncodeResult> encode(const MeshAnimation& input, const EncodeOptions& o, 
     out.free_erms = erms_of(a, refit->free_squared_error, diag);
     out.joint_refit = std::move(*refit);
     out.time.attach_joints = seconds_since(t);
+  } else if (o.polish_iterations > 0 && o.refine_iterations > 0 && !o.stop_after_clustering) {
+    // After the skeleton, which the polish leaves valid: it keeps every vertex's bones.
+    t = std::chrono::steady_clock::now();
+    auto polished = polish_rig(a, J, fit.transforms, fit.skin, o.polish_iterations, kPolishMinGain, o.threads, progress);
+    if (!polished) return polished.error();
+    out.polish = std::move(*polished);
+    out.time.polish = seconds_since(t);
   }
   std::vector<uint32_t> new_index(J);
   for (size_t n = 0; n < J; ++n) new_index[sk.order[n]] = uint32_t(n);
@@ -196,8 +209,10 @@ Result<EncodeResult> encode(const MeshAnimation& input, const EncodeOptions& o, 
   rig.fps = a.fps;
   rig.source_name = a.name;
   {
-    char settings[192], support[32] = "";
+    char settings[224], support[64] = "";
     if (o.support_steps > 0) std::snprintf(support, sizeof support, " support_steps=%d", o.support_steps);
+    if (o.polish_iterations != EncodeOptions{}.polish_iterations)
+      std::snprintf(support + std::strlen(support), sizeof support - std::strlen(support), " polish=%d", o.polish_iterations);
     std::snprintf(settings, sizeof settings, "ossify encode bones=%zu max_influences=%d refine=%d locality=%s%s%s%s", J,
                   o.max_influences, o.refine_iterations, o.enforce_locality ? "on" : "off",
                   o.thorough_refine ? " thorough" : "", support, o.attach_joints ? " attach-joints" : "");

@@ -265,6 +265,32 @@ Result<int> alternate(const MeshAnimation& a, std::vector<uint32_t>& labels, siz
 
 }  // namespace
 
+Result<PolishReport> polish_rig(const MeshAnimation& a, size_t J, std::vector<RigidTransform>& tr, SkinWeights& skin,
+                                int max_iterations, double min_gain, int threads, const ProgressFn& progress) {
+  PolishReport report;
+  double current = skinning_squared_error(a, skin, tr, J, threads);
+  report.squared_error.push_back(current);
+  for (int it = 0; it < max_iterations; ++it) {
+    if (progress && !progress("polish", double(it) / double(max_iterations))) return Error{a.name + ": polish cancelled"};
+    const std::vector<RigidTransform> saved = tr;
+    const SkinWeights before = skin;
+    update_transforms(a, skin, J, tr, threads);
+    refit_weights_on_support(a, J, tr, skin, threads);
+    const double next = skinning_squared_error(a, skin, tr, J, threads);
+    if (!(next <= current)) {  // each part is a minimiser: only rounding gets here
+      tr = saved, skin = before;
+      break;
+    }
+    report.squared_error.push_back(next);
+    report.iterations = it + 1;
+    const double gain = current > 0 ? (current - next) / current : 0.0;
+    current = next;
+    if (gain < min_gain) break;
+  }
+  if (progress) progress("polish", 1.0);
+  return report;
+}
+
 Result<RefineReport> refine_rig(const MeshAnimation& a, std::vector<uint32_t>& labels, size_t J,
                                 std::vector<RigidTransform>& tr, SkinWeights& skin, const RefineOptions& o,
                                 const ProgressFn& progress) {

@@ -45,6 +45,15 @@ struct EncodeOptions {
   // attach_joints() after the skeleton: every child's joint stays on its parent in every frame
   // (fixed bone lengths), at some cost in error. Off by default.
   bool attach_joints = false;
+  // polish_rig() after the skeleton, up to this many iterations (stopping below 3e-4 relative
+  // gain): support steps that keep every vertex's bones, so the skeleton still describes the rig,
+  // and the joints stay where the refined bones' motions put them (refitting the joints to the
+  // polished motion moved them off the true ones: Fox Survey 6.1% -> 8.6% of the diagonal,
+  // CesiumMan 2.3% -> 3.1%). On the eleven Dem Bones rows the geometric mean of erms over Dem
+  // Bones' falls from 0.985 to 0.961 (7 rows at or below it, against 4); horse-gallop 30 bones
+  // 1.049 -> 1.040 in 16 iterations, 0.24 s. 0 turns it off; it never runs with attach_joints
+  // (whose refit fixes the bone lengths) or with refine_iterations = 0.
+  int polish_iterations = 20;
   bool stop_after_clustering = false;  // rig has bones and one rigid bone per triangle's vertices
   int threads = 0;
   ClusteringOptions clustering;  // target_clusters and threads are set from the fields above
@@ -52,7 +61,7 @@ struct EncodeOptions {
 };
 
 struct EncodeTimings {
-  double clustering = 0, skinning = 0, refine = 0, reseed = 0, skeleton = 0, attach_joints = 0, total = 0;
+  double clustering = 0, skinning = 0, refine = 0, reseed = 0, skeleton = 0, attach_joints = 0, polish = 0, total = 0;
 };
 
 struct EncodeResult {
@@ -61,6 +70,7 @@ struct EncodeResult {
   double paper_erms = 0;           // erms before refinement (the paper's pipeline)
   EncodeTimings time;
   RefineReport refine;
+  PolishReport polish;             // empty unless the polish ran
   std::optional<ReseedReport> reseed;  // with EncodeOptions::reseed_rounds
   std::optional<JointRefitReport> joint_refit;  // with EncodeOptions::attach_joints
   double free_erms = 0;            // with attach_joints: erms before the joints were attached

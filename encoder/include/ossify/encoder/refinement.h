@@ -68,6 +68,20 @@ Result<RefineReport> refine_rig(const MeshAnimation& animation, std::vector<uint
                                 std::vector<RigidTransform>& transforms, SkinWeights& skin, const RefineOptions& options,
                                 const ProgressFn& progress = {});
 
+// The polish after the skeleton (EncodeOptions::polish_iterations): support steps only, each the
+// transform step and then every vertex's weights refitted on the bones it already has, until the
+// relative gain falls below `min_relative_improvement` or after `max_iterations`. No vertex gains
+// or loses a bone, so the skeleton built before it (the tree from the bones that share vertices,
+// the root from the weights) still describes the rig, and the locality rule still holds.
+struct PolishReport {
+  std::vector<double> squared_error;  // the input state, then every kept iteration; never increasing
+  int iterations = 0;
+};
+// Errors: cancelled via `progress` (stage "polish").
+Result<PolishReport> polish_rig(const MeshAnimation& animation, size_t bone_count, std::vector<RigidTransform>& transforms,
+                                SkinWeights& skin, int max_iterations, double min_relative_improvement, int threads = 0,
+                                const ProgressFn& progress = {});
+
 // Each triangle goes to the bone with the most weight over its three vertices; a bone that would
 // lose every triangle keeps its old ones (`labels`, T). The locality rule's seeds.
 std::vector<uint32_t> relabel_triangles(const MeshAnimation& animation, const SkinWeights& skin, size_t bone_count,
