@@ -168,6 +168,7 @@ TEST(Skinning, SupportStepsNeverIncreaseTheError) {
   MeshAnimation a = bulging_tube();
   EncodeOptions o;
   o.bones = 3;
+  o.polish_iterations = 0;  // the refinements alone
   auto plain = encode(a, o);
   o.support_steps = 2;
   o.refine_iterations = 60;
