@@ -111,7 +111,8 @@ TEST(SkeletonData, FoxEveryClip) {
 
 // Support steps fit the Fox's clips much closer, at a cost to the skeleton that keeps them off
 // by default. Measured at 24 bones, erms without / with 2 support steps (60 iterations): Survey
-// 0.320 / 0.189, Walk 0.267 / 0.188, Run 0.191 / 0.162; Survey's tree 60% / 47% of the true
+// 0.320 / 0.189, Walk 0.267 / 0.188, Run 0.191 / 0.162 before the default polish (with it on both
+// sides, Survey 0.229 / 0.173); Survey's tree 60% / 47% of the true
 // edges, Run's mean joint error 1.4% / 3.1%.
 TEST(SkeletonData, FoxSupportStepsFitCloser) {
   OSSIFY_REQUIRE_DATA(path, "gltf-Fox/Fox.glb", false);

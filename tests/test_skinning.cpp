@@ -485,7 +485,7 @@ TEST(SkinningData, CheburashkaAtElevenBones) {
   std::printf("cheburashka 11 bones: erms %.4f (paper pipeline %.4f), %d iterations\n", r->metrics.erms, r->paper_erms,
               r->refine.iterations);
   // The issue's target is erms < 0.05, out of reach at 4 influences (see
-  // CheburashkaFromItsTrueBonesRecoversTheTrueWeights); measured 0.952.
+  // CheburashkaFromItsTrueBonesRecoversTheTrueWeights); measured 0.931 (0.952 unpolished).
   EXPECT_LT(r->metrics.erms, 1.5);
   EXPECT_LT(r->metrics.erms, r->paper_erms);
 
@@ -494,12 +494,12 @@ TEST(SkinningData, CheburashkaAtElevenBones) {
   ASSERT_EQ(B, 11u);
   const double mad = weight_difference(r->rig, W, B);
   std::printf("cheburashka 11 bones: mean absolute weight difference %.4f over %zu x %zu\n", mad, r->rig.vertex_count(), B);
-  // The issue's target is 0.02; measured 0.0395 (the clustering finds 8 of the 11 true bones).
+  // The issue's target is 0.02; measured 0.0393 (the clustering finds 8 of the 11 true bones).
   EXPECT_LT(mad, 0.045);
 }
 
 // Re-seeding restarts the bones that the clustering spent twice on one part. Measured with 4
-// rounds: erms 0.830 and weight difference 0.0325 (against 0.952 and 0.0395 without), 1 round kept.
+// rounds: erms 0.795 and weight difference 0.0327 (against 0.931 and 0.0393 without), 1 round kept.
 TEST(SkinningData, CheburashkaReseededFindsMoreOfTheTrueBones) {
   OSSIFY_REQUIRE_DATA(dir, "cheburashka-gt", true);
   auto a = test::load_cheburashka(dir);
@@ -525,7 +525,7 @@ TEST(SkinningData, CheburashkaReseededFindsMoreOfTheTrueBones) {
 // most 4 influences reproduces it: the true weights cut to their 4 largest (renormalised) on the
 // true transforms give erms 1.08, and the best 4-sparse weights on those transforms 0.73. From the
 // true transforms, the weight solver and the refinement reach erms 0.415 and recover the true
-// weights to a mean absolute difference of 0.0062: the gap to the full encode (0.952, 0.0395)
+// weights to a mean absolute difference of 0.0062: the gap to the full encode (0.931, 0.0393)
 // is the clustering's choice of bones, not the solvers.
 TEST(SkinningData, CheburashkaFromItsTrueBonesRecoversTheTrueWeights) {
   OSSIFY_REQUIRE_DATA(dir, "cheburashka-gt", true);
@@ -606,7 +606,7 @@ TEST(SkinningData, CheburashkaFromItsTrueBonesRecoversTheTrueWeights) {
 }
 
 // One round of re-seeding takes horse-gallop at 30 bones under issue 4's erms target. Measured:
-// erms 0.850 as fitted, 0.863 as stored (without: 1.049 and 1.068).
+// erms 0.836 as fitted, polished (0.850 unpolished; without re-seeding 1.040, 1.049 unpolished).
 TEST(SkinningData, HorseGallopReseededReachesOneErms) {
   OSSIFY_REQUIRE_DATA(dir, "horse-gallop", true);
   auto a = load_mesh_animation(dir);
