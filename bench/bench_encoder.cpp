@@ -193,6 +193,7 @@ void encode_case(benchmark::State& state, const MeshAnimation& a) {
   state.counters["refine_s"] = last.time.refine;
   state.counters["erms"] = last.metrics.erms;
   state.counters["refine_iterations"] = last.refine.iterations;
+  state.counters["polish_s"] = last.time.polish;
   state.counters["triangles"] = double(a.triangle_count());
   rusage usage{};
   getrusage(RUSAGE_SELF, &usage);
