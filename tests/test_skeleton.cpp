@@ -17,6 +17,14 @@ namespace {
 using encoder::compare_skeletons;
 using encoder::SkeletonComparison;
 
+// One of Fox.glb's clips, welded (glTF meshes split their vertices at seams).
+Result<MeshAnimation> load_fox_clip(const std::string& path, const char* clip) {
+  LoadOptions lo;
+  lo.clip = clip;
+  lo.weld = true;
+  return load_mesh_animation(path, lo);
+}
+
 SkeletonComparison encode_and_compare(const MeshAnimation& a, const encoder::TrueSkeleton& truth, int bones,
                                       const char* label, double* stage_s = nullptr, bool attach_joints = false) {
   encoder::EncodeOptions o;
@@ -96,10 +104,7 @@ TEST(SkeletonData, FoxEveryClip) {
   };
   for (const Floor& floor : {Floor{"0", 0.6, 0.08}, Floor{"1", 0.9, 0.03}, Floor{"2", 0.9, 0.02}}) {
     const char* clip = floor.clip;
-    LoadOptions lo;
-    lo.clip = clip;
-    lo.weld = true;
-    auto a = load_mesh_animation(path, lo);
+    auto a = load_fox_clip(path, clip);
     ASSERT_TRUE(a) << a.message();
     const auto truth = encoder::true_skeleton_from_reference(a->reference);
     const std::string label = std::string("Fox clip ") + clip + " (" + a->name + ")";
@@ -116,10 +121,7 @@ TEST(SkeletonData, FoxEveryClip) {
 // edges, Run's mean joint error 1.4% / 3.1%.
 TEST(SkeletonData, FoxSupportStepsFitCloser) {
   OSSIFY_REQUIRE_DATA(path, "gltf-Fox/Fox.glb", false);
-  LoadOptions lo;
-  lo.clip = "0";
-  lo.weld = true;
-  auto a = load_mesh_animation(path, lo);
+  auto a = load_fox_clip(path, "0");
   ASSERT_TRUE(a) << a.message();
   encoder::EncodeOptions o;
   o.bones = 24;
@@ -141,10 +143,7 @@ TEST(SkeletonData, FoxSupportStepsFitCloser) {
 // error 4.0% / 6.5% / 5.7%, max 9.1% / 27.8% / 12.4% of the diagonal.
 TEST(SkeletonData, FoxWalkWithAttachedJoints) {
   OSSIFY_REQUIRE_DATA(path, "gltf-Fox/Fox.glb", false);
-  LoadOptions lo;
-  lo.clip = "1";
-  lo.weld = true;
-  auto a = load_mesh_animation(path, lo);
+  auto a = load_fox_clip(path, "1");
   ASSERT_TRUE(a) << a.message();
   const auto truth = encoder::true_skeleton_from_reference(a->reference);
   double mean_of_means = 0;

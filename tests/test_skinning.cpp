@@ -35,6 +35,19 @@ void expect_valid_skin(const Rig& rig) {
   }
 }
 
+// The same rig on 1 and 2 threads.
+void expect_same_at_one_and_two_threads(const MeshAnimation& a, EncodeOptions o) {
+  o.threads = 1;
+  auto one = encode(a, o);
+  o.threads = 2;
+  auto two = encode(a, o);
+  ASSERT_TRUE(one && two);
+  EXPECT_EQ(one->rig.skin_bones, two->rig.skin_bones);
+  EXPECT_EQ(one->rig.skin_weights, two->rig.skin_weights);
+  EXPECT_EQ(one->rig.rotations, two->rig.rotations);
+  EXPECT_EQ(one->rig.translations, two->rig.translations);
+}
+
 }  // namespace
 
 TEST(Skinning, SimplexSolverIsOptimal) {
@@ -122,14 +135,7 @@ TEST(Skinning, ThoroughRefinementNeverIncreasesTheErrorWithinAPhase) {
   expect_non_increasing(r->refine.squared_error);
   EXPECT_GT(r->refine.unconstrained_iterations, 0);
   EXPECT_LT(r->metrics.erms, r->paper_erms);
-  // The same at any thread count.
-  o.threads = 1;
-  auto one = encode(a, o);
-  o.threads = 2;
-  auto two = encode(a, o);
-  ASSERT_TRUE(one && two);
-  EXPECT_EQ(one->rig.skin_weights, two->rig.skin_weights);
-  EXPECT_EQ(one->rig.rotations, two->rig.rotations);
+  expect_same_at_one_and_two_threads(a, o);
 }
 
 // The polish after the skeleton: the fit never gets worse, no vertex gains or loses a bone, and the
@@ -179,13 +185,7 @@ TEST(Skinning, SupportStepsNeverIncreaseTheError) {
   EXPECT_GT(r->refine.iterations, 3) << "support steps ran";
   EXPECT_LE(r->metrics.erms, plain->metrics.erms * (1 + 1e-9));
   EXPECT_NE(r->rig.encoder_settings.find("support_steps=2"), std::string::npos) << r->rig.encoder_settings;
-  o.threads = 1;
-  auto one = encode(a, o);
-  o.threads = 2;
-  auto two = encode(a, o);
-  ASSERT_TRUE(one && two);
-  EXPECT_EQ(one->rig.skin_weights, two->rig.skin_weights);
-  EXPECT_EQ(one->rig.rotations, two->rig.rotations);
+  expect_same_at_one_and_two_threads(a, o);
   o.support_steps = -1;
   EXPECT_FALSE(encode(a, o));
 }
@@ -270,14 +270,7 @@ TEST(Skinning, DeterministicAtAnyThreadCount) {
   MeshAnimation a = test::jointed_tube(4, 8);
   EncodeOptions o;
   o.bones = 4;
-  o.threads = 1;
-  auto one = encode(a, o);
-  o.threads = 2;
-  auto two = encode(a, o);
-  ASSERT_TRUE(one && two);
-  EXPECT_EQ(one->rig.skin_bones, two->rig.skin_bones);
-  EXPECT_EQ(one->rig.skin_weights, two->rig.skin_weights);
-  EXPECT_EQ(one->rig.rotations, two->rig.rotations);
+  expect_same_at_one_and_two_threads(a, o);
 }
 
 // The weight solver's H = P Q, whichever vector loop this CPU runs, against a plain triple loop,
