@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <optional>
 
 #include "parallel.h"
 #include "transform_math.h"
@@ -192,6 +193,20 @@ namespace {
 // fallback gives up.
 constexpr int kMaxFailedWeightSteps = 4;
 
+// The weight half of a support step, after the transform step moved `tr` from `saved`: every
+// vertex's weights refitted on the bones it already has. Returns the new error, or, where rounding
+// made it higher than `current` (each half is a minimiser), restores `saved` and the old weights
+// and returns nothing.
+std::optional<double> refit_step(const MeshAnimation& a, size_t J, std::vector<RigidTransform>& tr, SkinWeights& skin,
+                                 const std::vector<RigidTransform>& saved, double current, int threads) {
+  const SkinWeights before = skin;
+  refit_weights_on_support(a, J, tr, skin, threads);
+  const double next = skinning_squared_error(a, skin, tr, J, threads);
+  if (next <= current) return next;
+  tr = saved, skin = before;
+  return std::nullopt;
+}
+
 // One alternation loop from the current state: (a) the transforms, then (b) the weights, with
 // locality if `so` enforces it: a full weight step every support_steps + 1 iterations, support
 // steps between. Appends the error after each iteration to `trace`.
@@ -212,12 +227,8 @@ Result<int> alternate(const MeshAnimation& a, std::vector<uint32_t>& labels, siz
     if (support_steps > 0 && it % (support_steps + 1) != 0) {
       // A support step: the weights re-solved on the bones each vertex already has. It costs a
       // fraction of a full step (no candidates, no support search, no locality rounds, which it
-      // cannot break), and lets the transforms and weights settle between full steps. Each part
-      // is a minimiser, so only rounding can raise the error; then the step is undone.
-      const SkinWeights before = skin;
-      refit_weights_on_support(a, J, tr, skin, threads);
-      double next = skinning_squared_error(a, skin, tr, J, threads);
-      if (!(next <= current)) tr = saved, skin = before, next = current;
+      // cannot break), and lets the transforms and weights settle between full steps.
+      const double next = refit_step(a, J, tr, skin, saved, current, threads).value_or(current);
       trace.push_back(next);
       iterations = it + 1;
       current = next;
@@ -273,14 +284,10 @@ Result<PolishReport> polish_rig(const MeshAnimation& a, size_t J, std::vector<Ri
   for (int it = 0; it < max_iterations; ++it) {
     if (progress && !progress("polish", double(it) / double(max_iterations))) return Error{a.name + ": polish cancelled"};
     const std::vector<RigidTransform> saved = tr;
-    const SkinWeights before = skin;
     update_transforms(a, skin, J, tr, threads);
-    refit_weights_on_support(a, J, tr, skin, threads);
-    const double next = skinning_squared_error(a, skin, tr, J, threads);
-    if (!(next <= current)) {  // each part is a minimiser: only rounding gets here
-      tr = saved, skin = before;
-      break;
-    }
+    const std::optional<double> stepped = refit_step(a, J, tr, skin, saved, current, threads);
+    if (!stepped) break;
+    const double next = *stepped;
     report.squared_error.push_back(next);
     report.iterations = it + 1;
     const double gain = current > 0 ? (current - next) / current : 0.0;
