@@ -178,6 +178,8 @@ int run_encode(int argc, char** argv) {
     if (result->joint_refit)
       std::printf("  joints attached in %.3f s (%d iterations): erms %.4f before\n", result->time.attach_joints,
                   result->joint_refit->iterations, result->free_erms);
+    if (result->polish.iterations > 0)
+      std::printf("  polished after the skeleton in %.3f s (%d iterations)\n", result->time.polish, result->polish.iterations);
   }
   return 0;
 }

@@ -209,13 +209,13 @@ Result<EncodeResult> encode(const MeshAnimation& input, const EncodeOptions& o, 
   rig.fps = a.fps;
   rig.source_name = a.name;
   {
-    char settings[224], support[64] = "";
-    if (o.support_steps > 0) std::snprintf(support, sizeof support, " support_steps=%d", o.support_steps);
+    char settings[224], extra[64] = "";
+    if (o.support_steps > 0) std::snprintf(extra, sizeof extra, " support_steps=%d", o.support_steps);
     if (o.polish_iterations != EncodeOptions{}.polish_iterations)
-      std::snprintf(support + std::strlen(support), sizeof support - std::strlen(support), " polish=%d", o.polish_iterations);
+      std::snprintf(extra + std::strlen(extra), sizeof extra - std::strlen(extra), " polish=%d", o.polish_iterations);
     std::snprintf(settings, sizeof settings, "ossify encode bones=%zu max_influences=%d refine=%d locality=%s%s%s%s", J,
                   o.max_influences, o.refine_iterations, o.enforce_locality ? "on" : "off",
-                  o.thorough_refine ? " thorough" : "", support, o.attach_joints ? " attach-joints" : "");
+                  o.thorough_refine ? " thorough" : "", extra, o.attach_joints ? " attach-joints" : "");
     rig.encoder_settings = settings;
   }
   rig.skin_bones.resize(4 * V);

@@ -26,7 +26,7 @@ struct EncodeOptions {
   int max_influences = 4;
   int refine_iterations = 40; // per phase, support steps included; 0: the paper's pipeline alone
   // RefineOptions::support_steps: cheap steps that refit weights on each vertex's bones between
-  // two full weight steps. Off by default: on the eleven Dem Bones rows, 2 (with --refine 60)
+  // two full weight steps. Off by default: on the eleven Dem Bones rows (before the polish), 2 (with --refine 60)
   // lowers the geometric mean of erms over Dem Bones' from 0.985 to 0.954, and Fox's erms by
   // 15-41%, but the rigs' skeletons suffer (Fox Survey: 47% of the true edges against 60%; Fox
   // Run: mean joint error 3.1% against 1.4%).
