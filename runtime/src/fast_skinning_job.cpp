@@ -127,7 +127,7 @@ __attribute__((target("avx512f,avx512bw,avx512dq,avx512vl,avx2,fma"), always_inl
   for (int v = 0; v < 4; ++v) {
     const uint32_t* o = offset + 4 * k + 4 * size_t(v);
     const float* w = weight + 4 * k + 4 * size_t(v);
-    // Two offsets per 64-bit load: the loop is bound by its loads (about 13 per vertex).
+    // Two offsets per 64-bit load: one load fewer per two influences.
     uint64_t o01, o23;
     std::memcpy(&o01, o, 8);
     std::memcpy(&o23, o + 2, 8);
@@ -194,8 +194,10 @@ __attribute__((target("avx512f,avx512bw,avx512dq,avx512vl,avx2,fma"))) void skin
     // and overlapping the next, held the loop back.
     for (; k + 16 <= n && i + k + 18 <= end; k += 16) {
       const float* pk = pos + 3 * (i + k);
-      const __m512 g0 = group4(base, offset, weight, k, _mm512_loadu_ps(pk), spread, ones), g1 = group4(base, offset, weight, k + 4, _mm512_loadu_ps(pk + 12), spread, ones);
-      const __m512 g2 = group4(base, offset, weight, k + 8, _mm512_loadu_ps(pk + 24), spread, ones), g3 = group4(base, offset, weight, k + 12, _mm512_loadu_ps(pk + 36), spread, ones);
+      const __m512 g0 = group4(base, offset, weight, k, _mm512_loadu_ps(pk), spread, ones);
+      const __m512 g1 = group4(base, offset, weight, k + 4, _mm512_loadu_ps(pk + 12), spread, ones);
+      const __m512 g2 = group4(base, offset, weight, k + 8, _mm512_loadu_ps(pk + 24), spread, ones);
+      const __m512 g3 = group4(base, offset, weight, k + 12, _mm512_loadu_ps(pk + 36), spread, ones);
       float* ok = out + 3 * (i + k);
       _mm512_storeu_ps(ok, _mm512_permutex2var_ps(g0, pack[0], g1));
       _mm512_storeu_ps(ok + 16, _mm512_permutex2var_ps(g1, pack[1], g2));
