@@ -163,6 +163,13 @@ TEST(Skinning, PolishKeepsTheBonesAndTheSkeleton) {
     return b;
   };
   for (size_t i = 0; i < r->rig.vertex_count(); ++i) EXPECT_EQ(bones_of(r->rig, i), bones_of(plain->rig, i)) << "vertex " << i;
+  // The progress callback reports it, and can stop it.
+  o.polish_iterations = EncodeOptions{}.polish_iterations;
+  int polish_calls = 0;
+  auto stopped = encode(a, o, [&](std::string_view stage, double) { return stage != "polish" || ++polish_calls < 2; });
+  ASSERT_FALSE(stopped);
+  EXPECT_NE(stopped.message().find("polish cancelled"), std::string::npos) << stopped.message();
+  EXPECT_EQ(polish_calls, 2);
   o.polish_iterations = -1;
   EXPECT_FALSE(encode(a, o));
 }
