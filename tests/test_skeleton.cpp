@@ -95,14 +95,17 @@ TEST(SkeletonData, CesiumManRecoversTheTrueTree) {
 
 TEST(SkeletonData, FoxEveryClip) {
   OSSIFY_REQUIRE_DATA(path, "gltf-Fox/Fox.glb", false);
-  // Clips exercise different joints. Measured: Survey 67% / 6.6% (the fox mostly stands, so
-  // many of its bones barely move and their joints are ill-determined), Walk 93% / 2.3%,
-  // Run 94% / 1.4%; these bounds guard that.
+  // Clips exercise different joints. Measured: Survey 47% / 8.2% (the fox mostly stands, so
+  // many of its bones barely move and their joints are ill-determined), Walk 93% / 2.7%,
+  // Run 94% / 1.4%; these bounds guard that. Survey measured 60% / 6.4% while the locality
+  // rounds stopped at 8 with weights still breaking the rule: its refinement then gave up after
+  // 13 iterations at erms 0.217, and now runs on to 0.073. On this clip a closer fit has always
+  // cost tree edges (re-seeding and support steps did the same).
   struct Floor {
     const char* clip;
     double edges, joint_error;
   };
-  for (const Floor& floor : {Floor{"0", 0.6, 0.08}, Floor{"1", 0.9, 0.03}, Floor{"2", 0.9, 0.02}}) {
+  for (const Floor& floor : {Floor{"0", 0.45, 0.09}, Floor{"1", 0.9, 0.03}, Floor{"2", 0.9, 0.02}}) {
     const char* clip = floor.clip;
     auto a = load_fox_clip(path, clip);
     ASSERT_TRUE(a) << a.message();
@@ -114,14 +117,13 @@ TEST(SkeletonData, FoxEveryClip) {
   }
 }
 
-// Support steps fit the Fox's clips much closer, at a cost to the skeleton that keeps them off
-// by default. Measured at 24 bones, erms without / with 2 support steps (60 iterations): Survey
-// 0.320 / 0.189, Walk 0.267 / 0.188, Run 0.191 / 0.162 before the default polish (with it on both
-// sides, Survey 0.229 / 0.173); Survey's tree 60% / 47% of the true
-// edges, Run's mean joint error 1.4% / 3.1%.
+// Support steps fit the Fox's walk closer, at a cost to the skeleton that keeps them off by
+// default. Measured at 24 bones, erms without / with 2 support steps (60 iterations), the polish
+// on both sides: Walk 0.248 / 0.178, Run 0.180 / 0.158; Run's mean joint error 1.4% / 3.1%.
+// Survey (0.073 / 0.105) no longer gains since its default refinement runs to the end.
 TEST(SkeletonData, FoxSupportStepsFitCloser) {
   OSSIFY_REQUIRE_DATA(path, "gltf-Fox/Fox.glb", false);
-  auto a = load_fox_clip(path, "0");
+  auto a = load_fox_clip(path, "1");
   ASSERT_TRUE(a) << a.message();
   encoder::EncodeOptions o;
   o.bones = 24;
@@ -130,7 +132,7 @@ TEST(SkeletonData, FoxSupportStepsFitCloser) {
   o.refine_iterations = 60;
   auto closer = encoder::encode(*a, o);
   ASSERT_TRUE(plain && closer);
-  std::printf("Fox Survey, 24 bones: erms %.3f, with 2 support steps %.3f\n", plain->metrics.erms, closer->metrics.erms);
+  std::printf("Fox Walk, 24 bones: erms %.3f, with 2 support steps %.3f\n", plain->metrics.erms, closer->metrics.erms);
   EXPECT_LT(closer->metrics.erms, 0.8 * plain->metrics.erms);
 }
 
@@ -139,8 +141,9 @@ TEST(SkeletonData, FoxSupportStepsFitCloser) {
 // hundreds of diagonals. The attached joints depend on the refined rig to its last bits (changing
 // only the rounding of the transform step moved the 24-bone figure from 3.5% to 6.5%, while
 // 23, 25 and 27 bones measured 5.3%, 6.0% and 5.9% before that change), so the bounds hold over
-// three bone counts, not at one. Measured at 22 / 24 / 26 bones: 13 of 14 edges each, mean joint
-// error 4.0% / 6.5% / 5.7%, max 9.1% / 27.8% / 12.4% of the diagonal.
+// three bone counts, not at one. Measured at 22 / 24 / 26 bones: 12 / 13 / 13 of 14 edges, mean
+// joint error 3.4% / 7.2% / 4.4%, max 9.2% / 27.8% / 12.5% of the diagonal (13 edges at 22 bones
+// while the locality rounds could stop with weights breaking the rule).
 TEST(SkeletonData, FoxWalkWithAttachedJoints) {
   OSSIFY_REQUIRE_DATA(path, "gltf-Fox/Fox.glb", false);
   auto a = load_fox_clip(path, "1");
@@ -150,7 +153,7 @@ TEST(SkeletonData, FoxWalkWithAttachedJoints) {
   for (int bones : {22, 24, 26}) {
     const std::string label = "Fox Walk, joints attached, at " + std::to_string(bones);
     const SkeletonComparison c = encode_and_compare(*a, truth, bones, "Fox Walk, joints attached", nullptr, true);
-    EXPECT_GE(c.edge_recovery, 0.9) << label;
+    EXPECT_GE(c.edge_recovery, 0.85) << label;
     EXPECT_LE(c.mean_joint_error, 0.08) << label;
     EXPECT_LE(c.max_joint_error, 0.35) << label;  // the old failure was hundreds of diagonals
     mean_of_means += c.mean_joint_error / 3;

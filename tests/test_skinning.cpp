@@ -4,6 +4,8 @@
 #include <set>
 
 #include "ossify/encoder/encode.h"
+#include "ossify/encoder/face_clustering.h"
+#include "ossify/encoder/refinement.h"
 #include "ossify/encoder/skin_weights.h"
 #include "ossify/formats/load_animation.h"
 #include "ossify/formats/rig_pose.h"
@@ -707,6 +709,71 @@ TEST(SkinningData, HorseGallopAtThirtyBonesBeatsDemBones) {
   EXPECT_LT(std::sqrt(off2 / diag2), 0.1);
   EXPECT_GE(subtrees.size(), 2u);
   expect_joints_inside_rest_box(r->rig);
+}
+
+// The locality rule checked from its definition, one bone at a time: every weight on bone j sits
+// on a vertex joined to one of j's triangles (by `labels`) through vertices that all carry j.
+// Returns how many (vertex, bone) weights break it.
+size_t weights_breaking_locality(const MeshAnimation& a, const std::vector<uint32_t>& labels, size_t J, const SkinWeights& skin) {
+  const size_t V = a.vertex_count();
+  std::vector<std::set<uint32_t>> next(V);
+  for (size_t f = 0; f < a.triangle_count(); ++f)
+    for (int m = 0; m < 3; ++m)
+      for (int n = 0; n < 3; ++n)
+        if (m != n) next[a.triangles[3 * f + size_t(m)]].insert(a.triangles[3 * f + size_t(n)]);
+  auto carries = [&](size_t i, size_t j) {
+    for (int s = 0; s < 4; ++s)
+      if (skin.weights[4 * i + size_t(s)] > 0 && skin.bones[4 * i + size_t(s)] == j) return true;
+    return false;
+  };
+  size_t broken = 0;
+  for (size_t j = 0; j < J; ++j) {
+    std::vector<char> reached(V, 0);
+    std::vector<size_t> stack;
+    for (size_t f = 0; f < a.triangle_count(); ++f)
+      for (int m = 0; m < 3 && labels[f] == j; ++m) {
+        const size_t i = a.triangles[3 * f + size_t(m)];
+        if (!reached[i] && carries(i, j)) reached[i] = 1, stack.push_back(i);
+      }
+    while (!stack.empty()) {
+      const size_t u = stack.back();
+      stack.pop_back();
+      for (uint32_t v : next[u])
+        if (!reached[v] && carries(v, j)) reached[v] = 1, stack.push_back(v);
+    }
+    for (size_t i = 0; i < V; ++i) broken += carries(i, j) && !reached[i];
+  }
+  return broken;
+}
+
+// The weight step on a real mesh, from the clustering's bones and again after a few refinement
+// iterations (from the previous weights, as the refinement calls it), at 30 bones and at 80 (more
+// than one 64-bit word of bones per vertex): it takes several locality rounds, and its result
+// meets the rule everywhere.
+TEST(SkinningData, HorseGallopWeightsMeetTheLocalityRule) {
+  OSSIFY_REQUIRE_DATA(dir, "horse-gallop", true);
+  auto a = load_mesh_animation(dir);
+  ASSERT_TRUE(a) << a.message();
+  for (size_t J : {size_t(30), size_t(80)}) {
+    auto c = cluster_faces(*a, {.target_clusters = int(J)});
+    ASSERT_TRUE(c) << c.message();
+    std::vector<uint32_t> labels = c->labels;
+    std::vector<RigidTransform> tr = c->transforms;
+    SkinningOptions so;
+    SkinWeights skin = solve_skin_weights(*a, labels, J, tr, so);
+    std::printf("horse-gallop %zu bones: %d locality rounds, %zu weights dropped\n", J, skin.locality_rounds, skin.locality_dropped);
+    EXPECT_GE(skin.locality_rounds, 2) << J << " bones";
+    EXPECT_LT(skin.locality_rounds, 32) << "converged";
+    EXPECT_EQ(weights_breaking_locality(*a, labels, J, skin), 0u) << J << " bones";
+    RefineOptions ro;
+    ro.max_iterations = 3;
+    ASSERT_TRUE(refine_rig(*a, labels, J, tr, skin, ro));
+    const SkinWeights again = solve_skin_weights(*a, labels, J, tr, so, &skin);
+    std::printf("  after 3 iterations: %d locality rounds, %zu weights dropped\n", again.locality_rounds, again.locality_dropped);
+    EXPECT_GE(again.locality_rounds, 2) << J << " bones";
+    EXPECT_LT(again.locality_rounds, 32) << "converged";
+    EXPECT_EQ(weights_breaking_locality(*a, labels, J, again), 0u) << J << " bones";
+  }
 }
 
 TEST(SkinningData, HorseGallopWithAttachedJoints) {

@@ -513,21 +513,50 @@ SkinWeights solve_skin_weights(const MeshAnimation& a, const std::vector<uint32_
   // only when its set grows (at most 4 times), so a round costs a few passes over the edges.
   // The result is the unique least fixed point, whatever the visiting order.
   const size_t W = (J + 63) / 64;
-  std::vector<uint64_t> own_set(V * W, 0), carried(V * W), valid(V * W);
+  constexpr int kMaxLocalityRounds = 32;
+  std::vector<uint64_t> own_set(V * W, 0), carried(V * W, 0), valid(V * W), lost(W, 0);
   for (size_t i = 0; i < V; ++i)
     for (uint32_t j : topo.vertex_bones(i)) own_set[i * W + j / 64] |= uint64_t(1) << (j % 64);
-  std::vector<uint32_t> queue;
-  std::vector<char> queued(V);
-  for (int round = 0; round < 8; ++round) {
-    std::fill(carried.begin(), carried.end(), 0);
-    for (size_t x = 0; x < 4 * V; ++x)
-      if (s.weights[x] > 0) carried[(x / 4) * W + s.bones[x] / 64] |= uint64_t(1) << (s.bones[x] % 64);
+  for (size_t x = 0; x < 4 * V; ++x)
+    if (s.weights[x] > 0) carried[(x / 4) * W + s.bones[x] / 64] |= uint64_t(1) << (s.bones[x] % 64);
+  std::vector<uint64_t> now(W);
+  std::vector<uint32_t> queue, redo;
+  std::vector<char> queued(V, 0);
+  auto push = [&](uint32_t i) {
+    if (!queued[i]) queued[i] = 1, queue.push_back(i);
+  };
+  for (int round = 0;; ++round) {
     queue.clear();
-    for (size_t i = 0; i < V; ++i) {
-      bool any = false;
-      for (size_t q = 0; q < W; ++q) any |= (valid[i * W + q] = carried[i * W + q] & own_set[i * W + q]) != 0;
-      queued[i] = any;
-      if (any) queue.push_back(uint32_t(i));
+    if (round == 0) {
+      for (size_t i = 0; i < V; ++i) {
+        bool any = false;
+        for (size_t q = 0; q < W; ++q) any |= (valid[i * W + q] = carried[i * W + q] & own_set[i * W + q]) != 0;
+        if (any) push(uint32_t(i));
+      }
+    } else {
+      // After a round only the re-solved vertices carry other bones, so the last fixed point is
+      // repaired instead of rebuilt, to the same result. A bone that some vertex stopped carrying
+      // where it was valid (`lost`) may have lost a bridge: it floods again from its seeds. Any
+      // other valid bit stays valid (its path of carriers is intact), and new bits can only
+      // spread from the re-solved vertices or into them from their neighbours.
+      bool any_lost = false;
+      for (size_t q = 0; q < W; ++q) any_lost |= lost[q] != 0;
+      if (any_lost)
+        for (size_t i = 0; i < V; ++i) {
+          bool seeded = false;
+          for (size_t q = 0; q < W; ++q) {
+            const uint64_t seeds = carried[i * W + q] & own_set[i * W + q] & lost[q];
+            valid[i * W + q] = (valid[i * W + q] & ~lost[q]) | seeds;
+            seeded |= seeds != 0;
+          }
+          if (seeded) push(uint32_t(i));
+        }
+      for (uint32_t i : redo) {
+        for (size_t q = 0; q < W; ++q)
+          valid[i * W + q] = (valid[i * W + q] & carried[i * W + q]) | (carried[i * W + q] & own_set[i * W + q]);
+        push(i);
+        for (uint32_t n = nbr_begin[i]; n < nbr_begin[i + 1]; ++n) push(nbr[n]);
+      }
     }
     for (size_t head = 0; head < queue.size(); ++head) {
       const uint32_t u = queue[head];
@@ -540,10 +569,10 @@ SkinWeights solve_skin_weights(const MeshAnimation& a, const std::vector<uint32_
           valid[v * W + q] |= add;
           grew |= add != 0;
         }
-        if (grew && !queued[v]) queued[v] = 1, queue.push_back(v);
+        if (grew) push(v);
       }
     }
-    std::vector<uint32_t> redo;
+    redo.clear();
     for (size_t i = 0; i < V; ++i) {
       bool any = false;
       for (uint32_t x = uint32_t(4 * i); x < 4 * i + 4; ++x) {
@@ -558,8 +587,37 @@ SkinWeights solve_skin_weights(const MeshAnimation& a, const std::vector<uint32_
       if (any) redo.push_back(uint32_t(i));
     }
     if (redo.empty()) break;
+    if (round == kMaxLocalityRounds) {
+      // Each round bans at least one more (vertex, bone) pair, so the rounds end, but not always
+      // soon. Past the cap, the invalid weights are dropped and the rest rescaled: a vertex keeps
+      // every valid bone, so no other vertex loses a path, and the result meets the rule.
+      for (uint32_t i : redo) {
+        uint16_t* b = &s.bones[4 * size_t(i)];
+        double* w = &s.weights[4 * size_t(i)];
+        int kept = 0;
+        double sum = 0;
+        for (int x = 0; x < 4; ++x)
+          if (w[x] > 0 && (valid[size_t(i) * W + b[x] / 64] >> (b[x] % 64) & 1)) b[kept] = b[x], w[kept] = w[x], sum += w[x], ++kept;
+        for (int x = 0; x < kept; ++x) w[x] /= sum;
+        if (kept == 0) {  // its own bone: always valid where carried
+          const auto own = topo.vertex_bones(i);
+          b[0] = uint16_t(own.empty() ? 0 : own[0]), w[0] = 1, kept = 1;
+        }
+        for (int x = kept; x < 4; ++x) b[x] = 0, w[x] = 0;
+      }
+      break;
+    }
     s.locality_rounds = round + 1;
     solve_range(redo);
+    std::fill(lost.begin(), lost.end(), 0);
+    for (uint32_t i : redo) {
+      uint64_t* c = &carried[size_t(i) * W];
+      const uint64_t* was_valid = &valid[size_t(i) * W];
+      std::fill(now.begin(), now.end(), 0);
+      for (size_t x = 4 * size_t(i); x < 4 * size_t(i) + 4; ++x)
+        if (s.weights[x] > 0) now[s.bones[x] / 64] |= uint64_t(1) << (s.bones[x] % 64);
+      for (size_t q = 0; q < W; ++q) lost[q] |= c[q] & ~now[q] & was_valid[q], c[q] = now[q];
+    }
   }
   return s;
 }
