@@ -1,4 +1,5 @@
 #include <Eigen/Geometry>
+#include <cstring>
 #include <numeric>
 #include <random>
 #include <set>
@@ -10,6 +11,7 @@
 #include "ossify/formats/load_animation.h"
 #include "ossify/formats/rig_pose.h"
 #include "../encoder/src/row_product.h"
+#include "../encoder/src/small_ldlt.h"
 #include "synthetic.h"
 #include "ossify/formats/rig_file.h"
 #include "ossify/formats/rig_reconstruction.h"
@@ -284,6 +286,41 @@ TEST(Skinning, DeterministicAtAnyThreadCount) {
 
 // The weight solver's H = P Q, whichever vector loop this CPU runs, against a plain triple loop,
 // at row counts around its 4-row blocks and column counts around its 8- and 16-column blocks.
+// The weight solver's own small LDLT against Eigen's, bit for bit, on the systems it meets:
+// well and badly conditioned, singular (bones that move alike), zero, indefinite, and right-hand
+// sides with zeros (which Eigen's forward sweep skips).
+TEST(SmallLdlt, SolvesAsEigenDoesBitForBit) {
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<double> u(-1, 1);
+  using Small = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, 32, 32>;
+  using SmallVec = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, 32, 1>;
+  size_t checked = 0;
+  for (size_t m = 1; m <= 3; ++m)
+    for (int kind = 0; kind < 6; ++kind)
+      for (int trial = 0; trial < 200; ++trial) {
+        Eigen::MatrixXd B(m, m);
+        for (Eigen::Index x = 0; x < B.size(); ++x) B.data()[x] = u(rng);
+        Small K = B * B.transpose();
+        const double scale = std::pow(10.0, 12 * u(rng));
+        if (kind == 1) K.col(0) = K.col(m - 1), K.row(0) = K.row(m - 1);  // two equal unknowns
+        if (kind == 2) K.setZero();
+        if (kind == 3) K -= 0.5 * Small::Identity(Eigen::Index(m), Eigen::Index(m));  // indefinite
+        if (kind == 4) K.diagonal() *= 1e-9;
+        K *= scale;
+        SmallVec b(m);
+        for (size_t x = 0; x < m; ++x) b(Eigen::Index(x)) = kind == 5 && x % 2 == 0 ? 0.0 : u(rng) * scale;
+        double k[3][3] = {}, y[3] = {};
+        for (size_t r = 0; r < m; ++r)
+          for (size_t c = 0; c <= r; ++c) k[r][c] = K(Eigen::Index(r), Eigen::Index(c));
+        detail::ldlt_solve_upto3(k, b.data(), m, y);
+        const SmallVec expected = K.ldlt().solve(b);
+        ASSERT_EQ(std::memcmp(y, expected.data(), m * sizeof(double)), 0)
+            << "m " << m << " kind " << kind << " trial " << trial << ": " << y[0] << " vs " << expected(0);
+        ++checked;
+      }
+  EXPECT_EQ(checked, 3u * 6u * 200u);
+}
+
 TEST(RowProduct, MatchesAPlainProductAtEveryBlockEdge) {
   std::mt19937 rng(7);
   std::uniform_real_distribution<double> u(-1, 1);

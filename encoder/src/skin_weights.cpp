@@ -8,6 +8,7 @@
 
 #include "parallel.h"
 #include "row_product.h"
+#include "small_ldlt.h"
 #include "transform_math.h"
 
 namespace ossify::encoder {
@@ -57,10 +58,24 @@ void simplex_solve_scaled(const double* G, const double* h, size_t n, const char
   for (int iter = 0; iter < 100; ++iter) {
     if (p == 1) {
       z[0] = 1;
-    } else {
+    } else if (p <= 4) {
       // Eliminate the constraint with the last free index r: w = e_r + Z y, Z = [I; −1ᵀ]. The
       // reduced Hessian ZᵀGZ stays well scaled when bones move alike (a KKT or Schur-complement
       // solve would cancel two huge terms there), and the ridge picks one of the equal fits.
+      const size_t r = P[p - 1];
+      double k[3][3], rhs[3], y[3];
+      for (size_t x = 0; x + 1 < p; ++x) {
+        const size_t ax = P[x];
+        for (size_t c = 0; c <= x; ++c) k[x][c] = G[ax * n + P[c]] - G[ax * n + r] - G[r * n + P[c]] + G[r * n + r];
+        k[x][x] += 2 * ridge;
+        rhs[x] = (h[ax] - G[ax * n + r]) - (h[r] - G[r * n + r]);
+      }
+      detail::ldlt_solve_upto3(k, rhs, p - 1, y);
+      double rest = 1;
+      for (size_t x = 0; x + 1 < p; ++x) z[x] = y[x], rest -= z[x];
+      z[p - 1] = rest;
+    } else {
+      // The same on more free indices, with Eigen's LDLT.
       const size_t r = P[p - 1];
       const Eigen::Index m = Eigen::Index(p - 1);
       SmallMatrix K(m, m);
