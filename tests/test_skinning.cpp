@@ -321,6 +321,75 @@ TEST(SmallLdlt, SolvesAsEigenDoesBitForBit) {
   EXPECT_EQ(checked, 3u * 6u * 200u);
 }
 
+// The refinement's error, whichever loop evaluates it (four frames per register where the CPU
+// has AVX2, the last frames one by one), is the definition summed in its order, bit for bit:
+// frame by frame over the vertices in index order, then over the frames.
+TEST(SkinningError, IsTheDefinitionBitForBitAtAnyFrameCount) {
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<double> u(-1, 1);
+  for (int frames : {1, 3, 4, 7, 9}) {
+    // Random rest positions, and frames close to what the rig makes of them (set below): the
+    // residuals are then small against the positions, so a change in the last bits of any sum
+    // shows in the total.
+    MeshAnimation a;
+    const size_t V = 61, F = size_t(frames), J = 5;
+    a.rest.resize(3 * V);
+    a.frames.resize(3 * V * F);
+    for (float& x : a.rest) x = float(3 * u(rng));
+    a.triangles = {0, 1, 2};
+    ASSERT_EQ(a.frame_count(), F);
+    SkinWeights skin;
+    skin.bones.assign(4 * V, 0);
+    skin.weights.assign(4 * V, 0.0);
+    for (size_t i = 0; i < V; ++i) {
+      const int n = 1 + int(i % 4);  // 1 to 4 influences, the rest zero
+      double sum = 0;
+      for (int s = 0; s < n; ++s) skin.bones[4 * i + size_t(s)] = uint16_t((i + size_t(s)) % J), sum += skin.weights[4 * i + size_t(s)] = 0.2 + std::fabs(u(rng));
+      for (int s = 0; s < n; ++s) skin.weights[4 * i + size_t(s)] /= sum;
+    }
+    std::vector<RigidTransform> tr(F * J);
+    for (RigidTransform& t : tr) {
+      Eigen::Quaterniond q(u(rng), u(rng), u(rng), u(rng));
+      q.normalize();
+      t.quat = {q.w(), q.x(), q.y(), q.z()};
+      t.translation = {u(rng), u(rng), u(rng)};
+    }
+    double expected = 0;
+    for (int pass = 0; pass < 2; ++pass)  // the rig's positions, then the error against them
+    for (size_t k = 0; k < F; ++k) {
+      double frame = 0;
+      for (size_t i = 0; i < V; ++i) {
+        double p[3] = {0, 0, 0};
+        for (int s = 0; s < 4; ++s) {
+          const double w = skin.weights[4 * i + size_t(s)];
+          if (w == 0) continue;
+          const RigidTransform& t = tr[k * J + skin.bones[4 * i + size_t(s)]];
+          const double qw = t.quat[0], qx = t.quat[1], qy = t.quat[2], qz = t.quat[3];
+          const double R[9] = {qw * qw + qx * qx - qy * qy - qz * qz, 2 * (qx * qy - qw * qz), 2 * (qx * qz + qw * qy),
+                               2 * (qx * qy + qw * qz), qw * qw - qx * qx + qy * qy - qz * qz, 2 * (qy * qz - qw * qx),
+                               2 * (qx * qz - qw * qy), 2 * (qy * qz + qw * qx), qw * qw - qx * qx - qy * qy + qz * qz};
+          for (int c = 0; c < 3; ++c)
+            p[c] += w * (R[3 * c] * double(a.rest[3 * i]) + R[3 * c + 1] * double(a.rest[3 * i + 1]) +
+                         R[3 * c + 2] * double(a.rest[3 * i + 2]) + t.translation[size_t(c)]);
+        }
+        for (int c = 0; c < 3; ++c) {
+          if (pass == 0) {
+            a.frame(k)[3 * i + size_t(c)] = float(p[c] + 1e-5 * u(rng));
+            continue;
+          }
+          const double d = p[c] - double(a.frame(k)[3 * i + size_t(c)]);
+          frame += d * d;
+        }
+      }
+      if (pass == 1) expected += frame;
+    }
+    for (int threads : {1, 2}) {
+      const double got = skinning_squared_error(a, skin, tr, J, threads);
+      EXPECT_EQ(std::memcmp(&got, &expected, sizeof(double)), 0) << frames << " frames, " << threads << " threads: " << got << " vs " << expected;
+    }
+  }
+}
+
 TEST(RowProduct, MatchesAPlainProductAtEveryBlockEdge) {
   std::mt19937 rng(7);
   std::uniform_real_distribution<double> u(-1, 1);

@@ -1,6 +1,10 @@
 #include "ossify/encoder/refinement.h"
 
+#include <immintrin.h>
+
 #include <algorithm>
+#include <climits>
+#include <cstdint>
 #include <cmath>
 #include <optional>
 
@@ -9,29 +13,99 @@
 
 namespace ossify::encoder {
 
+namespace {
+
+// Frame k's squared error, vertex by vertex in index order, as skinning_squared_error defines it.
+double frame_squared_error(const MeshAnimation& a, const SkinWeights& skin, const std::vector<RigidTransform>& tr, size_t J,
+                           size_t k, std::vector<double>& R) {
+  const size_t V = a.vertex_count();
+  for (size_t j = 0; j < J; ++j) detail::rotation_matrix(tr[k * J + j], &R[9 * j]);
+  const float* f = a.frame(k).data();
+  double e = 0;
+  for (size_t i = 0; i < V; ++i) {
+    double p[3] = {0, 0, 0};
+    for (int s = 0; s < 4; ++s) {
+      double w = skin.weights[4 * i + size_t(s)];
+      if (w == 0) continue;
+      uint16_t j = skin.bones[4 * i + size_t(s)];
+      double y[3];
+      detail::apply(&R[9 * j], tr[k * J + j], &a.rest[3 * i], y);
+      for (int c = 0; c < 3; ++c) p[c] += w * y[c];
+    }
+    for (int c = 0; c < 3; ++c) e += (p[c] - f[3 * i + size_t(c)]) * (p[c] - f[3 * i + size_t(c)]);
+  }
+  return e;
+}
+
+// Four frames at once, one per lane, with frame_squared_error's operations in its order (no
+// fused multiply-adds: the target has none), so each lane's sum is that frame's, bit for bit.
+// The lanes share every vertex's bones and weights; the matrices of the four frames are laid
+// out bone by bone, entry by entry, so each entry of a bone is one load.
+__attribute__((target("avx2"))) void four_frame_squared_errors(const MeshAnimation& a, const SkinWeights& skin,
+                                                               const std::vector<RigidTransform>& tr, size_t J, size_t k,
+                                                               std::vector<double>& M, double* out) {
+  const size_t V = a.vertex_count();
+  M.resize(J * 12 * 4);
+  for (size_t l = 0; l < 4; ++l)
+    for (size_t j = 0; j < J; ++j) {
+      double R[9];
+      detail::rotation_matrix(tr[(k + l) * J + j], R);
+      for (size_t n = 0; n < 9; ++n) M[(j * 12 + n) * 4 + l] = R[n];
+      for (size_t c = 0; c < 3; ++c) M[(j * 12 + 9 + c) * 4 + l] = tr[(k + l) * J + j].translation[c];
+    }
+  const float* f0 = a.frame(k).data();
+  const int step = int(a.rest.size());  // one frame, in floats
+  const __m128i lanes = _mm_setr_epi32(0, step, 2 * step, 3 * step);
+  __m256d e = _mm256_setzero_pd();
+  for (size_t i = 0; i < V; ++i) {
+    const __m256d v0 = _mm256_set1_pd(double(a.rest[3 * i])), v1 = _mm256_set1_pd(double(a.rest[3 * i + 1])),
+                  v2 = _mm256_set1_pd(double(a.rest[3 * i + 2]));
+    __m256d p[3] = {_mm256_setzero_pd(), _mm256_setzero_pd(), _mm256_setzero_pd()};
+    for (int s = 0; s < 4; ++s) {
+      const double w = skin.weights[4 * i + size_t(s)];
+      if (w == 0) continue;
+      const double* m = &M[size_t(skin.bones[4 * i + size_t(s)]) * 48];
+      const __m256d ws = _mm256_set1_pd(w);
+      for (int c = 0; c < 3; ++c) {
+        __m256d y = _mm256_mul_pd(_mm256_loadu_pd(m + 12 * c), v0);
+        y = _mm256_add_pd(y, _mm256_mul_pd(_mm256_loadu_pd(m + 12 * c + 4), v1));
+        y = _mm256_add_pd(y, _mm256_mul_pd(_mm256_loadu_pd(m + 12 * c + 8), v2));
+        y = _mm256_add_pd(y, _mm256_loadu_pd(m + 36 + 4 * c));
+        p[c] = _mm256_add_pd(p[c], _mm256_mul_pd(ws, y));
+      }
+    }
+    for (int c = 0; c < 3; ++c) {
+      const __m256d target = _mm256_cvtps_pd(_mm_i32gather_ps(f0 + 3 * i + size_t(c), lanes, 4));
+      const __m256d d = _mm256_sub_pd(p[c], target);
+      e = _mm256_add_pd(e, _mm256_mul_pd(d, d));
+    }
+  }
+  _mm256_storeu_pd(out, e);
+}
+
+bool has_avx2() {
+  static const bool yes = __builtin_cpu_supports("avx2");
+  return yes;
+}
+
+}  // namespace
+
 double skinning_squared_error(const MeshAnimation& a, const SkinWeights& skin, const std::vector<RigidTransform>& tr,
                               size_t J, int threads) {
-  const size_t V = a.vertex_count(), F = a.frame_count();
+  const size_t F = a.frame_count();
   std::vector<double> per_frame(F, 0.0);
-  detail::parallel_for(F, threads, [&](size_t kb, size_t ke) {
-    std::vector<double> R(9 * J);
-    for (size_t k = kb; k < ke; ++k) {
-      for (size_t j = 0; j < J; ++j) detail::rotation_matrix(tr[k * J + j], &R[9 * j]);
-      const float* f = a.frame(k).data();
-      double e = 0;
-      for (size_t i = 0; i < V; ++i) {
-        double p[3] = {0, 0, 0};
-        for (int s = 0; s < 4; ++s) {
-          double w = skin.weights[4 * i + size_t(s)];
-          if (w == 0) continue;
-          uint16_t j = skin.bones[4 * i + size_t(s)];
-          double y[3];
-          detail::apply(&R[9 * j], tr[k * J + j], &a.rest[3 * i], y);
-          for (int c = 0; c < 3; ++c) p[c] += w * y[c];
-        }
-        for (int c = 0; c < 3; ++c) e += (p[c] - f[3 * i + size_t(c)]) * (p[c] - f[3 * i + size_t(c)]);
+  // Groups of four frames (the last group may be shorter) split across the threads.
+  const bool wide = has_avx2() && a.rest.size() * 3 <= size_t(INT32_MAX);
+  detail::parallel_for((F + 3) / 4, threads, [&](size_t gb, size_t ge) {
+    std::vector<double> R(9 * J), M;
+    for (size_t k = 4 * gb; k < std::min(F, 4 * ge);) {
+      if (wide && k + 4 <= F) {
+        four_frame_squared_errors(a, skin, tr, J, k, M, &per_frame[k]);
+        k += 4;
+      } else {
+        per_frame[k] = frame_squared_error(a, skin, tr, J, k, R);
+        ++k;
       }
-      per_frame[k] = e;
     }
   }, 1);
   double total = 0;
