@@ -10,6 +10,7 @@
 #include "ossify/encoder/skin_weights.h"
 #include "ossify/formats/load_animation.h"
 #include "ossify/formats/rig_pose.h"
+#include "../encoder/src/frame_bone_sums.h"
 #include "../encoder/src/row_product.h"
 #include "../encoder/src/small_ldlt.h"
 #include "synthetic.h"
@@ -386,6 +387,45 @@ TEST(SkinningError, IsTheDefinitionBitForBitAtAnyFrameCount) {
     for (int threads : {1, 2}) {
       const double got = skinning_squared_error(a, skin, tr, J, threads);
       EXPECT_EQ(std::memcmp(&got, &expected, sizeof(double)), 0) << frames << " frames, " << threads << " threads: " << got << " vs " << expected;
+    }
+  }
+}
+
+// The transform step's frame sums, whichever loop adds them (four frames per register where the
+// CPU has AVX2, the frames past the last four one by one), are the plain sums in vertex order,
+// bit for bit, on 1 and 2 threads.
+TEST(FrameBoneSums, AreThePlainSumsBitForBitAtAnyFrameCount) {
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<double> u(-1, 1);
+  for (int frames : {1, 3, 4, 6, 9}) {
+    MeshAnimation a;
+    const size_t V = 53, F = size_t(frames), J = 6;
+    a.rest.resize(3 * V);
+    a.frames.resize(3 * V * F);
+    for (float& x : a.rest) x = float(3 * u(rng));
+    for (float& x : a.frames) x = float(3 * u(rng));
+    a.triangles = {0, 1, 2};
+    SkinWeights skin;
+    skin.bones.assign(4 * V, 0);
+    skin.weights.assign(4 * V, 0.0);
+    for (size_t i = 0; i < V; ++i)
+      for (int s = 0; s < 1 + int(i % 4); ++s)
+        skin.bones[4 * i + size_t(s)] = uint16_t((3 * i + size_t(s)) % J), skin.weights[4 * i + size_t(s)] = 0.1 + std::fabs(u(rng));
+    std::vector<double> expected(F * J * 12, 0.0);
+    for (size_t k = 0; k < F; ++k)
+      for (size_t i = 0; i < V; ++i)
+        for (int s = 0; s < 4; ++s) {
+          const double w = skin.weights[4 * i + size_t(s)];
+          if (w <= 0) continue;
+          double* d = &expected[(k * J + skin.bones[4 * i + size_t(s)]) * 12];
+          const double v[4] = {a.rest[3 * i], a.rest[3 * i + 1], a.rest[3 * i + 2], 1.0};
+          for (int c = 0; c < 3; ++c)
+            for (int x = 0; x < 4; ++x) d[4 * c + x] += w * double(a.frame(k)[3 * i + size_t(c)]) * v[x];
+        }
+    for (int threads : {1, 2}) {
+      const std::vector<double> got = detail::frame_bone_sums(a, skin, J, threads);
+      ASSERT_EQ(got.size(), expected.size());
+      EXPECT_EQ(std::memcmp(got.data(), expected.data(), got.size() * sizeof(double)), 0) << frames << " frames, " << threads << " threads";
     }
   }
 }

@@ -8,6 +8,7 @@
 #include <cmath>
 #include <optional>
 
+#include "frame_bone_sums.h"
 #include "parallel.h"
 #include "transform_math.h"
 
@@ -88,7 +89,90 @@ bool has_avx2() {
   return yes;
 }
 
+// D_jk = Σ_i w_ij v_ik ṽ_iᵀ (3x4, row-major, into D: F x J x 12) for frames k .. k+3, one frame
+// per lane: every entry adds its vertices in index order, with the scalar loop's operations
+// ((w v_ikc) ṽ_ix, no fused multiply-add), so each frame's sums are that loop's, bit for bit.
+__attribute__((target("avx2"))) void four_frame_bone_sums(const MeshAnimation& a, const SkinWeights& skin, size_t J, size_t k,
+                                                          std::vector<double>& acc, double* D) {
+  const size_t V = a.vertex_count();
+  acc.assign(J * 12 * 4, 0.0);  // entry e of bone j, frame k + l at (12 j + e) 4 + l
+  const float* f0 = a.frame(k).data();
+  const int step = int(a.rest.size());
+  const __m128i lanes = _mm_setr_epi32(0, step, 2 * step, 3 * step);
+  for (size_t i = 0; i < V; ++i) {
+    const __m256d v0 = _mm256_set1_pd(double(a.rest[3 * i])), v1 = _mm256_set1_pd(double(a.rest[3 * i + 1])),
+                  v2 = _mm256_set1_pd(double(a.rest[3 * i + 2]));
+    __m256d f[3];
+    for (int c = 0; c < 3; ++c) f[c] = _mm256_cvtps_pd(_mm_i32gather_ps(f0 + 3 * i + size_t(c), lanes, 4));
+    for (int s = 0; s < 4; ++s) {
+      const double w = skin.weights[4 * i + size_t(s)];
+      if (w <= 0) continue;
+      double* d = &acc[size_t(skin.bones[4 * i + size_t(s)]) * 48];
+      const __m256d ws = _mm256_set1_pd(w);
+      for (int c = 0; c < 3; ++c) {
+        const __m256d wp = _mm256_mul_pd(ws, f[c]);
+        double* row = d + 16 * c;
+        _mm256_storeu_pd(row, _mm256_add_pd(_mm256_loadu_pd(row), _mm256_mul_pd(wp, v0)));
+        _mm256_storeu_pd(row + 4, _mm256_add_pd(_mm256_loadu_pd(row + 4), _mm256_mul_pd(wp, v1)));
+        _mm256_storeu_pd(row + 8, _mm256_add_pd(_mm256_loadu_pd(row + 8), _mm256_mul_pd(wp, v2)));
+        _mm256_storeu_pd(row + 12, _mm256_add_pd(_mm256_loadu_pd(row + 12), wp));  // ṽ_i's 1: wp · 1 is wp
+      }
+    }
+  }
+  for (size_t l = 0; l < 4; ++l)
+    for (size_t j = 0; j < J; ++j)
+      for (size_t e = 0; e < 12; ++e) D[((k + l) * J + j) * 12 + e] = acc[(j * 12 + e) * 4 + l];
+}
+
 }  // namespace
+
+namespace detail {
+
+std::vector<double> frame_bone_sums(const MeshAnimation& a, const SkinWeights& skin, size_t J, int threads) {
+  // Threads take ranges of frames, and each slot adds (w v_ik) ⊗ ṽ_i into its
+  // bone's row. Blocks of vertices, frame by frame within a block: the frame's positions are then
+  // read in order and the block's weights and the frame's J rows stay in L1 (a vertex's frames
+  // lie a frame's size apart, and reading them vertex by vertex was bound by cache misses).
+  // Frame-major, so that each thread writes one block of memory (bone-major rows put every bone's
+  // boundary row between two threads on a shared cache line). Each entry still sums its
+  // vertices in index order.
+  const size_t V = a.vertex_count(), F = a.frame_count();
+  std::vector<double> D(F * J * 12, 0.0);
+  constexpr size_t kVertexBlock = 128;
+  auto scalar_frames = [&](size_t kb, size_t ke) {
+    for (size_t ib = 0; ib < V; ib += kVertexBlock) {
+      const size_t ie = std::min(V, ib + kVertexBlock);
+      for (size_t k = kb; k < ke; ++k) {
+        const float* f = a.frame(k).data();
+        double* Dk = &D[k * J * 12];
+        for (size_t i = ib; i < ie; ++i) {
+          const double v[4] = {a.rest[3 * i], a.rest[3 * i + 1], a.rest[3 * i + 2], 1.0};
+          for (int s = 0; s < 4; ++s) {
+            const double w = skin.weights[4 * i + size_t(s)];
+            if (w <= 0) continue;
+            double* d = &Dk[size_t(skin.bones[4 * i + size_t(s)]) * 12];
+            for (int c = 0; c < 3; ++c) {
+              const double wp = w * double(f[3 * i + size_t(c)]);
+              for (int x = 0; x < 4; ++x) d[4 * c + x] += wp * v[x];
+            }
+          }
+        }
+      }
+    }
+  };
+  // Four frames per register where the CPU has AVX2 (the same sums, see four_frame_bone_sums),
+  // the frames past the last group of four by the loop above.
+  const bool wide = has_avx2() && a.rest.size() * 3 <= size_t(INT32_MAX);
+  const size_t grouped = wide ? F / 4 * 4 : 0;
+  detail::parallel_for(grouped / 4, threads, [&](size_t gb, size_t ge) {
+    std::vector<double> acc;
+    for (size_t g = gb; g < ge; ++g) four_frame_bone_sums(a, skin, J, 4 * g, acc, D.data());
+  }, 1);
+  detail::parallel_for(F - grouped, threads, [&](size_t kb, size_t ke) { scalar_frames(grouped + kb, grouped + ke); }, 1);
+  return D;
+}
+
+}  // namespace detail
 
 double skinning_squared_error(const MeshAnimation& a, const SkinWeights& skin, const std::vector<RigidTransform>& tr,
                               size_t J, int threads) {
@@ -164,36 +248,7 @@ void update_transforms(const MeshAnimation& a, const SkinWeights& skin, size_t J
   for (size_t j = 0; j < J; ++j)
     for (size_t q = 0; q < J; ++q)
       if (q != j && shares[j * J + q]) partners[j].push_back(uint32_t(q));
-  // D (F x J x 12). Threads take ranges of frames, and each slot adds (w v_ik) ⊗ ṽ_i into its
-  // bone's row. Blocks of vertices, frame by frame within a block: the frame's positions are then
-  // read in order and the block's weights and the frame's J rows stay in L1 (a vertex's frames
-  // lie a frame's size apart, and reading them vertex by vertex was bound by cache misses).
-  // Frame-major, so that each thread writes one block of memory (bone-major rows put every bone's
-  // boundary row between two threads on a shared cache line). Each entry still sums its
-  // vertices in index order.
-  std::vector<double> D(F * J * 12, 0.0);
-  constexpr size_t kVertexBlock = 128;
-  detail::parallel_for(F, threads, [&](size_t kb, size_t ke) {
-    for (size_t ib = 0; ib < V; ib += kVertexBlock) {
-      const size_t ie = std::min(V, ib + kVertexBlock);
-      for (size_t k = kb; k < ke; ++k) {
-        const float* f = a.frame(k).data();
-        double* Dk = &D[k * J * 12];
-        for (size_t i = ib; i < ie; ++i) {
-          const double v[4] = {a.rest[3 * i], a.rest[3 * i + 1], a.rest[3 * i + 2], 1.0};
-          for (int s = 0; s < 4; ++s) {
-            const double w = skin.weights[4 * i + size_t(s)];
-            if (w <= 0) continue;
-            double* d = &Dk[size_t(skin.bones[4 * i + size_t(s)]) * 12];
-            for (int c = 0; c < 3; ++c) {
-              const double wp = w * double(f[3 * i + size_t(c)]);
-              for (int x = 0; x < 4; ++x) d[4 * c + x] += wp * v[x];
-            }
-          }
-        }
-      }
-    }
-  }, 1);
+  const std::vector<double> D = detail::frame_bone_sums(a, skin, J, threads);
   detail::parallel_for(F, threads, [&](size_t kb, size_t ke) {
     std::vector<double> T(12 * J);  // frame k's current T_jk = [R | t], row-major 3x4
     for (size_t k = kb; k < ke; ++k) {
