@@ -1,6 +1,7 @@
 #include "ossify/encoder/skin_weights.h"
 
 #include <Eigen/Dense>
+#include <immintrin.h>
 #include <algorithm>
 #include <cmath>
 #include <numeric>
@@ -259,6 +260,7 @@ struct BoneMoments {
   std::vector<double> A, B, c;                                  // J x J x 9, J x J x 3, J x J
   size_t Jp = 0;                                                // J padded for row_product
   std::vector<double> Q;                                        // 12F x Jp, row-major
+  std::vector<double> self;                                     // 13 x Jp: A_jj (9), B_jj (3), c_jj
 
   BoneMoments(const MeshAnimation& a, const std::vector<double>& R, const std::vector<RigidTransform>& tr, size_t bones,
               int threads)
@@ -289,6 +291,13 @@ struct BoneMoments {
           for (int q = 0; q < 3; ++q) Q[(12 * k + 4 * size_t(r) + size_t(q)) * Jp + j] = R[9 * (k * J + j) + 3 * size_t(r) + size_t(q)];
           Q[(12 * k + 4 * size_t(r) + 3) * Jp + j] = tr[k * J + j].translation[size_t(r)];
         }
+    // Each bone's own terms, bone-minor (13 rows of Jp), for single_fits.
+    self.assign(13 * Jp, 0.0);
+    for (size_t j = 0; j < J; ++j) {
+      for (size_t n = 0; n < 9; ++n) self[n * Jp + j] = A[9 * (j * J + j) + n];
+      for (size_t r = 0; r < 3; ++r) self[(9 + r) * Jp + j] = B[3 * (j * J + j) + r];
+      self[12 * Jp + j] = c[j * J + j];
+    }
   }
 
   double gram(size_t x, size_t y, const double v[3]) const {
@@ -300,7 +309,34 @@ struct BoneMoments {
       e += v[r] * (M[3 * r] * v[0] + M[3 * r + 1] * v[1] + M[3 * r + 2] * v[2] + bxy[r] + byx[r]);
     return e;
   }
+
+  // fit[j] = gram(j, j, v) − 2 h[j] for every bone (fit holds Jp values), the same operations in
+  // the same order, four bones per register where the CPU has AVX2 (no fused multiply-add there).
+  void single_fits(const double v[3], const double* h, double* fit) const;
 };
+
+__attribute__((target("avx2"))) void single_fits_avx2(const double* self, size_t Jp, const double v[3], const double* h,
+                                                      double* fit) {
+  const __m256d x[3] = {_mm256_set1_pd(v[0]), _mm256_set1_pd(v[1]), _mm256_set1_pd(v[2])}, two = _mm256_set1_pd(2.0);
+  for (size_t j = 0; j < Jp; j += 4) {
+    __m256d e = _mm256_loadu_pd(self + 12 * Jp + j);
+    for (size_t r = 0; r < 3; ++r) {
+      __m256d t = _mm256_mul_pd(_mm256_loadu_pd(self + (3 * r) * Jp + j), x[0]);
+      t = _mm256_add_pd(t, _mm256_mul_pd(_mm256_loadu_pd(self + (3 * r + 1) * Jp + j), x[1]));
+      t = _mm256_add_pd(t, _mm256_mul_pd(_mm256_loadu_pd(self + (3 * r + 2) * Jp + j), x[2]));
+      const __m256d b = _mm256_loadu_pd(self + (9 + r) * Jp + j);
+      t = _mm256_add_pd(_mm256_add_pd(t, b), b);
+      e = _mm256_add_pd(e, _mm256_mul_pd(x[r], t));
+    }
+    _mm256_storeu_pd(fit + j, _mm256_sub_pd(e, _mm256_mul_pd(two, _mm256_loadu_pd(h + j))));
+  }
+}
+
+void BoneMoments::single_fits(const double v[3], const double* h, double* fit) const {
+  static const bool avx2 = __builtin_cpu_supports("avx2");
+  if (avx2 && Jp % 4 == 0) return single_fits_avx2(self.data(), Jp, v, h, fit);
+  for (size_t j = 0; j < J; ++j) fit[j] = gram(j, j, v) - 2 * h[j];
+}
 
 // Σ_k ‖Σ_s w_s (R_jk v_i + t_jk) − v_ik‖² − Σ_k ‖v_ik‖² of one vertex's 4 slots: the error up to a
 // constant of the vertex, enough to compare two weight sets.
@@ -319,7 +355,7 @@ double vertex_objective(const BoneMoments& mo, const double v[3], const double* 
 // Per-thread buffers of the vertex solves, so the loop allocates only when a vertex has more
 // candidates than any before it.
 struct VertexScratch {
-  std::vector<double> G, h, w, trial_w, best_w, P;
+  std::vector<double> G, h, w, trial_w, best_w, P, single;
   std::vector<char> allowed;
   std::vector<size_t> support, pool, order;
   std::vector<std::pair<double, uint32_t>> fit;
@@ -430,8 +466,10 @@ SkinWeights solve_skin_weights(const MeshAnimation& a, const std::vector<uint32_
     for (uint32_t b : own) c.insert(c.end(), topo.bone_neighbours[b].begin(), topo.bone_neighbours[b].end());
     if (o.extra_best_fit > 0 && J > 1) {
       sc.fit.resize(J);
+      sc.single.resize(mo.Jp);
       const double v[3] = {a.rest[3 * i], a.rest[3 * i + 1], a.rest[3 * i + 2]};
-      for (size_t j = 0; j < J; ++j) sc.fit[j] = {mo.gram(j, j, v) - 2 * hrow[j], uint32_t(j)};
+      mo.single_fits(v, hrow, sc.single.data());
+      for (size_t j = 0; j < J; ++j) sc.fit[j] = {sc.single[j], uint32_t(j)};
       size_t extra = std::min<size_t>(size_t(o.extra_best_fit), J);
       std::partial_sort(sc.fit.begin(), sc.fit.begin() + long(extra), sc.fit.end());
       for (size_t e = 0; e < extra; ++e) c.push_back(sc.fit[e].second);
