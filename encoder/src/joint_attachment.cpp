@@ -385,7 +385,7 @@ Status alternate_attached(const MeshAnimation& a, std::vector<uint32_t>& labels,
       if (!(skinning_squared_error(a, skin, tr, J, threads) <= e0)) s.joints = joints_before, tr = before;
     }
     next = skinning_squared_error(a, skin, tr, J, threads);
-    std::vector<uint32_t> lab = so.enforce_locality ? relabel_triangles(a, skin, J, labels) : labels;
+    std::vector<uint32_t> lab = so.enforce_locality ? relabel_triangles(a, skin, J, labels, threads) : labels;
     SkinWeights next_skin = solve_skin_weights(a, lab, J, tr, so, &skin);
     const double with_weights = skinning_squared_error(a, next_skin, tr, J, threads);
     if (with_weights <= next) {

@@ -284,33 +284,35 @@ void update_transforms(const MeshAnimation& a, const SkinWeights& skin, size_t J
 // rule's seeds follow the bones as the refinement moves them. A bone that would lose every
 // triangle keeps its old ones: with no seeds, locality would strip all of its weights.
 std::vector<uint32_t> relabel_triangles(const MeshAnimation& a, const SkinWeights& skin, size_t J,
-                                        const std::vector<uint32_t>& old) {
+                                        const std::vector<uint32_t>& old, int threads) {
   const size_t T = a.triangle_count();
   std::vector<uint32_t> lab(T);
-  std::vector<size_t> count(J, 0);
-  for (size_t f = 0; f < T; ++f) {
-    uint16_t b[12];
-    double w[12];
-    int n = 0;
-    for (int m = 0; m < 3; ++m) {
-      size_t v = a.triangles[3 * f + size_t(m)];
-      for (int s = 0; s < 4; ++s) {
-        double x = skin.weights[4 * v + size_t(s)];
-        if (x <= 0) continue;
-        uint16_t j = skin.bones[4 * v + size_t(s)];
-        int at = 0;
-        while (at < n && b[at] != j) ++at;
-        if (at == n) b[n] = j, w[n] = 0, ++n;
-        w[at] += x;
+  detail::parallel_for(T, threads, [&](size_t fb, size_t fe) {
+    for (size_t f = fb; f < fe; ++f) {
+      uint16_t b[12];
+      double w[12];
+      int n = 0;
+      for (int m = 0; m < 3; ++m) {
+        size_t v = a.triangles[3 * f + size_t(m)];
+        for (int s = 0; s < 4; ++s) {
+          double x = skin.weights[4 * v + size_t(s)];
+          if (x <= 0) continue;
+          uint16_t j = skin.bones[4 * v + size_t(s)];
+          int at = 0;
+          while (at < n && b[at] != j) ++at;
+          if (at == n) b[n] = j, w[n] = 0, ++n;
+          w[at] += x;
+        }
       }
+      uint32_t best = old[f];
+      double most = -1;
+      for (int c = 0; c < n; ++c)
+        if (w[c] > most || (w[c] == most && b[c] < best)) most = w[c], best = b[c];
+      lab[f] = best;
     }
-    uint32_t best = old[f];
-    double most = -1;
-    for (int c = 0; c < n; ++c)
-      if (w[c] > most || (w[c] == most && b[c] < best)) most = w[c], best = b[c];
-    lab[f] = best;
-    ++count[best];
-  }
+  }, 1024);
+  std::vector<size_t> count(J, 0);
+  for (size_t f = 0; f < T; ++f) ++count[lab[f]];
   for (size_t f = 0; f < T; ++f)
     if (count[old[f]] == 0) lab[f] = old[f];
   return lab;
@@ -363,7 +365,7 @@ Result<int> alternate(const MeshAnimation& a, std::vector<uint32_t>& labels, siz
       current = next;
       continue;
     }
-    std::vector<uint32_t> lab = so.enforce_locality ? relabel_triangles(a, skin, J, labels) : labels;
+    std::vector<uint32_t> lab = so.enforce_locality ? relabel_triangles(a, skin, J, labels, threads) : labels;
     SkinWeights next_skin = solve_skin_weights(a, lab, J, tr, so, &skin);
     double next = skinning_squared_error(a, next_skin, tr, J, threads);
     if (!(next <= current) && so.enforce_locality) {

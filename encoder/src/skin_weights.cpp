@@ -548,13 +548,20 @@ SkinWeights solve_skin_weights(const MeshAnimation& a, const std::vector<uint32_
                        w = a.triangles[3 * f + size_t((m + 2) % 3)];
         nbr[fill[u]++] = v, nbr[fill[u]++] = w;
       }
+    // Each vertex's list sorted and made unique in place, in parallel; then packed in order.
+    std::vector<uint32_t> kept(V);
+    detail::parallel_for(V, o.threads, [&](size_t b, size_t e) {
+      for (size_t i = b; i < e; ++i) {
+        auto first = nbr.begin() + at[i], last = nbr.begin() + at[i + 1];
+        std::sort(first, last);
+        last = std::remove(first, std::unique(first, last), uint32_t(i));
+        kept[i] = uint32_t(last - first);
+      }
+    }, 1024);
     uint32_t out = 0;
     for (size_t i = 0; i < V; ++i) {
-      auto first = nbr.begin() + at[i], last = nbr.begin() + at[i + 1];
-      std::sort(first, last);
-      last = std::unique(first, last);
-      for (auto x = first; x != last; ++x)
-        if (*x != i) nbr[out++] = *x;
+      if (out != at[i]) std::copy(nbr.begin() + at[i], nbr.begin() + at[i] + kept[i], nbr.begin() + out);  // out < at[i]
+      out += kept[i];
       nbr_begin[i + 1] = out;
     }
     nbr.resize(out);

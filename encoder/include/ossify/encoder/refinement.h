@@ -83,8 +83,9 @@ Result<PolishReport> polish_rig(const MeshAnimation& animation, size_t bone_coun
                                 const ProgressFn& progress = {});
 
 // Each triangle goes to the bone with the most weight over its three vertices; a bone that would
-// lose every triangle keeps its old ones (`labels`, T). The locality rule's seeds.
+// lose every triangle keeps its old ones (`labels`, T). The locality rule's seeds. The result
+// does not depend on `threads` (0: all cores).
 std::vector<uint32_t> relabel_triangles(const MeshAnimation& animation, const SkinWeights& skin, size_t bone_count,
-                                        const std::vector<uint32_t>& labels);
+                                        const std::vector<uint32_t>& labels, int threads = 0);
 
 }  // namespace ossify::encoder
