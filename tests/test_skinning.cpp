@@ -322,6 +322,34 @@ TEST(SmallLdlt, SolvesAsEigenDoesBitForBit) {
   EXPECT_EQ(checked, 3u * 6u * 200u);
 }
 
+// V random rest positions and F frames of random positions in [-3, 3]³ (one triangle, which the
+// bit-for-bit tests below do not read), and a skin of 1 + i % 4 influences on vertex i over J
+// bones, weights positive and summing to 1.
+MeshAnimation random_animation(std::mt19937& rng, size_t V, size_t F) {
+  std::uniform_real_distribution<double> u(-3, 3);
+  MeshAnimation a;
+  a.rest = std::vector<float>(3 * V);
+  a.frames = std::vector<float>(3 * V * F);
+  for (float& x : a.rest) x = float(u(rng));
+  for (float& x : a.frames) x = float(u(rng));
+  a.triangles = {0, 1, 2};
+  return a;
+}
+
+SkinWeights random_skin(std::mt19937& rng, size_t V, size_t J) {
+  std::uniform_real_distribution<double> u(0.2, 1.2);
+  SkinWeights skin;
+  skin.bones.assign(4 * V, 0);
+  skin.weights.assign(4 * V, 0.0);
+  for (size_t i = 0; i < V; ++i) {
+    const int n = 1 + int(i % 4);
+    double sum = 0;
+    for (int s = 0; s < n; ++s) skin.bones[4 * i + size_t(s)] = uint16_t((i + size_t(s)) % J), sum += skin.weights[4 * i + size_t(s)] = u(rng);
+    for (int s = 0; s < n; ++s) skin.weights[4 * i + size_t(s)] /= sum;
+  }
+  return skin;
+}
+
 // The refinement's error, whichever loop evaluates it (four frames per register where the CPU
 // has AVX2, the last frames one by one), is the definition summed in its order, bit for bit:
 // frame by frame over the vertices in index order, then over the frames.
@@ -329,25 +357,11 @@ TEST(SkinningError, IsTheDefinitionBitForBitAtAnyFrameCount) {
   std::mt19937 rng(11);
   std::uniform_real_distribution<double> u(-1, 1);
   for (int frames : {1, 3, 4, 7, 9}) {
-    // Random rest positions, and frames close to what the rig makes of them (set below): the
-    // residuals are then small against the positions, so a change in the last bits of any sum
-    // shows in the total.
-    MeshAnimation a;
+    // Frames close to what the rig makes of the rest positions (set below): the residuals are
+    // then small against the positions, so a change in the last bits of any sum shows in the total.
     const size_t V = 61, F = size_t(frames), J = 5;
-    a.rest.resize(3 * V);
-    a.frames.resize(3 * V * F);
-    for (float& x : a.rest) x = float(3 * u(rng));
-    a.triangles = {0, 1, 2};
-    ASSERT_EQ(a.frame_count(), F);
-    SkinWeights skin;
-    skin.bones.assign(4 * V, 0);
-    skin.weights.assign(4 * V, 0.0);
-    for (size_t i = 0; i < V; ++i) {
-      const int n = 1 + int(i % 4);  // 1 to 4 influences, the rest zero
-      double sum = 0;
-      for (int s = 0; s < n; ++s) skin.bones[4 * i + size_t(s)] = uint16_t((i + size_t(s)) % J), sum += skin.weights[4 * i + size_t(s)] = 0.2 + std::fabs(u(rng));
-      for (int s = 0; s < n; ++s) skin.weights[4 * i + size_t(s)] /= sum;
-    }
+    MeshAnimation a = random_animation(rng, V, F);
+    const SkinWeights skin = random_skin(rng, V, J);
     std::vector<RigidTransform> tr(F * J);
     for (RigidTransform& t : tr) {
       Eigen::Quaterniond q(u(rng), u(rng), u(rng), u(rng));
@@ -396,21 +410,10 @@ TEST(SkinningError, IsTheDefinitionBitForBitAtAnyFrameCount) {
 // bit for bit, on 1 and 2 threads.
 TEST(FrameBoneSums, AreThePlainSumsBitForBitAtAnyFrameCount) {
   std::mt19937 rng(5);
-  std::uniform_real_distribution<double> u(-1, 1);
   for (int frames : {1, 3, 4, 6, 9}) {
-    MeshAnimation a;
     const size_t V = 53, F = size_t(frames), J = 6;
-    a.rest.resize(3 * V);
-    a.frames.resize(3 * V * F);
-    for (float& x : a.rest) x = float(3 * u(rng));
-    for (float& x : a.frames) x = float(3 * u(rng));
-    a.triangles = {0, 1, 2};
-    SkinWeights skin;
-    skin.bones.assign(4 * V, 0);
-    skin.weights.assign(4 * V, 0.0);
-    for (size_t i = 0; i < V; ++i)
-      for (int s = 0; s < 1 + int(i % 4); ++s)
-        skin.bones[4 * i + size_t(s)] = uint16_t((3 * i + size_t(s)) % J), skin.weights[4 * i + size_t(s)] = 0.1 + std::fabs(u(rng));
+    const MeshAnimation a = random_animation(rng, V, F);
+    const SkinWeights skin = random_skin(rng, V, J);
     std::vector<double> expected(F * J * 12, 0.0);
     for (size_t k = 0; k < F; ++k)
       for (size_t i = 0; i < V; ++i)
