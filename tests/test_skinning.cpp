@@ -861,8 +861,9 @@ TEST(SkinningData, HorseGallopAtThirtyBonesBeatsDemBones) {
 }
 
 // The locality rule checked from its definition, one bone at a time: every weight on bone j sits
-// on a vertex joined to one of j's triangles (by `labels`) through vertices that all carry j.
-// Returns how many (vertex, bone) weights break it.
+// on a vertex joined to one of j's triangles (by `labels`) through vertices that all carry j. A
+// vertex on no triangle is exempt (it is joined to nothing). Returns how many (vertex, bone)
+// weights break it.
 size_t weights_breaking_locality(const MeshAnimation& a, const std::vector<uint32_t>& labels, size_t J, const SkinWeights& skin) {
   const size_t V = a.vertex_count();
   std::vector<std::set<uint32_t>> next(V);
@@ -890,7 +891,7 @@ size_t weights_breaking_locality(const MeshAnimation& a, const std::vector<uint3
       for (uint32_t v : next[u])
         if (!reached[v] && carries(v, j)) reached[v] = 1, stack.push_back(v);
     }
-    for (size_t i = 0; i < V; ++i) broken += carries(i, j) && !reached[i];
+    for (size_t i = 0; i < V; ++i) broken += carries(i, j) && !reached[i] && !next[i].empty();
   }
   return broken;
 }
@@ -923,6 +924,33 @@ TEST(SkinningData, HorseGallopWeightsMeetTheLocalityRule) {
     EXPECT_LT(again.locality_rounds, 32) << "converged";
     EXPECT_EQ(weights_breaking_locality(*a, labels, J, again), 0u) << J << " bones";
   }
+}
+
+// A vertex on no triangle (a stray point in an OBJ, say) is joined to no bone's triangles, so no
+// weight of it could pass the rule: it keeps its fit instead of being re-solved round after round
+// (which took the 8 rounds the loop used to stop at, and 32 once the rounds ran until nothing
+// changed), and every other vertex still meets the rule.
+TEST(Skinning, LocalityLeavesAVertexOnNoTriangleAlone) {
+  std::vector<int> part;
+  MeshAnimation tube = test::jointed_tube(3, 8, &part);
+  const size_t V = tube.vertex_count(), F = tube.frame_count(), T = tube.triangle_count(), J = 3;
+  MeshAnimation a = tube;
+  a.rest.insert(a.rest.end(), {0.5f, 2.0f, 0.0f});
+  a.frames.clear();
+  for (size_t k = 0; k < F; ++k) {
+    a.frames.insert(a.frames.end(), tube.frame(k).begin(), tube.frame(k).end());
+    a.frames.insert(a.frames.end(), {0.5f, 2.0f + 0.1f * float(k), 0.0f});
+  }
+  ASSERT_EQ(a.vertex_count(), V + 1);
+  std::vector<uint32_t> labels(T);
+  for (size_t f = 0; f < T; ++f) labels[f] = uint32_t(part[f] < 0 ? 1 : part[f]);
+  const std::vector<RigidTransform> tr = fit_cluster_transforms(a, labels, J);
+  const SkinWeights skin = solve_skin_weights(a, labels, J, tr, SkinningOptions{});
+  EXPECT_LT(skin.locality_rounds, 8);
+  EXPECT_EQ(weights_breaking_locality(a, labels, J, skin), 0u);
+  double sum = 0;
+  for (int s = 0; s < 4; ++s) sum += skin.weights[4 * V + size_t(s)];
+  EXPECT_NEAR(sum, 1.0, 1e-9) << "the stray vertex keeps a convex fit";
 }
 
 TEST(SkinningData, HorseGallopWithAttachedJoints) {

@@ -634,6 +634,9 @@ SkinWeights solve_skin_weights(const MeshAnimation& a, const std::vector<uint32_
     }
     redo.clear();
     for (size_t i = 0; i < V; ++i) {
+      // A vertex on no triangle is joined to no bone's triangles: the rule cannot apply to it
+      // (and no weight of it would ever pass), so it keeps its fit.
+      if (topo.vertex_bones(i).empty()) continue;
       bool any = false;
       for (uint32_t x = uint32_t(4 * i); x < 4 * i + 4; ++x) {
         const uint32_t j = s.bones[x];
@@ -659,10 +662,7 @@ SkinWeights solve_skin_weights(const MeshAnimation& a, const std::vector<uint32_
         for (int x = 0; x < 4; ++x)
           if (w[x] > 0 && (valid[size_t(i) * W + b[x] / 64] >> (b[x] % 64) & 1)) b[kept] = b[x], w[kept] = w[x], sum += w[x], ++kept;
         for (int x = 0; x < kept; ++x) w[x] /= sum;
-        if (kept == 0) {  // its own bone: always valid where carried
-          const auto own = topo.vertex_bones(i);
-          b[0] = uint16_t(own.empty() ? 0 : own[0]), w[0] = 1, kept = 1;
-        }
+        if (kept == 0) b[0] = uint16_t(topo.vertex_bones(i)[0]), w[0] = 1, kept = 1;  // its own bone: valid once carried
         for (int x = kept; x < 4; ++x) b[x] = 0, w[x] = 0;
       }
       break;
