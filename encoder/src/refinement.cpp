@@ -4,8 +4,8 @@
 
 #include <algorithm>
 #include <climits>
-#include <cstdint>
 #include <cmath>
+#include <cstdint>
 #include <optional>
 
 #include "frame_bone_sums.h"
@@ -129,13 +129,13 @@ __attribute__((target("avx2"))) void four_frame_bone_sums(const MeshAnimation& a
 namespace detail {
 
 std::vector<double> frame_bone_sums(const MeshAnimation& a, const SkinWeights& skin, size_t J, int threads) {
-  // Threads take ranges of frames, and each slot adds (w v_ik) ⊗ ṽ_i into its
-  // bone's row. Blocks of vertices, frame by frame within a block: the frame's positions are then
-  // read in order and the block's weights and the frame's J rows stay in L1 (a vertex's frames
-  // lie a frame's size apart, and reading them vertex by vertex was bound by cache misses).
-  // Frame-major, so that each thread writes one block of memory (bone-major rows put every bone's
-  // boundary row between two threads on a shared cache line). Each entry still sums its
-  // vertices in index order.
+  // Threads take ranges of frames, and each slot adds (w v_ik) ⊗ ṽ_i into its bone's row; each
+  // entry sums its vertices in index order. D is frame-major, so that each thread writes one block
+  // of memory (bone-major rows put every bone's boundary row between two threads on a shared
+  // cache line). The scalar loop goes block of vertices by block, frame by frame within a block:
+  // the frame's positions are then read in order and the block's weights and the frame's J rows
+  // stay in L1 (a vertex's frames lie a frame's size apart, and reading them vertex by vertex was
+  // bound by cache misses).
   const size_t V = a.vertex_count(), F = a.frame_count();
   std::vector<double> D(F * J * 12, 0.0);
   constexpr size_t kVertexBlock = 128;
