@@ -10,7 +10,8 @@ add_library(ossify_encoder STATIC
   src/bone_reseeding.cpp
   src/skeleton.cpp
   src/skeleton_evaluation.cpp
-  src/encode.cpp)
+  src/encode.cpp
+  src/parallel.cpp)
 # merged_rigid_errors' AVX2 lanes reproduce the scalar rigid_error bit for bit only if neither
 # side fuses a multiply and an add (a -march build would let the compiler do it to either).
 set_source_files_properties(src/rigid_record.cpp PROPERTIES COMPILE_OPTIONS "-ffp-contract=off")

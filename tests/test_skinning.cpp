@@ -3,6 +3,7 @@
 #include <numeric>
 #include <random>
 #include <set>
+#include <thread>
 
 #include "ossify/encoder/encode.h"
 #include "ossify/encoder/face_clustering.h"
@@ -285,8 +286,32 @@ TEST(Skinning, DeterministicAtAnyThreadCount) {
   expect_same_at_one_and_two_threads(a, o);
 }
 
-// The weight solver's H = P Q, whichever vector loop this CPU runs, against a plain triple loop,
-// at row counts around its 4-row blocks and column counts around its 8- and 16-column blocks.
+// Encodes from several threads at once: one of them has the encoder's persistent workers, the
+// others find them busy and run their loops on threads of their own; every rig is the one a
+// lone encode makes, at 2 and at 3 threads per encode.
+TEST(Skinning, ConcurrentEncodesMakeTheSameRig) {
+  const MeshAnimation a = test::jointed_tube(4, 8);
+  for (int threads : {2, 3}) {
+    EncodeOptions o;
+    o.bones = 4;
+    o.threads = threads;
+    const auto alone = encode(a, o);
+    ASSERT_TRUE(alone) << alone.message();
+    std::vector<Result<EncodeResult>> results;
+    for (int n = 0; n < 3; ++n) results.emplace_back(Error{"not run"});
+    std::vector<std::thread> callers;
+    for (int n = 0; n < 3; ++n) callers.emplace_back([&, n] { results[size_t(n)] = encode(a, o); });
+    for (auto& t : callers) t.join();
+    for (const auto& r : results) {
+      ASSERT_TRUE(r) << r.message();
+      EXPECT_EQ(r->rig.skin_bones, alone->rig.skin_bones);
+      EXPECT_EQ(r->rig.skin_weights, alone->rig.skin_weights);
+      EXPECT_EQ(r->rig.rotations, alone->rig.rotations);
+      EXPECT_EQ(r->rig.translations, alone->rig.translations);
+    }
+  }
+}
+
 // The weight solver's own small LDLT against Eigen's, bit for bit, on the systems it meets:
 // well and badly conditioned, singular (bones that move alike), zero, indefinite, and right-hand
 // sides with zeros (which Eigen's forward sweep skips).
@@ -433,6 +458,8 @@ TEST(FrameBoneSums, AreThePlainSumsBitForBitAtAnyFrameCount) {
   }
 }
 
+// The weight solver's H = P Q, whichever vector loop this CPU runs, against a plain triple loop,
+// at row counts around its 4-row blocks and column counts around its 8- and 16-column blocks.
 TEST(RowProduct, MatchesAPlainProductAtEveryBlockEdge) {
   std::mt19937 rng(7);
   std::uniform_real_distribution<double> u(-1, 1);
