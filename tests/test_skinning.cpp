@@ -14,6 +14,7 @@
 #include "../encoder/src/frame_bone_sums.h"
 #include "../encoder/src/row_product.h"
 #include "../encoder/src/small_ldlt.h"
+#include "../encoder/src/support_gram.h"
 #include "synthetic.h"
 #include "ossify/formats/rig_file.h"
 #include "ossify/formats/rig_reconstruction.h"
@@ -455,6 +456,54 @@ TEST(FrameBoneSums, AreThePlainSumsBitForBitAtAnyFrameCount) {
       ASSERT_EQ(got.size(), expected.size());
       EXPECT_EQ(std::memcmp(got.data(), expected.data(), got.size() * sizeof(double)), 0) << frames << " frames, " << threads << " threads";
     }
+  }
+}
+
+// The support refit's normal equations, whichever loop builds them (four frames per register
+// where the CPU has AVX2, the frames past the last four one by one), are the plain frame-by-frame
+// sums bit for bit, for 1 to 4 bones.
+TEST(SupportGram, IsThePlainSumBitForBitAtAnyFrameCount) {
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<double> u(-1, 1);
+  for (int frames : {1, 3, 4, 6, 9}) {
+    const size_t V = 17, F = size_t(frames), J = 5;
+    const MeshAnimation a = random_animation(rng, V, F);
+    std::vector<RigidTransform> tr(F * J);
+    for (RigidTransform& t : tr) {
+      Eigen::Quaterniond q(u(rng), u(rng), u(rng), u(rng));
+      q.normalize();
+      t.quat = {q.w(), q.x(), q.y(), q.z()};
+      t.translation = {u(rng), u(rng), u(rng)};
+    }
+    const detail::SupportFrames fr = detail::support_frames(tr, J, F);
+    for (size_t i = 0; i < V; ++i)
+      for (int n = 1; n <= 4; ++n) {
+        const uint16_t bones[4] = {uint16_t(i % J), uint16_t((i + 2) % J), uint16_t((i + 3) % J), uint16_t((i + 4) % J)};
+        double G[16], h[4], eG[16] = {}, eh[4] = {};
+        detail::support_gram(a, fr, tr, i, bones, n, G, h);
+        for (size_t k = 0; k < F; ++k) {
+          double y[4][3];
+          for (int s = 0; s < n; ++s) {
+            const RigidTransform& t = tr[k * J + bones[s]];
+            const double qw = t.quat[0], qx = t.quat[1], qy = t.quat[2], qz = t.quat[3];
+            const double R[9] = {qw * qw + qx * qx - qy * qy - qz * qz, 2 * (qx * qy - qw * qz), 2 * (qx * qz + qw * qy),
+                                 2 * (qx * qy + qw * qz), qw * qw - qx * qx + qy * qy - qz * qz, 2 * (qy * qz - qw * qx),
+                                 2 * (qx * qz - qw * qy), 2 * (qy * qz + qw * qx), qw * qw - qx * qx - qy * qy + qz * qz};
+            for (int c = 0; c < 3; ++c)
+              y[s][c] = R[3 * c] * double(a.rest[3 * i]) + R[3 * c + 1] * double(a.rest[3 * i + 1]) +
+                        R[3 * c + 2] * double(a.rest[3 * i + 2]) + t.translation[size_t(c)];
+          }
+          const float* f = &a.frame(k)[3 * i];
+          for (int x = 0; x < n; ++x) {
+            for (int z = x; z < n; ++z) eG[4 * x + z] += y[x][0] * y[z][0] + y[x][1] * y[z][1] + y[x][2] * y[z][2];
+            eh[x] += y[x][0] * double(f[0]) + y[x][1] * double(f[1]) + y[x][2] * double(f[2]);
+          }
+        }
+        for (int x = 0; x < n; ++x) {
+          for (int z = x; z < n; ++z) ASSERT_EQ(std::memcmp(&G[4 * x + z], &eG[4 * x + z], sizeof(double)), 0) << frames << " frames, vertex " << i << ", G " << x << z;
+          ASSERT_EQ(std::memcmp(&h[x], &eh[x], sizeof(double)), 0) << frames << " frames, vertex " << i << ", h " << x;
+        }
+      }
   }
 }
 

@@ -3,6 +3,7 @@
 #include <Eigen/Dense>
 #include <immintrin.h>
 #include <algorithm>
+#include <climits>
 #include <cmath>
 #include <numeric>
 #include <span>
@@ -10,6 +11,7 @@
 #include "parallel.h"
 #include "row_product.h"
 #include "small_ldlt.h"
+#include "support_gram.h"
 #include "transform_math.h"
 
 namespace ossify::encoder {
@@ -156,11 +158,102 @@ void simplex_solve(const double* G, const double* h, size_t n, const char* allow
 
 }  // namespace
 
+namespace detail {
+
+SupportFrames support_frames(const std::vector<RigidTransform>& tr, size_t J, size_t F) {
+  SupportFrames fr;
+  fr.J = J, fr.F = F;
+  fr.R = std::vector<double>(9 * F * J);
+  for (size_t n = 0; n < F * J; ++n) rotation_matrix(tr[n], &fr.R[9 * n]);
+  static const bool avx2 = __builtin_cpu_supports("avx2");
+  if (avx2 && F >= 4) {
+    fr.M = std::vector<double>(J * 12 * F);
+    for (size_t k = 0; k < F; ++k)
+      for (size_t j = 0; j < J; ++j) {
+        for (size_t e = 0; e < 9; ++e) fr.M[(12 * j + e) * F + k] = fr.R[9 * (k * J + j) + e];
+        for (size_t c = 0; c < 3; ++c) fr.M[(12 * j + 9 + c) * F + k] = tr[k * J + j].translation[c];
+      }
+  }
+  return fr;
+}
+
+namespace {
+
+// Frames [k0, F) of support_gram, one at a time.
+void support_gram_scalar(const MeshAnimation& a, const SupportFrames& fr, const std::vector<RigidTransform>& tr, size_t i,
+                         const uint16_t* bones, int n, size_t k0, double G[16], double h[4]) {
+  const size_t J = fr.J;
+  const float* v = &a.rest[3 * i];
+  double y[4][3];
+  for (size_t k = k0; k < fr.F; ++k) {
+    const float* f = &a.frame(k)[3 * i];
+    for (int s = 0; s < n; ++s) apply(&fr.R[9 * (k * J + bones[s])], tr[k * J + bones[s]], v, y[s]);
+    for (int x = 0; x < n; ++x) {
+      for (int z = x; z < n; ++z) G[4 * x + z] += y[x][0] * y[z][0] + y[x][1] * y[z][1] + y[x][2] * y[z][2];
+      h[x] += y[x][0] * f[0] + y[x][1] * f[1] + y[x][2] * f[2];
+    }
+  }
+}
+
+// sum += each lane of terms, lane 0 first.
+__attribute__((target("avx2"), always_inline)) inline void add_lanes(double& sum, __m256d terms) {
+  alignas(32) double t[4];
+  _mm256_store_pd(t, terms);
+  sum += t[0], sum += t[1], sum += t[2], sum += t[3];
+}
+
+// Four frames per register: the per-frame terms in lanes, then added to each sum lane by lane,
+// in frame order. Returns the first frame it left to the scalar loop.
+__attribute__((target("avx2"))) size_t support_gram_avx2(const MeshAnimation& a, const SupportFrames& fr, size_t i,
+                                                         const uint16_t* bones, int n, double G[16], double h[4]) {
+  const size_t F = fr.F;
+  const __m256d v0 = _mm256_set1_pd(double(a.rest[3 * i])), v1 = _mm256_set1_pd(double(a.rest[3 * i + 1])),
+                v2 = _mm256_set1_pd(double(a.rest[3 * i + 2]));
+  const int step = int(a.rest.size());
+  const __m128i lanes = _mm_setr_epi32(0, step, 2 * step, 3 * step);
+  size_t k = 0;
+  for (; k + 4 <= F; k += 4) {
+    const float* f0 = &a.frame(k)[3 * i];
+    const __m256d f[3] = {_mm256_cvtps_pd(_mm_i32gather_ps(f0, lanes, 4)), _mm256_cvtps_pd(_mm_i32gather_ps(f0 + 1, lanes, 4)),
+                          _mm256_cvtps_pd(_mm_i32gather_ps(f0 + 2, lanes, 4))};
+    __m256d y[4][3];
+    for (int s = 0; s < n; ++s) {
+      const double* m = &fr.M[12 * size_t(bones[s]) * F + k];
+      for (int c = 0; c < 3; ++c) {
+        __m256d r = _mm256_mul_pd(_mm256_loadu_pd(m + (3 * c) * F), v0);
+        r = _mm256_add_pd(r, _mm256_mul_pd(_mm256_loadu_pd(m + (3 * c + 1) * F), v1));
+        r = _mm256_add_pd(r, _mm256_mul_pd(_mm256_loadu_pd(m + (3 * c + 2) * F), v2));
+        y[s][c] = _mm256_add_pd(r, _mm256_loadu_pd(m + (9 + c) * F));
+      }
+    }
+    for (int x = 0; x < n; ++x) {
+      for (int z = x; z < n; ++z) {
+        __m256d d = _mm256_add_pd(_mm256_mul_pd(y[x][0], y[z][0]), _mm256_mul_pd(y[x][1], y[z][1]));
+        add_lanes(G[4 * x + z], _mm256_add_pd(d, _mm256_mul_pd(y[x][2], y[z][2])));
+      }
+      __m256d d = _mm256_add_pd(_mm256_mul_pd(y[x][0], f[0]), _mm256_mul_pd(y[x][1], f[1]));
+      add_lanes(h[x], _mm256_add_pd(d, _mm256_mul_pd(y[x][2], f[2])));
+    }
+  }
+  return k;
+}
+
+}  // namespace
+
+void support_gram(const MeshAnimation& a, const SupportFrames& fr, const std::vector<RigidTransform>& tr, size_t i,
+                  const uint16_t* bones, int n, double G[16], double h[4]) {
+  std::fill(G, G + 16, 0.0);
+  std::fill(h, h + 4, 0.0);
+  const size_t k0 = fr.M.empty() || a.rest.size() * 3 > size_t(INT32_MAX) ? 0 : support_gram_avx2(a, fr, i, bones, n, G, h);
+  support_gram_scalar(a, fr, tr, i, bones, n, k0, G, h);
+}
+
+}  // namespace detail
+
 void refit_weights_on_support(const MeshAnimation& a, size_t J, const std::vector<RigidTransform>& tr, SkinWeights& skin,
                               int threads) {
   const size_t V = a.vertex_count(), F = a.frame_count();
-  std::vector<double> R(9 * F * J);
-  for (size_t n = 0; n < F * J; ++n) detail::rotation_matrix(tr[n], &R[9 * n]);
+  const detail::SupportFrames frames = detail::support_frames(tr, J, F);
   detail::parallel_for(V, threads, [&](size_t b, size_t e) {
     for (size_t i = b; i < e; ++i) {
       uint16_t* bones = &skin.bones[4 * i];
@@ -168,16 +261,8 @@ void refit_weights_on_support(const MeshAnimation& a, size_t J, const std::vecto
       int n = 0;
       while (n < 4 && w[n] > 0) ++n;  // slots are filled largest first
       if (n < 2) continue;
-      const float* v = &a.rest[3 * i];
-      double G[16] = {}, h[4] = {}, y[4][3];
-      for (size_t k = 0; k < F; ++k) {
-        const float* f = &a.frame(k)[3 * i];
-        for (int s = 0; s < n; ++s) detail::apply(&R[9 * (k * J + bones[s])], tr[k * J + bones[s]], v, y[s]);
-        for (int x = 0; x < n; ++x) {
-          for (int z = x; z < n; ++z) G[4 * x + z] += y[x][0] * y[z][0] + y[x][1] * y[z][1] + y[x][2] * y[z][2];
-          h[x] += y[x][0] * f[0] + y[x][1] * f[1] + y[x][2] * f[2];
-        }
-      }
+      double G[16], h[4];
+      detail::support_gram(a, frames, tr, i, bones, n, G, h);
       double Gn[16], hn[4], wn[4], wo[4];
       for (int x = 0; x < n; ++x) {
         for (int z = 0; z < n; ++z) Gn[x * n + z] = x <= z ? G[4 * x + z] : G[4 * z + x];
