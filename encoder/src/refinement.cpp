@@ -3,12 +3,12 @@
 #include <immintrin.h>
 
 #include <algorithm>
-#include <climits>
 #include <cmath>
 #include <cstdint>
 #include <optional>
 
 #include "frame_bone_sums.h"
+#include "frame_lanes.h"
 #include "parallel.h"
 #include "transform_math.h"
 
@@ -55,8 +55,7 @@ __attribute__((target("avx2"))) void four_frame_squared_errors(const MeshAnimati
       for (size_t c = 0; c < 3; ++c) M[(j * 12 + 9 + c) * 4 + l] = tr[(k + l) * J + j].translation[c];
     }
   const float* f0 = a.frame(k).data();
-  const int step = int(a.rest.size());  // one frame, in floats
-  const __m128i lanes = _mm_setr_epi32(0, step, 2 * step, 3 * step);
+  const size_t step = a.rest.size();  // one frame, in floats
   __m256d e = _mm256_setzero_pd();
   for (size_t i = 0; i < V; ++i) {
     const __m256d v0 = _mm256_set1_pd(double(a.rest[3 * i])), v1 = _mm256_set1_pd(double(a.rest[3 * i + 1])),
@@ -75,9 +74,10 @@ __attribute__((target("avx2"))) void four_frame_squared_errors(const MeshAnimati
         p[c] = _mm256_add_pd(p[c], _mm256_mul_pd(ws, y));
       }
     }
+    __m256d target[3];
+    detail::four_frame_position(f0 + 3 * i, step, i + 1 < V, target);
     for (int c = 0; c < 3; ++c) {
-      const __m256d target = _mm256_cvtps_pd(_mm_i32gather_ps(f0 + 3 * i + size_t(c), lanes, 4));
-      const __m256d d = _mm256_sub_pd(p[c], target);
+      const __m256d d = _mm256_sub_pd(p[c], target[c]);
       e = _mm256_add_pd(e, _mm256_mul_pd(d, d));
     }
   }
@@ -97,13 +97,12 @@ __attribute__((target("avx2"))) void four_frame_bone_sums(const MeshAnimation& a
   const size_t V = a.vertex_count();
   acc.assign(J * 12 * 4, 0.0);  // entry e of bone j, frame k + l at (12 j + e) 4 + l
   const float* f0 = a.frame(k).data();
-  const int step = int(a.rest.size());
-  const __m128i lanes = _mm_setr_epi32(0, step, 2 * step, 3 * step);
+  const size_t step = a.rest.size();
   for (size_t i = 0; i < V; ++i) {
     const __m256d v0 = _mm256_set1_pd(double(a.rest[3 * i])), v1 = _mm256_set1_pd(double(a.rest[3 * i + 1])),
                   v2 = _mm256_set1_pd(double(a.rest[3 * i + 2]));
     __m256d f[3];
-    for (int c = 0; c < 3; ++c) f[c] = _mm256_cvtps_pd(_mm_i32gather_ps(f0 + 3 * i + size_t(c), lanes, 4));
+    detail::four_frame_position(f0 + 3 * i, step, i + 1 < V, f);
     for (int s = 0; s < 4; ++s) {
       const double w = skin.weights[4 * i + size_t(s)];
       if (w <= 0) continue;
@@ -162,7 +161,7 @@ std::vector<double> frame_bone_sums(const MeshAnimation& a, const SkinWeights& s
   };
   // Four frames per register where the CPU has AVX2 (the same sums, see four_frame_bone_sums),
   // the frames past the last group of four by the loop above.
-  const bool wide = has_avx2() && a.rest.size() * 3 <= size_t(INT32_MAX);
+  const bool wide = has_avx2();
   const size_t grouped = wide ? F / 4 * 4 : 0;
   detail::parallel_for(grouped / 4, threads, [&](size_t gb, size_t ge) {
     std::vector<double> acc;
@@ -179,7 +178,7 @@ double skinning_squared_error(const MeshAnimation& a, const SkinWeights& skin, c
   const size_t F = a.frame_count();
   std::vector<double> per_frame(F, 0.0);
   // Groups of four frames (the last group may be shorter) split across the threads.
-  const bool wide = has_avx2() && a.rest.size() * 3 <= size_t(INT32_MAX);
+  const bool wide = has_avx2();
   detail::parallel_for((F + 3) / 4, threads, [&](size_t gb, size_t ge) {
     std::vector<double> R(9 * J), M;
     for (size_t k = 4 * gb; k < std::min(F, 4 * ge);) {

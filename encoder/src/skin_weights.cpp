@@ -3,13 +3,13 @@
 #include <Eigen/Dense>
 #include <immintrin.h>
 #include <algorithm>
-#include <climits>
 #include <cmath>
 #include <numeric>
 #include <span>
 
 #include "parallel.h"
 #include "row_product.h"
+#include "frame_lanes.h"
 #include "small_ldlt.h"
 #include "support_gram.h"
 #include "transform_math.h"
@@ -209,13 +209,10 @@ __attribute__((target("avx2"))) size_t support_gram_avx2(const MeshAnimation& a,
   const size_t F = fr.F;
   const __m256d v0 = _mm256_set1_pd(double(a.rest[3 * i])), v1 = _mm256_set1_pd(double(a.rest[3 * i + 1])),
                 v2 = _mm256_set1_pd(double(a.rest[3 * i + 2]));
-  const int step = int(a.rest.size());
-  const __m128i lanes = _mm_setr_epi32(0, step, 2 * step, 3 * step);
   size_t k = 0;
   for (; k + 4 <= F; k += 4) {
-    const float* f0 = &a.frame(k)[3 * i];
-    const __m256d f[3] = {_mm256_cvtps_pd(_mm_i32gather_ps(f0, lanes, 4)), _mm256_cvtps_pd(_mm_i32gather_ps(f0 + 1, lanes, 4)),
-                          _mm256_cvtps_pd(_mm_i32gather_ps(f0 + 2, lanes, 4))};
+    __m256d f[3];
+    four_frame_position(&a.frame(k)[3 * i], a.rest.size(), i + 1 < a.vertex_count(), f);
     __m256d y[4][3];
     for (int s = 0; s < n; ++s) {
       const double* m = &fr.M[12 * size_t(bones[s]) * F + k];
@@ -244,7 +241,7 @@ void support_gram(const MeshAnimation& a, const SupportFrames& fr, const std::ve
                   const uint16_t* bones, int n, double G[16], double h[4]) {
   std::fill(G, G + 16, 0.0);
   std::fill(h, h + 4, 0.0);
-  const size_t k0 = fr.M.empty() || a.rest.size() * 3 > size_t(INT32_MAX) ? 0 : support_gram_avx2(a, fr, i, bones, n, G, h);
+  const size_t k0 = fr.M.empty() ? 0 : support_gram_avx2(a, fr, i, bones, n, G, h);
   support_gram_scalar(a, fr, tr, i, bones, n, k0, G, h);
 }
 
