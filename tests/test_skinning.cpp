@@ -362,6 +362,28 @@ MeshAnimation random_animation(std::mt19937& rng, size_t V, size_t F) {
   return a;
 }
 
+// `count` transforms with uniformly random unit quaternions and translations in [-1, 1]³.
+std::vector<RigidTransform> random_transforms(std::mt19937& rng, size_t count) {
+  std::uniform_real_distribution<double> u(-1, 1);
+  std::vector<RigidTransform> tr(count);
+  for (RigidTransform& t : tr) {
+    Eigen::Quaterniond q(u(rng), u(rng), u(rng), u(rng));
+    q.normalize();
+    t.quat = {q.w(), q.x(), q.y(), q.z()};
+    t.translation = {u(rng), u(rng), u(rng)};
+  }
+  return tr;
+}
+
+// The row-major rotation of t's unit quaternion, written out here so that the bit-for-bit tests
+// do not take it from the code they check.
+void rotation_of(const RigidTransform& t, double R[9]) {
+  const double w = t.quat[0], x = t.quat[1], y = t.quat[2], z = t.quat[3];
+  R[0] = w * w + x * x - y * y - z * z, R[1] = 2 * (x * y - w * z), R[2] = 2 * (x * z + w * y);
+  R[3] = 2 * (x * y + w * z), R[4] = w * w - x * x + y * y - z * z, R[5] = 2 * (y * z - w * x);
+  R[6] = 2 * (x * z - w * y), R[7] = 2 * (y * z + w * x), R[8] = w * w - x * x - y * y + z * z;
+}
+
 SkinWeights random_skin(std::mt19937& rng, size_t V, size_t J) {
   std::uniform_real_distribution<double> u(0.2, 1.2);
   SkinWeights skin;
@@ -388,13 +410,7 @@ TEST(SkinningError, IsTheDefinitionBitForBitAtAnyFrameCount) {
     const size_t V = 61, F = size_t(frames), J = 5;
     MeshAnimation a = random_animation(rng, V, F);
     const SkinWeights skin = random_skin(rng, V, J);
-    std::vector<RigidTransform> tr(F * J);
-    for (RigidTransform& t : tr) {
-      Eigen::Quaterniond q(u(rng), u(rng), u(rng), u(rng));
-      q.normalize();
-      t.quat = {q.w(), q.x(), q.y(), q.z()};
-      t.translation = {u(rng), u(rng), u(rng)};
-    }
+    const std::vector<RigidTransform> tr = random_transforms(rng, F * J);
     double expected = 0;
     for (int pass = 0; pass < 2; ++pass)  // the rig's positions, then the error against them
     for (size_t k = 0; k < F; ++k) {
@@ -405,10 +421,8 @@ TEST(SkinningError, IsTheDefinitionBitForBitAtAnyFrameCount) {
           const double w = skin.weights[4 * i + size_t(s)];
           if (w == 0) continue;
           const RigidTransform& t = tr[k * J + skin.bones[4 * i + size_t(s)]];
-          const double qw = t.quat[0], qx = t.quat[1], qy = t.quat[2], qz = t.quat[3];
-          const double R[9] = {qw * qw + qx * qx - qy * qy - qz * qz, 2 * (qx * qy - qw * qz), 2 * (qx * qz + qw * qy),
-                               2 * (qx * qy + qw * qz), qw * qw - qx * qx + qy * qy - qz * qz, 2 * (qy * qz - qw * qx),
-                               2 * (qx * qz - qw * qy), 2 * (qy * qz + qw * qx), qw * qw - qx * qx - qy * qy + qz * qz};
+          double R[9];
+          rotation_of(t, R);
           for (int c = 0; c < 3; ++c)
             p[c] += w * (R[3 * c] * double(a.rest[3 * i]) + R[3 * c + 1] * double(a.rest[3 * i + 1]) +
                          R[3 * c + 2] * double(a.rest[3 * i + 2]) + t.translation[size_t(c)]);
@@ -464,17 +478,10 @@ TEST(FrameBoneSums, AreThePlainSumsBitForBitAtAnyFrameCount) {
 // sums bit for bit, for 1 to 4 bones.
 TEST(SupportGram, IsThePlainSumBitForBitAtAnyFrameCount) {
   std::mt19937 rng(3);
-  std::uniform_real_distribution<double> u(-1, 1);
   for (int frames : {1, 3, 4, 6, 9}) {
     const size_t V = 17, F = size_t(frames), J = 5;
     const MeshAnimation a = random_animation(rng, V, F);
-    std::vector<RigidTransform> tr(F * J);
-    for (RigidTransform& t : tr) {
-      Eigen::Quaterniond q(u(rng), u(rng), u(rng), u(rng));
-      q.normalize();
-      t.quat = {q.w(), q.x(), q.y(), q.z()};
-      t.translation = {u(rng), u(rng), u(rng)};
-    }
+    const std::vector<RigidTransform> tr = random_transforms(rng, F * J);
     const detail::SupportFrames fr = detail::support_frames(tr, J, F);
     for (size_t i = 0; i < V; ++i)
       for (int n = 1; n <= 4; ++n) {
@@ -485,10 +492,8 @@ TEST(SupportGram, IsThePlainSumBitForBitAtAnyFrameCount) {
           double y[4][3];
           for (int s = 0; s < n; ++s) {
             const RigidTransform& t = tr[k * J + bones[s]];
-            const double qw = t.quat[0], qx = t.quat[1], qy = t.quat[2], qz = t.quat[3];
-            const double R[9] = {qw * qw + qx * qx - qy * qy - qz * qz, 2 * (qx * qy - qw * qz), 2 * (qx * qz + qw * qy),
-                                 2 * (qx * qy + qw * qz), qw * qw - qx * qx + qy * qy - qz * qz, 2 * (qy * qz - qw * qx),
-                                 2 * (qx * qz - qw * qy), 2 * (qy * qz + qw * qx), qw * qw - qx * qx - qy * qy + qz * qz};
+            double R[9];
+            rotation_of(t, R);
             for (int c = 0; c < 3; ++c)
               y[s][c] = R[3 * c] * double(a.rest[3 * i]) + R[3 * c + 1] * double(a.rest[3 * i + 1]) +
                         R[3 * c + 2] * double(a.rest[3 * i + 2]) + t.translation[size_t(c)];
