@@ -482,7 +482,7 @@ TEST(SupportGram, IsThePlainSumBitForBitAtAnyFrameCount) {
     const size_t V = 17, F = size_t(frames), J = 5;
     const MeshAnimation a = random_animation(rng, V, F);
     const std::vector<RigidTransform> tr = random_transforms(rng, F * J);
-    const detail::SupportFrames fr = detail::support_frames(tr, J, F);
+    const detail::FrameTransforms fr = detail::frame_transforms(tr, J, F);
     for (size_t i = 0; i < V; ++i)
       for (int n = 1; n <= 4; ++n) {
         const uint16_t bones[4] = {uint16_t(i % J), uint16_t((i + 2) % J), uint16_t((i + 3) % J), uint16_t((i + 4) % J)};

@@ -4,8 +4,37 @@
 #include <immintrin.h>
 
 #include <cstddef>
+#include <vector>
+
+#include "cpu_features.h"
+#include "transform_math.h"
 
 namespace ossify::encoder::detail {
+
+// F x J transforms (frame-major) laid out for the four-frame loops: R (F x J x 9, row-major
+// rotations) and, where the CPU has AVX2 and there are at least four frames, M (J x 12 x F: entry
+// e of bone j in frame k at (12 j + e) F + k, the 9 rotation entries then the translation), so
+// that four frames of one entry are one load.
+struct FrameTransforms {
+  size_t J = 0, F = 0;
+  std::vector<double> R, M;
+};
+
+inline FrameTransforms frame_transforms(const std::vector<RigidTransform>& tr, size_t J, size_t F) {
+  FrameTransforms fr;
+  fr.J = J, fr.F = F;
+  fr.R = std::vector<double>(9 * F * J);
+  for (size_t n = 0; n < F * J; ++n) rotation_matrix(tr[n], &fr.R[9 * n]);
+  if (cpu_has_avx2() && F >= 4) {
+    fr.M = std::vector<double>(J * 12 * F);
+    for (size_t k = 0; k < F; ++k)
+      for (size_t j = 0; j < J; ++j) {
+        for (size_t e = 0; e < 9; ++e) fr.M[(12 * j + e) * F + k] = fr.R[9 * (k * J + j) + e];
+        for (size_t c = 0; c < 3; ++c) fr.M[(12 * j + 9 + c) * F + k] = tr[k * J + j].translation[c];
+      }
+  }
+  return fr;
+}
 
 // Vertex positions of four consecutive frames as doubles, one frame per lane: xyz[0] the x of
 // frames k .. k+3, then y, then z. `p` points at the vertex's x in frame k; frames lie `step`

@@ -7,6 +7,7 @@
 #include <cstdint>
 #include <optional>
 
+#include "cpu_features.h"
 #include "frame_bone_sums.h"
 #include "frame_lanes.h"
 #include "parallel.h"
@@ -17,10 +18,9 @@ namespace ossify::encoder {
 namespace {
 
 // Frame k's squared error, vertex by vertex in index order, as skinning_squared_error defines it.
-double frame_squared_error(const MeshAnimation& a, const SkinWeights& skin, const std::vector<RigidTransform>& tr, size_t J,
-                           size_t k, std::vector<double>& R) {
-  const size_t V = a.vertex_count();
-  for (size_t j = 0; j < J; ++j) detail::rotation_matrix(tr[k * J + j], &R[9 * j]);
+double frame_squared_error(const MeshAnimation& a, const SkinWeights& skin, const std::vector<RigidTransform>& tr,
+                           const detail::FrameTransforms& fr, size_t k) {
+  const size_t V = a.vertex_count(), J = fr.J;
   const float* f = a.frame(k).data();
   double e = 0;
   for (size_t i = 0; i < V; ++i) {
@@ -30,7 +30,7 @@ double frame_squared_error(const MeshAnimation& a, const SkinWeights& skin, cons
       if (w == 0) continue;
       uint16_t j = skin.bones[4 * i + size_t(s)];
       double y[3];
-      detail::apply(&R[9 * j], tr[k * J + j], &a.rest[3 * i], y);
+      detail::apply(&fr.R[9 * (k * J + j)], tr[k * J + j], &a.rest[3 * i], y);
       for (int c = 0; c < 3; ++c) p[c] += w * y[c];
     }
     for (int c = 0; c < 3; ++c) e += (p[c] - f[3 * i + size_t(c)]) * (p[c] - f[3 * i + size_t(c)]);
@@ -40,20 +40,10 @@ double frame_squared_error(const MeshAnimation& a, const SkinWeights& skin, cons
 
 // Four frames at once, one per lane, with frame_squared_error's operations in its order (no
 // fused multiply-adds: the target has none), so each lane's sum is that frame's, bit for bit.
-// The lanes share every vertex's bones and weights; the matrices of the four frames are laid
-// out bone by bone, entry by entry, so each entry of a bone is one load.
+// The lanes share every vertex's bones and weights; fr.M holds four frames of an entry in one load.
 __attribute__((target("avx2"))) void four_frame_squared_errors(const MeshAnimation& a, const SkinWeights& skin,
-                                                               const std::vector<RigidTransform>& tr, size_t J, size_t k,
-                                                               std::vector<double>& M, double* out) {
-  const size_t V = a.vertex_count();
-  M.resize(J * 12 * 4);
-  for (size_t l = 0; l < 4; ++l)
-    for (size_t j = 0; j < J; ++j) {
-      double R[9];
-      detail::rotation_matrix(tr[(k + l) * J + j], R);
-      for (size_t n = 0; n < 9; ++n) M[(j * 12 + n) * 4 + l] = R[n];
-      for (size_t c = 0; c < 3; ++c) M[(j * 12 + 9 + c) * 4 + l] = tr[(k + l) * J + j].translation[c];
-    }
+                                                               const detail::FrameTransforms& fr, size_t k, double* out) {
+  const size_t V = a.vertex_count(), F = fr.F;
   const float* f0 = a.frame(k).data();
   const size_t step = a.rest.size();  // one frame, in floats
   __m256d e = _mm256_setzero_pd();
@@ -64,13 +54,13 @@ __attribute__((target("avx2"))) void four_frame_squared_errors(const MeshAnimati
     for (int s = 0; s < 4; ++s) {
       const double w = skin.weights[4 * i + size_t(s)];
       if (w == 0) continue;
-      const double* m = &M[size_t(skin.bones[4 * i + size_t(s)]) * 48];
+      const double* m = &fr.M[12 * size_t(skin.bones[4 * i + size_t(s)]) * F + k];
       const __m256d ws = _mm256_set1_pd(w);
       for (int c = 0; c < 3; ++c) {
-        __m256d y = _mm256_mul_pd(_mm256_loadu_pd(m + 12 * c), v0);
-        y = _mm256_add_pd(y, _mm256_mul_pd(_mm256_loadu_pd(m + 12 * c + 4), v1));
-        y = _mm256_add_pd(y, _mm256_mul_pd(_mm256_loadu_pd(m + 12 * c + 8), v2));
-        y = _mm256_add_pd(y, _mm256_loadu_pd(m + 36 + 4 * c));
+        __m256d y = _mm256_mul_pd(_mm256_loadu_pd(m + (3 * c) * F), v0);
+        y = _mm256_add_pd(y, _mm256_mul_pd(_mm256_loadu_pd(m + (3 * c + 1) * F), v1));
+        y = _mm256_add_pd(y, _mm256_mul_pd(_mm256_loadu_pd(m + (3 * c + 2) * F), v2));
+        y = _mm256_add_pd(y, _mm256_loadu_pd(m + (9 + c) * F));
         p[c] = _mm256_add_pd(p[c], _mm256_mul_pd(ws, y));
       }
     }
@@ -82,11 +72,6 @@ __attribute__((target("avx2"))) void four_frame_squared_errors(const MeshAnimati
     }
   }
   _mm256_storeu_pd(out, e);
-}
-
-bool has_avx2() {
-  static const bool yes = __builtin_cpu_supports("avx2");
-  return yes;
 }
 
 // D_jk = Σ_i w_ij v_ik ṽ_iᵀ (3x4, row-major, into D: F x J x 12) for frames k .. k+3, one frame
@@ -161,7 +146,7 @@ std::vector<double> frame_bone_sums(const MeshAnimation& a, const SkinWeights& s
   };
   // Four frames per register where the CPU has AVX2 (the same sums, see four_frame_bone_sums),
   // the frames past the last group of four by the loop above.
-  const bool wide = has_avx2();
+  const bool wide = detail::cpu_has_avx2();
   const size_t grouped = wide ? F / 4 * 4 : 0;
   detail::parallel_for(grouped / 4, threads, [&](size_t gb, size_t ge) {
     std::vector<double> acc;
@@ -178,15 +163,14 @@ double skinning_squared_error(const MeshAnimation& a, const SkinWeights& skin, c
   const size_t F = a.frame_count();
   std::vector<double> per_frame(F, 0.0);
   // Groups of four frames (the last group may be shorter) split across the threads.
-  const bool wide = has_avx2();
+  const detail::FrameTransforms fr = detail::frame_transforms(tr, J, F);
   detail::parallel_for((F + 3) / 4, threads, [&](size_t gb, size_t ge) {
-    std::vector<double> R(9 * J), M;
     for (size_t k = 4 * gb; k < std::min(F, 4 * ge);) {
-      if (wide && k + 4 <= F) {
-        four_frame_squared_errors(a, skin, tr, J, k, M, &per_frame[k]);
+      if (!fr.M.empty() && k + 4 <= F) {
+        four_frame_squared_errors(a, skin, fr, k, &per_frame[k]);
         k += 4;
       } else {
-        per_frame[k] = frame_squared_error(a, skin, tr, J, k, R);
+        per_frame[k] = frame_squared_error(a, skin, tr, fr, k);
         ++k;
       }
     }

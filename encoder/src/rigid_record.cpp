@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <cmath>
 
+#include "cpu_features.h"
 #include "transform_math.h"
 
 #if defined(__x86_64__) || defined(__i386__)
@@ -228,24 +229,20 @@ __attribute__((target("avx2"))) void merged_rigid_errors_avx2(const RigidRecord*
   merged_rigid_errors_scalar(a + k, kSum ? b + k : nullptr, count - k, out + k);
 }
 
-bool has_avx2() {
-  static const bool yes = __builtin_cpu_supports("avx2");
-  return yes;
-}
 #endif
 
 }  // namespace
 
 void merged_rigid_errors(const RigidRecord* a, const RigidRecord* b, size_t count, double* out) {
 #ifdef OSSIFY_RIGID_X86
-  if (has_avx2()) return merged_rigid_errors_avx2<true>(a, b, count, out);
+  if (detail::cpu_has_avx2()) return merged_rigid_errors_avx2<true>(a, b, count, out);
 #endif
   merged_rigid_errors_scalar(a, b, count, out);
 }
 
 void rigid_errors(const RigidRecord* r, size_t count, double* out) {
 #ifdef OSSIFY_RIGID_X86
-  if (has_avx2()) return merged_rigid_errors_avx2<false>(r, nullptr, count, out);
+  if (detail::cpu_has_avx2()) return merged_rigid_errors_avx2<false>(r, nullptr, count, out);
 #endif
   merged_rigid_errors_scalar(r, nullptr, count, out);
 }

@@ -9,6 +9,7 @@
 
 #include "parallel.h"
 #include "row_product.h"
+#include "cpu_features.h"
 #include "frame_lanes.h"
 #include "small_ldlt.h"
 #include "support_gram.h"
@@ -160,27 +161,10 @@ void simplex_solve(const double* G, const double* h, size_t n, const char* allow
 
 namespace detail {
 
-SupportFrames support_frames(const std::vector<RigidTransform>& tr, size_t J, size_t F) {
-  SupportFrames fr;
-  fr.J = J, fr.F = F;
-  fr.R = std::vector<double>(9 * F * J);
-  for (size_t n = 0; n < F * J; ++n) rotation_matrix(tr[n], &fr.R[9 * n]);
-  static const bool avx2 = __builtin_cpu_supports("avx2");
-  if (avx2 && F >= 4) {
-    fr.M = std::vector<double>(J * 12 * F);
-    for (size_t k = 0; k < F; ++k)
-      for (size_t j = 0; j < J; ++j) {
-        for (size_t e = 0; e < 9; ++e) fr.M[(12 * j + e) * F + k] = fr.R[9 * (k * J + j) + e];
-        for (size_t c = 0; c < 3; ++c) fr.M[(12 * j + 9 + c) * F + k] = tr[k * J + j].translation[c];
-      }
-  }
-  return fr;
-}
-
 namespace {
 
 // Frames [k0, F) of support_gram, one at a time.
-void support_gram_scalar(const MeshAnimation& a, const SupportFrames& fr, const std::vector<RigidTransform>& tr, size_t i,
+void support_gram_scalar(const MeshAnimation& a, const FrameTransforms& fr, const std::vector<RigidTransform>& tr, size_t i,
                          const uint16_t* bones, int n, size_t k0, double G[16], double h[4]) {
   const size_t J = fr.J;
   const float* v = &a.rest[3 * i];
@@ -204,7 +188,7 @@ __attribute__((target("avx2"), always_inline)) inline void add_lanes(double& sum
 
 // Four frames per register: the per-frame terms in lanes, then added to each sum lane by lane,
 // in frame order. Returns the first frame it left to the scalar loop.
-__attribute__((target("avx2"))) size_t support_gram_avx2(const MeshAnimation& a, const SupportFrames& fr, size_t i,
+__attribute__((target("avx2"))) size_t support_gram_avx2(const MeshAnimation& a, const FrameTransforms& fr, size_t i,
                                                          const uint16_t* bones, int n, double G[16], double h[4]) {
   const size_t F = fr.F;
   const __m256d v0 = _mm256_set1_pd(double(a.rest[3 * i])), v1 = _mm256_set1_pd(double(a.rest[3 * i + 1])),
@@ -237,7 +221,7 @@ __attribute__((target("avx2"))) size_t support_gram_avx2(const MeshAnimation& a,
 
 }  // namespace
 
-void support_gram(const MeshAnimation& a, const SupportFrames& fr, const std::vector<RigidTransform>& tr, size_t i,
+void support_gram(const MeshAnimation& a, const FrameTransforms& fr, const std::vector<RigidTransform>& tr, size_t i,
                   const uint16_t* bones, int n, double G[16], double h[4]) {
   std::fill(G, G + 16, 0.0);
   std::fill(h, h + 4, 0.0);
@@ -250,7 +234,7 @@ void support_gram(const MeshAnimation& a, const SupportFrames& fr, const std::ve
 void refit_weights_on_support(const MeshAnimation& a, size_t J, const std::vector<RigidTransform>& tr, SkinWeights& skin,
                               int threads) {
   const size_t V = a.vertex_count(), F = a.frame_count();
-  const detail::SupportFrames frames = detail::support_frames(tr, J, F);
+  const detail::FrameTransforms frames = detail::frame_transforms(tr, J, F);
   detail::parallel_for(V, threads, [&](size_t b, size_t e) {
     for (size_t i = b; i < e; ++i) {
       uint16_t* bones = &skin.bones[4 * i];
@@ -415,8 +399,7 @@ __attribute__((target("avx2"))) void single_fits_avx2(const double* self, size_t
 }
 
 void BoneMoments::single_fits(const double v[3], const double* h, double* fit) const {
-  static const bool avx2 = __builtin_cpu_supports("avx2");
-  if (avx2 && Jp % 4 == 0) return single_fits_avx2(self.data(), Jp, v, h, fit);
+  if (detail::cpu_has_avx2() && Jp % 4 == 0) return single_fits_avx2(self.data(), Jp, v, h, fit);
   for (size_t j = 0; j < J; ++j) fit[j] = gram(j, j, v) - 2 * h[j];
 }
 
