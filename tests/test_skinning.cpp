@@ -854,6 +854,37 @@ TEST(SkinningData, HorseGallopReseededReachesOneErms) {
   EXPECT_LE(r->metrics.erms, 1.0);
 }
 
+// --tolerance with --reseed judges each bone count by its re-seeded rig: the search used to read
+// the error before re-seeding, and so picked more bones than the tolerance needed.
+TEST(SkinningData, ToleranceSearchJudgesTheReseededRig) {
+  OSSIFY_REQUIRE_DATA(dir, "horse-gallop", true);
+  auto a = load_mesh_animation(dir);
+  ASSERT_TRUE(a) << a.message();
+  EncodeOptions o;
+  o.tolerance = 1.0;
+  o.max_bones = 32;
+  o.reseed_rounds = 1;
+  o.polish_iterations = 0;  // so that the rig is the fit the search judged
+  auto r = encode(*a, o);
+  ASSERT_TRUE(r) << r.message();
+  const int bones = int(r->rig.bone_count());
+  std::printf("horse-gallop, tolerance 1.0 with re-seeding: %d bones, erms %.4f; tried", bones, r->metrics.erms);
+  for (auto [n, e] : r->tolerance_search) std::printf(" %d:%.4f", n, e);
+  std::printf("\n");
+  ASSERT_TRUE(r->reseed);
+  EXPECT_EQ(r->reseed->rounds_kept, 1);
+  EXPECT_LE(r->metrics.erms, 1.0);
+  const auto judged = std::find_if(r->tolerance_search.begin(), r->tolerance_search.end(), [&](auto p) { return p.first == bones; });
+  ASSERT_NE(judged, r->tolerance_search.end());
+  EXPECT_NEAR(judged->second, r->metrics.erms, 1e-3 * r->metrics.erms);
+  // One bone fewer misses the tolerance (the search's answer is the smallest count it found).
+  for (auto [n, e] : r->tolerance_search) {
+    if (n < bones) {
+      EXPECT_GT(e, 1.0) << n << " bones";
+    }
+  }
+}
+
 // Every joint of the rig inside the bounding box of its rest positions.
 void expect_joints_inside_rest_box(const Rig& rig) {
   float lo[3] = {1e30f, 1e30f, 1e30f}, hi[3] = {-1e30f, -1e30f, -1e30f};

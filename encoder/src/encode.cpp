@@ -34,6 +34,7 @@ struct Fit {
   RefineReport refine;
   std::optional<ReseedReport> reseed;
   double paper_sq = 0;
+  double final_sq = 0;  // Σ_k Σ_i ‖v − v′‖² after the refinement and the re-seeding
 };
 
 SkinningOptions skinning_options(const EncodeOptions& o) {
@@ -64,6 +65,7 @@ Result<Fit> fit_bones(const MeshAnimation& a, std::vector<uint32_t> labels, size
   if (!rep) return rep.error();
   f.refine = std::move(*rep);
   time.refine += seconds_since(t);
+  f.final_sq = f.refine.squared_error.back();
   if (o.reseed_rounds > 0 && o.refine_iterations > 0) {
     t = std::chrono::steady_clock::now();
     ReseedOptions rs;
@@ -73,6 +75,7 @@ Result<Fit> fit_bones(const MeshAnimation& a, std::vector<uint32_t> labels, size
     if (!re) return re.error();
     f.reseed = std::move(*re);
     time.reseed += seconds_since(t);
+    f.final_sq = f.reseed->squared_error.back();
   }
   return f;
 }
@@ -141,7 +144,7 @@ Result<EncodeResult> encode(const MeshAnimation& input, const EncodeOptions& o, 
       int mid = lo + (hi - lo) / 2;
       auto f = try_count(mid);
       if (!f) return f.error();
-      double e = erms_of(a, f->refine.squared_error.back(), diag);
+      double e = erms_of(a, f->final_sq, diag);
       out.tolerance_search.push_back({mid, e});
       if (e <= tolerance) {
         best = std::move(*f), best_n = mid;
