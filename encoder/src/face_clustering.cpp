@@ -1,10 +1,7 @@
 #include "ossify/encoder/face_clustering.h"
 
-#include <sys/mman.h>
-
 #include <algorithm>
 #include <cstdlib>
-#include <new>
 #include <memory>
 #include <cmath>
 #include <numeric>
@@ -28,31 +25,33 @@ std::array<double, 3> centroid(std::span<const float> p) {
   return c;
 }
 
-// Per-triangle, per-frame records (T x F, triangle-major), computed on frames centred at their
-// vertex centroid so that the centring inside each record does not cancel large offsets.
-// T x F records are large (horse-gallop: 110 MB), and their first-touch page faults can cost more
-// than computing them: ask for transparent huge pages (advisory; measured 15 ms against 130 ms for
-// the records of horse-gallop when the kernel has them to give).
-struct RecordArray {
-  RigidRecord* data = nullptr;
-  explicit RecordArray(size_t count) {
-    constexpr size_t kHuge = size_t(2) << 20;
-    const size_t bytes = std::max(kHuge, (count * sizeof(RigidRecord) + kHuge - 1) / kHuge * kHuge);
-    void* p = std::aligned_alloc(kHuge, bytes);
-    if (!p) throw std::bad_alloc();
-#ifdef MADV_HUGEPAGE
-    madvise(p, bytes, MADV_HUGEPAGE);
-#endif
-    data = static_cast<RigidRecord*>(p);  // RigidRecord is trivial: every element is written before use
+// The records (F each) of the clusters of more than one triangle, in slots that the merges take
+// and give back. A single triangle's records are recomputed from its corners when needed, never
+// stored: T x F records are large (horse-gallop: 110 MB; 85k faces: 555 MB), and on this
+// project's VM their first touch cost more than all the clustering's arithmetic (0.15 s of page
+// faults for horse-gallop's), while at most 1,484 clusters of several triangles are alive at once
+// on horse-gallop (9% of its triangles).
+class RecordPool {
+ public:
+  static constexpr uint32_t kNone = ~uint32_t(0);
+  explicit RecordPool(size_t frames) : F_(frames) {}
+  uint32_t acquire() {
+    if (free_.empty()) {
+      chunks_.push_back(std::make_unique_for_overwrite<RigidRecord[]>(kChunkSlots * F_));
+      for (uint32_t s = 0; s < kChunkSlots; ++s) free_.push_back(uint32_t((chunks_.size() - 1) * kChunkSlots + (kChunkSlots - 1 - s)));
+    }
+    const uint32_t slot = free_.back();
+    free_.pop_back();
+    return slot;
   }
-  RecordArray(const RecordArray&) = delete;
-  RecordArray& operator=(const RecordArray&) = delete;
-  ~RecordArray() { reset(); }
-  void reset() {
-    std::free(data);
-    data = nullptr;
-  }
-  RigidRecord& operator[](size_t n) { return data[n]; }
+  void release(uint32_t slot) { free_.push_back(slot); }
+  RigidRecord* records(uint32_t slot) { return &chunks_[slot / kChunkSlots][size_t(slot % kChunkSlots) * F_]; }
+
+ private:
+  static constexpr uint32_t kChunkSlots = 64;
+  size_t F_;
+  std::vector<std::unique_ptr<RigidRecord[]>> chunks_;
+  std::vector<uint32_t> free_;
 };
 
 // triangle_record(a, b) with the rest-pose half (area, ∫p⁰, Σ a_m, ∫|p⁰|²) computed once per
@@ -88,7 +87,8 @@ struct RestTriangle {
   }
 };
 
-// The centroids that the records are centred at: the rest pose's and every frame's.
+// The centroids that the records are centred at, the rest pose's and every frame's, so that the
+// centring inside each record does not cancel large offsets.
 struct Centring {
   std::array<double, 3> rest;
   std::vector<std::array<double, 3>> frames;  // F
@@ -97,14 +97,16 @@ struct Centring {
   }
 };
 
-// Calls visit(k, record) with triangle t's record in every frame k, on centred positions.
+// Calls visit(k, record) with triangle t's record in every frame k of [kb, ke) (all frames by
+// default), on centred positions.
 template <class Visit>
-void for_each_frame_record(const MeshAnimation& a, size_t t, const Centring& c, Visit&& visit) {
+void for_each_frame_record(const MeshAnimation& a, size_t t, const Centring& c, Visit&& visit, size_t kb = 0,
+                           size_t ke = size_t(-1)) {
   double ra[3][3];
   for (int m = 0; m < 3; ++m)
     for (int d = 0; d < 3; ++d) ra[m][d] = a.rest[3 * a.triangles[3 * t + size_t(m)] + size_t(d)] - c.rest[size_t(d)];
   const RestTriangle rest(ra);
-  for (size_t k = 0; k < a.frame_count(); ++k) {
+  for (size_t k = kb; k < std::min(ke, a.frame_count()); ++k) {
     const float* f = a.frame(k).data();
     double rb[3][3];
     for (int m = 0; m < 3; ++m)
@@ -113,17 +115,18 @@ void for_each_frame_record(const MeshAnimation& a, size_t t, const Centring& c, 
   }
 }
 
-// Also writes each triangle's own rigid error summed over frames (T): a triangle that stretches
-// is not rigid by itself.
-void triangle_records(const MeshAnimation& a, const Centring& c, int threads, RecordArray& rec, std::vector<double>& error) {
+// Each triangle's own rigid error summed over frames (T): a triangle that stretches is not rigid
+// by itself.
+void triangle_errors(const MeshAnimation& a, const Centring& c, int threads, std::vector<double>& error) {
   const size_t T = a.triangle_count(), F = a.frame_count();
   detail::parallel_for(T, threads, [&](size_t b, size_t e) {
+    std::vector<RigidRecord> rec(F);
     for (size_t t = b; t < e; ++t) {
-      for_each_frame_record(a, t, c, [&](size_t k, const RigidRecord& r) { rec[t * F + k] = r; });
+      for_each_frame_record(a, t, c, [&](size_t k, const RigidRecord& r) { rec[k] = r; });
       double own = 0, frame_error[64];
       for (size_t k = 0; k < F; k += 64) {
         const size_t n = std::min<size_t>(64, F - k);
-        rigid_errors(&rec[t * F + k], n, frame_error);
+        rigid_errors(&rec[k], n, frame_error);
         for (size_t f = 0; f < n; ++f) own += frame_error[f];
       }
       error[t] = own;
@@ -261,21 +264,43 @@ Result<ClusteringResult> cluster_faces(const MeshAnimation& a, const ClusteringO
   if (options.target_clusters < 1) return Error{"clustering: the bone count must be at least 1"};
   const size_t target = std::min<size_t>(size_t(options.target_clusters), T);
 
-  RecordArray rec(T * F);
   std::vector<double> error(T, 0.0);
   const Centring centring(a);
-  triangle_records(a, centring, options.threads, rec, error);
-  auto cluster_rec = [&](uint32_t c) { return &rec[size_t(c) * F]; };
-  auto merged_cost = [&](uint32_t x, uint32_t y, size_t kb = 0, size_t ke = size_t(-1)) {
-    const RigidRecord* rx = cluster_rec(x);
-    const RigidRecord* ry = cluster_rec(y);
+  triangle_errors(a, centring, options.threads, error);
+  RecordPool pool(F);
+  std::vector<uint32_t> slot(T, RecordPool::kNone);  // cluster -> its records' slot, kNone: one triangle
+  // Cluster c's records of frames [kb, ke), at the returned pointer: its slot's, or a single
+  // triangle's computed into `buffer` (F records).
+  auto frames_of = [&](uint32_t c, size_t kb, size_t ke, std::vector<RigidRecord>& buffer) -> const RigidRecord* {
+    if (slot[c] != RecordPool::kNone) return pool.records(slot[c]) + kb;
+    for_each_frame_record(a, c, centring, [&](size_t k, const RigidRecord& r) { buffer[k - kb] = r; }, kb, ke);
+    return buffer.data();
+  };
+  auto materialize = [&](uint32_t c) {
+    if (slot[c] != RecordPool::kNone) return;
+    slot[c] = pool.acquire();
+    RigidRecord* out = pool.records(slot[c]);
+    for_each_frame_record(a, c, centring, [&](size_t k, const RigidRecord& r) { out[k] = r; });
+  };
+  std::vector<RigidRecord> buffer_x(F), buffer_y(F);
+  // `cached_x`: a single triangle whose records `bx` already holds for frames [kb, ke) (the edge
+  // pass visits each triangle's edges in a row), or kNone.
+  auto merged_cost_with = [&](uint32_t x, uint32_t y, size_t kb, size_t ke, std::vector<RigidRecord>& bx,
+                              std::vector<RigidRecord>& by, uint32_t* cached_x = nullptr) {
+    ke = std::min(ke, F);
+    const RigidRecord* rx = cached_x && *cached_x == x ? bx.data() : frames_of(x, kb, ke, bx);
+    if (cached_x) *cached_x = slot[x] == RecordPool::kNone ? x : RecordPool::kNone;
+    const RigidRecord* ry = frames_of(y, kb, ke, by);
     double e = 0, frame_error[64];
-    for (size_t k = kb; k < std::min(ke, F); k += 64) {
-      const size_t n = std::min<size_t>(64, std::min(ke, F) - k);
-      merged_rigid_errors(rx + k, ry + k, n, frame_error);
+    for (size_t k = kb; k < ke; k += 64) {
+      const size_t n = std::min<size_t>(64, ke - k);
+      merged_rigid_errors(rx + (k - kb), ry + (k - kb), n, frame_error);
       for (size_t f = 0; f < n; ++f) e += frame_error[f];
     }
     return e;
+  };
+  auto merged_cost = [&](uint32_t x, uint32_t y, size_t kb = 0, size_t ke = size_t(-1)) {
+    return merged_cost_with(x, y, kb, ke, buffer_x, buffer_y);
   };
   auto cost_of = [&](uint32_t x, uint32_t y, double merged) {
     return options.cost == MergeCost::kMergedError ? merged : merged - error[x] - error[y];
@@ -285,7 +310,9 @@ Result<ClusteringResult> cluster_faces(const MeshAnimation& a, const ClusteringO
   for (auto [x, y] : edges) nbr[x].push_back(y), nbr[y].push_back(x);
   std::vector<double> edge_cost(edges.size());
   detail::parallel_for(edges.size(), options.threads, [&](size_t b, size_t e) {
-    for (size_t n = b; n < e; ++n) edge_cost[n] = merged_cost(edges[n].first, edges[n].second);
+    std::vector<RigidRecord> bx(F), by(F);
+    uint32_t cached = RecordPool::kNone;
+    for (size_t n = b; n < e; ++n) edge_cost[n] = merged_cost_with(edges[n].first, edges[n].second, 0, F, bx, by, &cached);
   });
 
   std::vector<uint32_t> version(T, 0);
@@ -308,7 +335,7 @@ Result<ClusteringResult> cluster_faces(const MeshAnimation& a, const ClusteringO
     for (uint32_t c = 0; c < T; ++c) if (alive[c]) live.push_back(c);
     std::vector<std::array<double, 3>> cen(live.size());
     for (size_t n = 0; n < live.size(); ++n) {
-      const RigidRecord& r = cluster_rec(live[n])[0];
+      const RigidRecord& r = *frames_of(live[n], 0, 1, buffer_x);
       for (int d = 0; d < 3; ++d) cen[n][size_t(d)] = r.area > 0 ? r.p0[d] / r.area : 0.0;
     }
     const size_t K = std::min<size_t>(4, live.size() - 1);
@@ -351,6 +378,9 @@ Result<ClusteringResult> cluster_faces(const MeshAnimation& a, const ClusteringO
       // passes the next candidate's.
       const size_t chunk = options.cost == MergeCost::kMergedError ? kFramesPerEvaluation : F;
       const double floor = error[c.a] + error[c.b];
+      // A single triangle that reaches a lazy evaluation sits next to a growing cluster and is
+      // evaluated again and again: its records are worth keeping.
+      materialize(c.a), materialize(c.b);
       while (true) {
         const size_t ke = std::min(F, size_t(c.done) + chunk);
         c.partial += merged_cost(c.a, c.b, c.done, ke);
@@ -368,9 +398,25 @@ Result<ClusteringResult> cluster_faces(const MeshAnimation& a, const ClusteringO
     }
     if (options.max_merge_cost >= 0 && c.cost > options.max_merge_cost) break;
     // Merge b into a.
-    RigidRecord* ra = cluster_rec(c.a);
-    const RigidRecord* rb = cluster_rec(c.b);
-    for (size_t k = 0; k < F; ++k) ra[k] += rb[k];
+    // a's records become a + b (the same sums in either order: floating addition commutes), in
+    // a slot that a or b already had, else in a new one; a slot b leaves goes back to the pool.
+    if (slot[c.a] != RecordPool::kNone) {
+      RigidRecord* ra = pool.records(slot[c.a]);
+      const RigidRecord* rb = frames_of(c.b, 0, F, buffer_y);
+      for (size_t k = 0; k < F; ++k) ra[k] += rb[k];
+      if (slot[c.b] != RecordPool::kNone) pool.release(slot[c.b]), slot[c.b] = RecordPool::kNone;
+    } else if (slot[c.b] != RecordPool::kNone) {
+      RigidRecord* rb = pool.records(slot[c.b]);
+      const RigidRecord* ra = frames_of(c.a, 0, F, buffer_x);
+      for (size_t k = 0; k < F; ++k) rb[k] += ra[k];
+      slot[c.a] = slot[c.b], slot[c.b] = RecordPool::kNone;
+    } else {
+      const RigidRecord* ra = frames_of(c.a, 0, F, buffer_x);
+      const RigidRecord* rb = frames_of(c.b, 0, F, buffer_y);
+      slot[c.a] = pool.acquire();
+      RigidRecord* out = pool.records(slot[c.a]);
+      for (size_t k = 0; k < F; ++k) out[k] = ra[k], out[k] += rb[k];
+    }
     error[c.a] = options.cost == MergeCost::kMergedError ? c.cost : c.cost + error[c.a] + error[c.b];
     alive[c.b] = 0;
     ++version[c.a];
@@ -407,8 +453,10 @@ Result<ClusteringResult> cluster_faces(const MeshAnimation& a, const ClusteringO
   // the records that the merges summed at c. Copy them out (J x F, bone-major).
   std::vector<RigidRecord> crec(J * F);
   for (uint32_t c = 0; c < T; ++c)
-    if (alive[c]) std::copy(cluster_rec(c), cluster_rec(c) + F, &crec[size_t(result.labels[c]) * F]);
-  rec.reset();
+    if (alive[c]) {
+      const RigidRecord* r = frames_of(c, 0, F, buffer_x);
+      std::copy(r, r + F, &crec[size_t(result.labels[c]) * F]);
+    }
   // Transforms and the total error straight from the records: J x F small solves instead of T x F
   // triangle integrals.
   auto fit_from_records = [&] {

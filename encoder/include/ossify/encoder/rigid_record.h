@@ -10,8 +10,8 @@ namespace ossify::encoder {
 
 // All integrals are over the rest-pose surface (the rest-pose area is the measure in every frame),
 // with p0 the rest position and pk the frame-k position of the same surface point.
-// A trivial aggregate on purpose: `RigidRecord{}` is all zeros, while large arrays of records
-// (T x F of them, 110 MB for horse-gallop) are allocated without a zeroing pass.
+// A trivial aggregate on purpose: `RigidRecord{}` is all zeros, while the clustering's pools of
+// records (F per cluster) are allocated without a zeroing pass.
 struct RigidRecord {
   double area;   // A = ∫ 1
   double p0[3];  // ∫ p0
