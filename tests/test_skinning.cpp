@@ -130,6 +130,54 @@ TEST(Skinning, RefinementNeverIncreasesTheError) {
   EXPECT_LT(r->metrics.erms, r->paper_erms);
 }
 
+// The bone-count search stops a count's refinement once it meets the tolerance and refines the
+// chosen count on later: stopped and resumed, the refinement must end where one run through ends.
+TEST(Skinning, RefinementStoppedAtAnErrorResumesExactly) {
+  MeshAnimation a = bulging_tube();
+  const size_t J = 3;
+  ClusteringOptions co;
+  co.target_clusters = int(J);
+  auto clusters = cluster_faces(a, co);
+  ASSERT_TRUE(clusters) << clusters.message();
+  for (bool locality : {true, false}) {
+    SCOPED_TRACE(locality ? "locality on" : "locality off");
+    RefineOptions ro;
+    ro.skinning.enforce_locality = locality;
+    std::vector<uint32_t> labels = clusters->labels;
+    std::vector<RigidTransform> tr = clusters->transforms;
+    SkinWeights skin = solve_skin_weights(a, labels, J, tr, ro.skinning);
+    std::vector<uint32_t> labels2 = labels;
+    std::vector<RigidTransform> tr2 = tr;
+    SkinWeights skin2 = skin;
+    auto whole = refine_rig(a, labels, J, tr, skin, ro);
+    ASSERT_TRUE(whole) << whole.message();
+    ASSERT_GE(whole->iterations, 6) << "too short a refinement to stop inside";
+    EXPECT_FALSE(whole->stopped_at_error);
+
+    RefineOptions stopping = ro;
+    stopping.stop_at_error = whole->squared_error[3];
+    auto first = refine_rig(a, labels2, J, tr2, skin2, stopping);
+    ASSERT_TRUE(first) << first.message();
+    EXPECT_TRUE(first->stopped_at_error);
+    EXPECT_LE(first->iterations, 3);
+    EXPECT_LE(first->squared_error.back(), stopping.stop_at_error);
+    RefineOptions rest = ro;
+    rest.max_iterations = ro.max_iterations - first->iterations;
+    auto second = refine_rig(a, labels2, J, tr2, skin2, rest);
+    ASSERT_TRUE(second) << second.message();
+    EXPECT_FALSE(second->stopped_at_error);
+    EXPECT_EQ(first->iterations + second->iterations, whole->iterations);
+    std::vector<double> joined = first->squared_error;
+    joined.insert(joined.end(), second->squared_error.begin() + 1, second->squared_error.end());
+    EXPECT_EQ(joined, whole->squared_error);
+    EXPECT_EQ(labels2, labels);
+    EXPECT_EQ(skin2.bones, skin.bones);
+    EXPECT_EQ(skin2.weights, skin.weights);
+    ASSERT_EQ(tr2.size(), tr.size());
+    EXPECT_EQ(std::memcmp(tr2.data(), tr.data(), tr.size() * sizeof(RigidTransform)), 0);
+  }
+}
+
 TEST(Skinning, ThoroughRefinementNeverIncreasesTheErrorWithinAPhase) {
   MeshAnimation a = bulging_tube();
   EncodeOptions o;

@@ -35,6 +35,7 @@ struct Fit {
   std::optional<ReseedReport> reseed;
   double paper_sq = 0;
   double final_sq = 0;  // Σ_k Σ_i ‖v − v′‖² after the refinement and the re-seeding
+  bool partial = false;  // the refinement stopped at the search's tolerance: neither finished nor re-seeded
 };
 
 SkinningOptions skinning_options(const EncodeOptions& o) {
@@ -45,38 +46,61 @@ SkinningOptions skinning_options(const EncodeOptions& o) {
   return so;
 }
 
-Result<Fit> fit_bones(const MeshAnimation& a, std::vector<uint32_t> labels, size_t J, std::vector<RigidTransform> transforms,
-                      const EncodeOptions& o, EncodeTimings& time, const ProgressFn& progress) {
-  Fit f;
-  f.labels = std::move(labels);
-  f.transforms = std::move(transforms);
-  const SkinningOptions so = skinning_options(o);
-  auto t = std::chrono::steady_clock::now();
-  f.skin = solve_skin_weights(a, f.labels, J, f.transforms, so);
-  time.skinning += seconds_since(t);
-  f.paper_sq = skinning_squared_error(a, f.skin, f.transforms, J, o.threads);
-  t = std::chrono::steady_clock::now();
+RefineOptions refine_options(const EncodeOptions& o) {
   RefineOptions ro;
   ro.max_iterations = o.refine_iterations;
   ro.thorough = o.thorough_refine;
   ro.support_steps = o.support_steps;
-  ro.skinning = so;
+  ro.skinning = skinning_options(o);
+  return ro;
+}
+
+// The refinement of `f` from its current state (up to what is left of its iterations, stopping
+// at `stop_at_sq` when > 0: RefineOptions::stop_at_error), then the re-seeding unless the
+// refinement stopped there. A fit whose refinement stopped is `partial`; finish it by calling
+// this again with no stop.
+Status refine_and_reseed(const MeshAnimation& a, size_t J, const EncodeOptions& o, double stop_at_sq, Fit& f,
+                         EncodeTimings& time, const ProgressFn& progress) {
+  auto t = std::chrono::steady_clock::now();
+  RefineOptions ro = refine_options(o);
+  ro.max_iterations = o.refine_iterations - f.refine.iterations;
+  ro.stop_at_error = stop_at_sq;
   auto rep = refine_rig(a, f.labels, J, f.transforms, f.skin, ro, progress);
   if (!rep) return rep.error();
-  f.refine = std::move(*rep);
+  if (f.partial) {
+    // Resumed: one trace, as if the loop had not stopped (its first entry is the state it stopped at).
+    f.refine.iterations += rep->iterations;
+    f.refine.squared_error.insert(f.refine.squared_error.end(), rep->squared_error.begin() + 1, rep->squared_error.end());
+    f.refine.stopped_at_error = rep->stopped_at_error;
+  } else {
+    f.refine = std::move(*rep);
+  }
   time.refine += seconds_since(t);
   f.final_sq = f.refine.squared_error.back();
-  if (o.reseed_rounds > 0 && o.refine_iterations > 0) {
-    t = std::chrono::steady_clock::now();
-    ReseedOptions rs;
-    rs.max_rounds = o.reseed_rounds;
-    rs.refine = ro;
-    auto re = reseed_bones(a, f.labels, J, f.transforms, f.skin, rs, progress);
-    if (!re) return re.error();
-    f.reseed = std::move(*re);
-    time.reseed += seconds_since(t);
-    f.final_sq = f.reseed->squared_error.back();
-  }
+  f.partial = f.refine.stopped_at_error;
+  if (f.partial || o.reseed_rounds <= 0 || o.refine_iterations <= 0) return {};
+  t = std::chrono::steady_clock::now();
+  ReseedOptions rs;
+  rs.max_rounds = o.reseed_rounds;
+  rs.refine = refine_options(o);
+  auto re = reseed_bones(a, f.labels, J, f.transforms, f.skin, rs, progress);
+  if (!re) return re.error();
+  f.reseed = std::move(*re);
+  time.reseed += seconds_since(t);
+  f.final_sq = f.reseed->squared_error.back();
+  return {};
+}
+
+Result<Fit> fit_bones(const MeshAnimation& a, std::vector<uint32_t> labels, size_t J, std::vector<RigidTransform> transforms,
+                      const EncodeOptions& o, EncodeTimings& time, const ProgressFn& progress, double stop_at_sq = 0) {
+  Fit f;
+  f.labels = std::move(labels);
+  f.transforms = std::move(transforms);
+  auto t = std::chrono::steady_clock::now();
+  f.skin = solve_skin_weights(a, f.labels, J, f.transforms, skinning_options(o));
+  time.skinning += seconds_since(t);
+  f.paper_sq = skinning_squared_error(a, f.skin, f.transforms, J, o.threads);
+  if (Status st = refine_and_reseed(a, J, o, stop_at_sq, f, time, progress); !st) return Error{st.message()};
   return f;
 }
 
@@ -129,13 +153,18 @@ Result<EncodeResult> encode(const MeshAnimation& input, const EncodeOptions& o, 
     }
   } else {
     // Binary search for the smallest count meeting the tolerance (the error falls, nearly
-    // monotonically, as bones are added).
+    // monotonically, as bones are added). A count's refinement stops as soon as it meets the
+    // tolerance (its error never rises again, so the answer is known); only the count chosen is
+    // refined on to the end, from where it stopped, which gives the rig a refinement run through
+    // would have given (horse-gallop at the default tolerance, 23 bones: refine 3.11 -> 2.03 s).
+    const double points = 3.0 * double(a.frame_count()) * double(a.vertex_count());
+    const double stop_at_sq = std::pow(tolerance * std::sqrt(points) * diag / 1000.0, 2) * (1 - 1e-12);
     auto try_count = [&](int n) -> Result<Fit> {
       std::vector<uint32_t> labels = labels_after(clusters->hierarchy, T - size_t(n), T);
       auto tt = std::chrono::steady_clock::now();
       auto tr = fit_cluster_transforms(a, labels, size_t(n), o.threads);
       out.time.clustering += seconds_since(tt);
-      return fit_bones(a, labels, size_t(n), tr, o, out.time, progress);
+      return fit_bones(a, labels, size_t(n), tr, o, out.time, progress, stop_at_sq);
     };
     int lo = 1, hi = max_bones;
     std::optional<Fit> best;
@@ -146,7 +175,7 @@ Result<EncodeResult> encode(const MeshAnimation& input, const EncodeOptions& o, 
       if (!f) return f.error();
       double e = erms_of(a, f->final_sq, diag);
       out.tolerance_search.push_back({mid, e});
-      if (e <= tolerance) {
+      if (f->partial || e <= tolerance) {
         best = std::move(*f), best_n = mid;
         hi = mid - 1;
       } else {
@@ -157,6 +186,11 @@ Result<EncodeResult> encode(const MeshAnimation& input, const EncodeOptions& o, 
     }
     fit = std::move(*best);
     J = size_t(best_n);
+    if (fit.partial) {
+      if (Status st = refine_and_reseed(a, J, o, 0, fit, out.time, progress); !st) return Error{st.message()};
+      for (auto& [n, e] : out.tolerance_search)
+        if (n == best_n) e = erms_of(a, fit.final_sq, diag);  // the chosen count's finished fit
+    }
   }
   if (o.stop_after_clustering) {
     // One rigid bone per vertex: the bone of its first triangle.

@@ -327,7 +327,7 @@ std::optional<double> refit_step(const MeshAnimation& a, size_t J, std::vector<R
 Result<int> alternate(const MeshAnimation& a, std::vector<uint32_t>& labels, size_t J, std::vector<RigidTransform>& tr,
                       SkinWeights& skin, const SkinningOptions& so, int max_iterations, int support_steps, double min_gain,
                       bool support_fallback, double& current, std::vector<double>& trace, const ProgressFn& progress,
-                      double progress_from, double progress_span) {
+                      double progress_from, double progress_span, double stop_at = 0, bool* stopped = nullptr) {
   const int threads = so.threads;
   int iterations = 0, failed = 0;
   // The last full weight step: its iteration and the error after it (the input state at first).
@@ -384,6 +384,12 @@ Result<int> alternate(const MeshAnimation& a, std::vector<uint32_t>& labels, siz
     current = next;
     // A failed step's small gain says little about the next full step, unless failures repeat.
     if (support_fallback ? gain < min_gain : (failed >= kMaxFailedWeightSteps || (failed == 0 && gain < min_gain))) break;
+    // After a kept full step, the next iteration starts from nothing but the state: a new loop
+    // from it (last full step "before" it, no failures) runs the same iterations.
+    if (stop_at > 0 && failed == 0 && support_steps == 0 && !support_fallback && current <= stop_at) {
+      if (stopped) *stopped = true;
+      break;
+    }
   }
   return iterations;
 }
@@ -431,7 +437,8 @@ Result<RefineReport> refine_rig(const MeshAnimation& a, std::vector<uint32_t>& l
     double free_error = current;
     report.unconstrained_error.push_back(free_error);
     auto n = alternate(a, free_labels, J, free_tr, free_skin, free, o.max_iterations, o.support_steps, o.min_relative_improvement,
-                       o.thorough, free_error, report.unconstrained_error, progress, 0.0, local ? 0.5 : 1.0);
+                       o.thorough, free_error, report.unconstrained_error, progress, 0.0, local ? 0.5 : 1.0,
+                       o.stop_at_error, &report.stopped_at_error);
     if (!n) return n.error();
     report.unconstrained_iterations = *n;
     if (!local) {
@@ -455,7 +462,7 @@ Result<RefineReport> refine_rig(const MeshAnimation& a, std::vector<uint32_t>& l
   // Phase 2, with locality inside the loop, so that the transforms adapt to the valid weights.
   const double from = o.thorough ? 0.5 : 0.0;
   auto n = alternate(a, labels, J, tr, skin, o.skinning, o.max_iterations, o.support_steps, o.min_relative_improvement, o.thorough, current,
-                     report.squared_error, progress, from, 1.0 - from);
+                     report.squared_error, progress, from, 1.0 - from, o.stop_at_error, &report.stopped_at_error);
   if (!n) return n.error();
   report.iterations = *n;
   if (progress) progress("refine", 1.0);

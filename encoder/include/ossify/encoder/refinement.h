@@ -31,6 +31,11 @@ struct RefineOptions {
   // worse tree (67% of the true edges against 82%), so it is off by default.
   bool thorough = false;
   double min_relative_improvement = 1e-3;
+  // > 0: stop once Σ_k Σ_i ‖v − v′‖² is at or below this, after a full weight step that lowered
+  // it, even before the gain falls below min_relative_improvement. The bone-count search asks
+  // each count only whether it meets the tolerance, and the error never rises again. Ignored with
+  // `thorough` or support steps, whose loops could not be resumed exactly.
+  double stop_at_error = 0;
   SkinningOptions skinning;
 };
 
@@ -42,6 +47,9 @@ struct RefineReport {
   // The first phase, without locality: its own error sequence (never increasing) and length.
   std::vector<double> unconstrained_error;
   int unconstrained_iterations = 0;
+  // The loop stopped at options.stop_at_error. refine_rig again on the returned state, with
+  // max_iterations less `iterations`, goes on exactly as the loop would have.
+  bool stopped_at_error = false;
 };
 
 // Σ_k Σ_i ‖Σ_s w_is (R_jk v_i + t_jk) − v_ik‖² for a skin and F x J transforms.
