@@ -4,6 +4,7 @@ add_library(ossify_encoder STATIC
   src/rigid_record.cpp
   src/face_clustering.cpp
   src/skin_weights.cpp
+  src/mesh_edges.cpp
   src/row_product.cpp
   src/joint_attachment.cpp
   src/refinement.cpp

@@ -364,6 +364,7 @@ Status alternate_attached(const MeshAnimation& a, std::vector<uint32_t>& labels,
   Tree tree = build_tree(s, skin, a.vertex_count(), J);
   double current = skinning_squared_error(a, skin, tr, J, threads);
   report.squared_error.push_back(current);
+  const MeshEdges edges = so.enforce_locality ? mesh_edges(a, threads) : MeshEdges{};
   for (int it = 0; it < max_iterations; ++it) {
     if (progress && !progress("attach joints", progress_from + 0.5 * double(it) / double(max_iterations)))
       return Error{a.name + ": joint refit cancelled"};
@@ -386,7 +387,7 @@ Status alternate_attached(const MeshAnimation& a, std::vector<uint32_t>& labels,
     }
     next = skinning_squared_error(a, skin, tr, J, threads);
     std::vector<uint32_t> lab = so.enforce_locality ? relabel_triangles(a, skin, J, labels, threads) : labels;
-    SkinWeights next_skin = solve_skin_weights(a, lab, J, tr, so, &skin);
+    SkinWeights next_skin = solve_skin_weights(a, lab, J, tr, so, &skin, &edges);
     const double with_weights = skinning_squared_error(a, next_skin, tr, J, threads);
     if (with_weights <= next) {
       skin = std::move(next_skin), labels = std::move(lab), next = with_weights;

@@ -325,7 +325,7 @@ std::optional<double> refit_step(const MeshAnimation& a, size_t J, std::vector<R
 // locality if `so` enforces it: a full weight step every support_steps + 1 iterations, support
 // steps between. Appends the error after each iteration to `trace`.
 Result<int> alternate(const MeshAnimation& a, std::vector<uint32_t>& labels, size_t J, std::vector<RigidTransform>& tr,
-                      SkinWeights& skin, const SkinningOptions& so, int max_iterations, int support_steps, double min_gain,
+                      SkinWeights& skin, const SkinningOptions& so, const MeshEdges* edges, int max_iterations, int support_steps, double min_gain,
                       bool support_fallback, double& current, std::vector<double>& trace, const ProgressFn& progress,
                       double progress_from, double progress_span, double stop_at = 0, bool* stopped = nullptr) {
   const int threads = so.threads;
@@ -349,12 +349,12 @@ Result<int> alternate(const MeshAnimation& a, std::vector<uint32_t>& labels, siz
       continue;
     }
     std::vector<uint32_t> lab = so.enforce_locality ? relabel_triangles(a, skin, J, labels, threads) : labels;
-    SkinWeights next_skin = solve_skin_weights(a, lab, J, tr, so, &skin);
+    SkinWeights next_skin = solve_skin_weights(a, lab, J, tr, so, &skin, edges);
     double next = skinning_squared_error(a, next_skin, tr, J, threads);
     if (!(next <= current) && so.enforce_locality) {
       // The moved labels can strand weights that the old ones kept valid: try those.
       lab = labels;
-      next_skin = solve_skin_weights(a, lab, J, tr, so, &skin);
+      next_skin = solve_skin_weights(a, lab, J, tr, so, &skin, edges);
       next = skinning_squared_error(a, next_skin, tr, J, threads);
     }
     if (next <= current) {
@@ -427,6 +427,8 @@ Result<RefineReport> refine_rig(const MeshAnimation& a, std::vector<uint32_t>& l
   report.squared_error.push_back(current);
   if (o.max_iterations == 0) return report;
   const bool local = o.skinning.enforce_locality;
+  // Every weight step with locality walks the same mesh edges: build them once.
+  const MeshEdges edges = local ? mesh_edges(a, threads) : MeshEdges{};
   if (!local || o.thorough) {
     // Phase 1, without locality: the bones settle where the unconstrained fit wants them.
     SkinningOptions free = o.skinning;
@@ -436,7 +438,7 @@ Result<RefineReport> refine_rig(const MeshAnimation& a, std::vector<uint32_t>& l
     SkinWeights free_skin = skin;
     double free_error = current;
     report.unconstrained_error.push_back(free_error);
-    auto n = alternate(a, free_labels, J, free_tr, free_skin, free, o.max_iterations, o.support_steps, o.min_relative_improvement,
+    auto n = alternate(a, free_labels, J, free_tr, free_skin, free, nullptr, o.max_iterations, o.support_steps, o.min_relative_improvement,
                        o.thorough, free_error, report.unconstrained_error, progress, 0.0, local ? 0.5 : 1.0,
                        o.stop_at_error, &report.stopped_at_error);
     if (!n) return n.error();
@@ -450,7 +452,7 @@ Result<RefineReport> refine_rig(const MeshAnimation& a, std::vector<uint32_t>& l
     }
     // Project onto the locality rule (validate the weights, refit the transforms), and start the
     // second phase from whichever of that and the input state fits better.
-    SkinWeights projected = solve_skin_weights(a, free_labels, J, free_tr, o.skinning, &free_skin);
+    SkinWeights projected = solve_skin_weights(a, free_labels, J, free_tr, o.skinning, &free_skin, &edges);
     update_transforms(a, projected, J, free_tr, threads);
     const double projected_error = skinning_squared_error(a, projected, free_tr, J, threads);
     if (projected_error < current) {
@@ -461,7 +463,7 @@ Result<RefineReport> refine_rig(const MeshAnimation& a, std::vector<uint32_t>& l
   }
   // Phase 2, with locality inside the loop, so that the transforms adapt to the valid weights.
   const double from = o.thorough ? 0.5 : 0.0;
-  auto n = alternate(a, labels, J, tr, skin, o.skinning, o.max_iterations, o.support_steps, o.min_relative_improvement, o.thorough, current,
+  auto n = alternate(a, labels, J, tr, skin, o.skinning, &edges, o.max_iterations, o.support_steps, o.min_relative_improvement, o.thorough, current,
                      report.squared_error, progress, from, 1.0 - from, o.stop_at_error, &report.stopped_at_error);
   if (!n) return n.error();
   report.iterations = *n;

@@ -513,7 +513,8 @@ void solve_vertex(const MeshAnimation& a, size_t i, const std::vector<uint32_t>&
 }  // namespace
 
 SkinWeights solve_skin_weights(const MeshAnimation& a, const std::vector<uint32_t>& labels, size_t J,
-                               const std::vector<RigidTransform>& tr, const SkinningOptions& o, const SkinWeights* previous) {
+                               const std::vector<RigidTransform>& tr, const SkinningOptions& o, const SkinWeights* previous,
+                               const MeshEdges* edges) {
   const size_t V = a.vertex_count(), F = a.frame_count();
   const int max_inf = std::clamp(o.max_influences, 1, 4);
   Topology topo = build_topology(a, labels, J);
@@ -598,39 +599,10 @@ SkinWeights solve_skin_weights(const MeshAnimation& a, const std::vector<uint32_
 
   // Locality: a weight on bone j is valid only if the vertex is joined to bone j's triangles by a
   // path of vertices that all carry bone j.
-  const size_t T = a.triangle_count();
-  // Mesh edges, each once: CSR lists of the neighbours of every vertex (each triangle gives its
-  // corners two neighbours; the short lists are then sorted and made unique in place).
-  std::vector<uint32_t> nbr_begin(V + 1, 0), nbr(6 * T);
-  {
-    std::vector<uint32_t> at(V + 1, 0);
-    for (size_t n = 0; n < 3 * T; ++n) at[a.triangles[n] + 1] += 2;
-    for (size_t i = 0; i < V; ++i) at[i + 1] += at[i];
-    std::vector<uint32_t> fill(at.begin(), at.end() - 1);
-    for (size_t f = 0; f < T; ++f)
-      for (int m = 0; m < 3; ++m) {
-        const uint32_t u = a.triangles[3 * f + size_t(m)], v = a.triangles[3 * f + size_t((m + 1) % 3)],
-                       w = a.triangles[3 * f + size_t((m + 2) % 3)];
-        nbr[fill[u]++] = v, nbr[fill[u]++] = w;
-      }
-    // Each vertex's list sorted and made unique in place, in parallel; then packed in order.
-    std::vector<uint32_t> kept(V);
-    detail::parallel_for(V, o.threads, [&](size_t b, size_t e) {
-      for (size_t i = b; i < e; ++i) {
-        auto first = nbr.begin() + at[i], last = nbr.begin() + at[i + 1];
-        std::sort(first, last);
-        last = std::remove(first, std::unique(first, last), uint32_t(i));
-        kept[i] = uint32_t(last - first);
-      }
-    }, 1024);
-    uint32_t out = 0;
-    for (size_t i = 0; i < V; ++i) {
-      if (out != at[i]) std::copy(nbr.begin() + at[i], nbr.begin() + at[i] + kept[i], nbr.begin() + out);  // out < at[i]
-      out += kept[i];
-      nbr_begin[i + 1] = out;
-    }
-    nbr.resize(out);
-  }
+  const MeshEdges own_edges = edges ? MeshEdges{} : mesh_edges(a, o.threads);
+  const MeshEdges& mesh = edges ? *edges : own_edges;
+  const std::vector<uint32_t>& nbr_begin = mesh.begin;
+  const std::vector<uint32_t>& nbr = mesh.neighbours;
   // Per vertex, bit sets over the bones (W words each): the bones it carries, and of those the
   // ones that reach a triangle of their bone through carriers. `valid` starts at the carried
   // bones of the vertex's own triangles and spreads along edges to neighbours that carry the same
@@ -646,6 +618,7 @@ SkinWeights solve_skin_weights(const MeshAnimation& a, const std::vector<uint32_
     if (s.weights[x] > 0) carried[(x / 4) * W + s.bones[x] / 64] |= uint64_t(1) << (s.bones[x] % 64);
   std::vector<uint64_t> now(W);
   std::vector<uint32_t> queue, redo;
+  std::vector<uint8_t> dropped_at(V);  // the weights each vertex had banned this round
   std::vector<char> queued(V, 0);
   auto push = [&](uint32_t i) {
     if (!queued[i]) queued[i] = 1, queue.push_back(i);
@@ -697,23 +670,27 @@ SkinWeights solve_skin_weights(const MeshAnimation& a, const std::vector<uint32_
         if (grew) push(v);
       }
     }
-    redo.clear();
-    for (size_t i = 0; i < V; ++i) {
-      // A vertex on no triangle is joined to no bone's triangles: the rule cannot apply to it
-      // (and no weight of it would ever pass), so it keeps its fit.
-      if (topo.vertex_bones(i).empty()) continue;
-      bool any = false;
-      for (uint32_t x = uint32_t(4 * i); x < 4 * i + 4; ++x) {
-        const uint32_t j = s.bones[x];
-        if (s.weights[x] > 0 && !(valid[i * W + j / 64] >> (j % 64) & 1)) {
-          auto& ban = banned[i];
-          ban.insert(std::upper_bound(ban.begin(), ban.end(), j), j);
-          ++s.locality_dropped;
-          any = true;
+    // Each vertex's invalid weights banned (in parallel: a vertex's bans are its own), then the
+    // vertices to re-solve listed in index order.
+    detail::parallel_for(V, o.threads, [&](size_t b, size_t e) {
+      for (size_t i = b; i < e; ++i) {
+        dropped_at[i] = 0;
+        // A vertex on no triangle is joined to no bone's triangles: the rule cannot apply to it
+        // (and no weight of it would ever pass), so it keeps its fit.
+        if (topo.vertex_bones(i).empty()) continue;
+        for (uint32_t x = uint32_t(4 * i); x < 4 * i + 4; ++x) {
+          const uint32_t j = s.bones[x];
+          if (s.weights[x] > 0 && !(valid[i * W + j / 64] >> (j % 64) & 1)) {
+            auto& ban = banned[i];
+            ban.insert(std::upper_bound(ban.begin(), ban.end(), j), j);
+            ++dropped_at[i];
+          }
         }
       }
-      if (any) redo.push_back(uint32_t(i));
-    }
+    }, 2048);
+    redo.clear();
+    for (size_t i = 0; i < V; ++i)
+      if (dropped_at[i]) redo.push_back(uint32_t(i)), s.locality_dropped += dropped_at[i];
     if (redo.empty()) break;
     if (round == kMaxLocalityRounds) {
       // Each round bans at least one more (vertex, bone) pair, so the rounds end, but not always

@@ -5,6 +5,7 @@
 #include <cstdint>
 #include <vector>
 
+#include "ossify/encoder/mesh_edges.h"
 #include "ossify/encoder/rigid_record.h"
 #include "ossify/formats/mesh_animation.h"
 #include "ossify/formats/progress.h"
@@ -30,9 +31,12 @@ struct SkinWeights {
 // most `max_influences` non-zeros, exactly (active-set on the simplex, then a swap search for the
 // best support). Candidates: the bones of the vertex's triangles (`labels`, T), their neighbours in
 // the cluster adjacency, and the best single-bone fits. `transforms` is F x J, frame-major.
+// `previous` (optional): a vertex keeps its previous weights where the new solve fits it worse and
+// none of their bones was banned by locality. `edges` (optional): mesh_edges(animation), which the
+// locality rule walks; without it each call builds its own.
 SkinWeights solve_skin_weights(const MeshAnimation& animation, const std::vector<uint32_t>& labels, size_t bone_count,
                                const std::vector<RigidTransform>& transforms, const SkinningOptions& options,
-                               const SkinWeights* previous = nullptr);
+                               const SkinWeights* previous = nullptr, const MeshEdges* edges = nullptr);
 
 // Re-solves each vertex's weights on the bones it already carries, and keeps the new values only
 // where every one of those bones keeps a non-zero weight and the fit improves. No vertex gains or
