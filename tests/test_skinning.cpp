@@ -1090,6 +1090,24 @@ TEST(SkinningData, HorseGallopWeightsMeetTheLocalityRule) {
 // weight of it could pass the rule: it keeps its fit instead of being re-solved round after round
 // (which took the 8 rounds the loop used to stop at, and 32 once the rounds ran until nothing
 // changed), and every other vertex still meets the rule.
+// The locality rule walks these lists: every neighbour along a triangle edge once, ascending, and
+// never the vertex itself (a degenerate triangle repeats a corner), at any thread count.
+TEST(MeshEdges, ListEachNeighbourOnceInOrder) {
+  MeshAnimation a;
+  a.rest.assign(3 * 7, 0.0f);
+  a.frames = a.rest;
+  a.triangles = {0, 1, 2, 0, 2, 3, 2, 0, 1, 4, 4, 5};  // vertex 6 is on no triangle
+  const std::vector<std::vector<uint32_t>> expected = {{1, 2, 3}, {0, 2}, {0, 1, 3}, {0, 2}, {5}, {4}, {}};
+  for (int threads : {1, 2, 3}) {
+    const MeshEdges e = mesh_edges(a, threads);
+    ASSERT_EQ(e.begin.size(), 8u);
+    for (size_t i = 0; i < 7; ++i)
+      EXPECT_EQ(std::vector<uint32_t>(e.neighbours.begin() + e.begin[i], e.neighbours.begin() + e.begin[i + 1]), expected[i])
+          << "vertex " << i << ", " << threads << " threads";
+    EXPECT_EQ(e.neighbours.size(), size_t(e.begin[7]));
+  }
+}
+
 TEST(Skinning, LocalityLeavesAVertexOnNoTriangleAlone) {
   std::vector<int> part;
   MeshAnimation tube = test::jointed_tube(3, 8, &part);
