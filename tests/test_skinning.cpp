@@ -885,12 +885,16 @@ TEST(SkinningData, CheburashkaFromItsTrueBonesRecoversTheTrueWeights) {
   EXPECT_LT(mad, 0.01) << "issue 4's target is 0.02";
 }
 
+// horse-gallop's animation into `var`; the test skips without the data.
+#define OSSIFY_LOAD_HORSE_GALLOP(var)                       \
+  OSSIFY_REQUIRE_DATA(var##_dir, "horse-gallop", true);     \
+  auto var = load_mesh_animation(var##_dir);                \
+  ASSERT_TRUE(var) << var.message()
+
 // One round of re-seeding takes horse-gallop at 30 bones under issue 4's erms target. Measured:
 // erms 0.836 as fitted, polished (0.850 unpolished; without re-seeding 1.040, 1.049 unpolished).
 TEST(SkinningData, HorseGallopReseededReachesOneErms) {
-  OSSIFY_REQUIRE_DATA(dir, "horse-gallop", true);
-  auto a = load_mesh_animation(dir);
-  ASSERT_TRUE(a) << a.message();
+  OSSIFY_LOAD_HORSE_GALLOP(a);
   EncodeOptions o;
   o.bones = 30;
   o.reseed_rounds = 1;
@@ -905,9 +909,7 @@ TEST(SkinningData, HorseGallopReseededReachesOneErms) {
 // --tolerance with --reseed judges each bone count by its re-seeded rig: the search used to read
 // the error before re-seeding, and so picked more bones than the tolerance needed.
 TEST(SkinningData, ToleranceSearchJudgesTheReseededRig) {
-  OSSIFY_REQUIRE_DATA(dir, "horse-gallop", true);
-  auto a = load_mesh_animation(dir);
-  ASSERT_TRUE(a) << a.message();
+  OSSIFY_LOAD_HORSE_GALLOP(a);
   EncodeOptions o;
   o.tolerance = 1.0;
   o.max_bones = 32;
@@ -946,9 +948,7 @@ void expect_joints_inside_rest_box(const Rig& rig) {
 }
 
 TEST(SkinningData, HorseGallopAtThirtyBonesBeatsDemBones) {
-  OSSIFY_REQUIRE_DATA(dir, "horse-gallop", true);
-  auto a = load_mesh_animation(dir);
-  ASSERT_TRUE(a) << a.message();
+  OSSIFY_LOAD_HORSE_GALLOP(a);
   EncodeOptions o;
   o.bones = 30;
   auto r = encode(*a, o);
@@ -1061,9 +1061,7 @@ size_t weights_breaking_locality(const MeshAnimation& a, const std::vector<uint3
 // than one 64-bit word of bones per vertex): it takes several locality rounds, and its result
 // meets the rule everywhere.
 TEST(SkinningData, HorseGallopWeightsMeetTheLocalityRule) {
-  OSSIFY_REQUIRE_DATA(dir, "horse-gallop", true);
-  auto a = load_mesh_animation(dir);
-  ASSERT_TRUE(a) << a.message();
+  OSSIFY_LOAD_HORSE_GALLOP(a);
   for (size_t J : {size_t(30), size_t(80)}) {
     auto c = cluster_faces(*a, {.target_clusters = int(J)});
     ASSERT_TRUE(c) << c.message();
@@ -1132,9 +1130,7 @@ TEST(Skinning, LocalityLeavesAVertexOnNoTriangleAlone) {
 }
 
 TEST(SkinningData, HorseGallopWithAttachedJoints) {
-  OSSIFY_REQUIRE_DATA(dir, "horse-gallop", true);
-  auto a = load_mesh_animation(dir);
-  ASSERT_TRUE(a) << a.message();
+  OSSIFY_LOAD_HORSE_GALLOP(a);
   EncodeOptions o;
   o.bones = 30;
   o.attach_joints = true;
@@ -1159,9 +1155,7 @@ TEST(SkinningData, HorseGallopWithAttachedJoints) {
 }
 
 TEST(SkinningData, HorseGallopThoroughReachesOneErms) {
-  OSSIFY_REQUIRE_DATA(dir, "horse-gallop", true);
-  auto a = load_mesh_animation(dir);
-  ASSERT_TRUE(a) << a.message();
+  OSSIFY_LOAD_HORSE_GALLOP(a);
   EncodeOptions o;
   o.bones = 30;
   o.thorough_refine = true;
