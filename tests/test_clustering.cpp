@@ -252,6 +252,47 @@ TEST(Clustering, RobustToIslandsDegenerateAndStaticMeshes) {
   EXPECT_NEAR(r->transforms[0].quat[0], 1.0, 1e-12);
 }
 
+// The clustering keeps no single triangle's records: it recomputes them (four frames per AVX2
+// register where the CPU has it) whenever a cost needs them. Each cluster's reported error must
+// still be its triangles' rigid error from their records, here summed afresh, on a non-rigid
+// animation whose frame count leaves a remainder after the groups of four.
+TEST(Clustering, ClusterErrorsAreTheRigidErrorsOfTheirTriangles) {
+  MeshAnimation a = test::jointed_tube(4, 7);
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<float> jitter(-0.02f, 0.02f);
+  for (float& x : a.frames) x += jitter(rng);
+  const size_t V = a.vertex_count(), F = a.frame_count(), T = a.triangle_count();
+  ASSERT_NE(F % 4, 0u);
+  auto r = cluster_faces(a, {.target_clusters = 4});
+  ASSERT_TRUE(r) << r.message();
+  auto centroid = [&](const float* p) {
+    Eigen::Vector3d c = Eigen::Vector3d::Zero();
+    for (size_t i = 0; i < V; ++i) c += Eigen::Vector3d(p[3 * i], p[3 * i + 1], p[3 * i + 2]);
+    return Eigen::Vector3d(c / double(V));
+  };
+  const Eigen::Vector3d c0 = centroid(a.rest.data());
+  for (size_t j = 0; j < r->errors.size(); ++j) {
+    double expected = 0;
+    for (size_t k = 0; k < F; ++k) {
+      const Eigen::Vector3d ck = centroid(a.frame(k).data());
+      std::vector<std::array<Eigen::Vector3d, 3>> rest, pose;
+      for (size_t t = 0; t < T; ++t) {
+        if (r->labels[t] != j) continue;
+        std::array<Eigen::Vector3d, 3> x, y;
+        for (int m = 0; m < 3; ++m) {
+          const size_t v = a.triangles[3 * t + size_t(m)];
+          x[size_t(m)] = Eigen::Vector3d(a.rest[3 * v], a.rest[3 * v + 1], a.rest[3 * v + 2]) - c0;
+          y[size_t(m)] = Eigen::Vector3d(a.frame(k)[3 * v], a.frame(k)[3 * v + 1], a.frame(k)[3 * v + 2]) - ck;
+        }
+        rest.push_back(x), pose.push_back(y);
+      }
+      expected += rigid_error(record_of(rest, pose));
+    }
+    EXPECT_GT(expected, 0) << "cluster " << j;
+    EXPECT_NEAR(r->errors[j], expected, 1e-9 * expected) << "cluster " << j;
+  }
+}
+
 TEST(Clustering, DeterministicAcrossRunsAndThreads) {
   MeshAnimation a = test::jointed_tube(4, 10);
   auto one = cluster_faces(a, {.target_clusters = 5, .threads = 1});

@@ -8,6 +8,11 @@
 #include <queue>
 #include <unordered_map>
 
+#if defined(__x86_64__)
+#include <immintrin.h>
+#endif
+
+#include "cpu_features.h"
 #include "parallel.h"
 #include "transform_math.h"
 
@@ -97,6 +102,52 @@ struct Centring {
   }
 };
 
+#if defined(__x86_64__)
+// RestTriangle::record for frames k .. k+3 of triangle t, one frame per lane: each lane does the
+// scalar code's operations in its order (no FMA: the target has none), so the records are the
+// scalar ones bit for bit. A single triangle's records are recomputed whenever the merge loop
+// needs them (the clustering stores none), so this runs in the serial loop.
+__attribute__((target("avx2"))) void four_frame_records(const MeshAnimation& a, size_t t, const Centring& c,
+                                                        const RestTriangle& rest, size_t k, RigidRecord out[4]) {
+  __m256d b[3][3], sb[3];
+  for (int m = 0; m < 3; ++m) {
+    const size_t v = 3 * size_t(a.triangles[3 * t + size_t(m)]);
+    for (int d = 0; d < 3; ++d) {
+      const __m256d f = _mm256_setr_pd(a.frame(k)[v + size_t(d)], a.frame(k + 1)[v + size_t(d)],
+                                       a.frame(k + 2)[v + size_t(d)], a.frame(k + 3)[v + size_t(d)]);
+      const __m256d centre = _mm256_setr_pd(c.frames[k][size_t(d)], c.frames[k + 1][size_t(d)], c.frames[k + 2][size_t(d)],
+                                            c.frames[k + 3][size_t(d)]);
+      b[m][d] = _mm256_sub_pd(f, centre);
+    }
+  }
+  for (int d = 0; d < 3; ++d) sb[d] = _mm256_add_pd(_mm256_add_pd(b[0][d], b[1][d]), b[2][d]);
+  const __m256d area = _mm256_set1_pd(rest.area), s = _mm256_set1_pd(rest.s), three = _mm256_set1_pd(3.0);
+  alignas(32) double field[17][4];
+  _mm256_store_pd(field[0], area);
+  for (int d = 0; d < 3; ++d) {
+    _mm256_store_pd(field[1 + d], _mm256_set1_pd(rest.area * rest.sa[d] / 3.0));
+    _mm256_store_pd(field[4 + d], _mm256_div_pd(_mm256_mul_pd(area, sb[d]), three));
+  }
+  for (int x = 0; x < 3; ++x)
+    for (int y = 0; y < 3; ++y) {
+      __m256d sum = _mm256_mul_pd(_mm256_set1_pd(rest.a[0][x]), b[0][y]);
+      sum = _mm256_add_pd(sum, _mm256_mul_pd(_mm256_set1_pd(rest.a[1][x]), b[1][y]));
+      sum = _mm256_add_pd(sum, _mm256_mul_pd(_mm256_set1_pd(rest.a[2][x]), b[2][y]));
+      sum = _mm256_add_pd(sum, _mm256_mul_pd(_mm256_set1_pd(rest.sa[x]), sb[y]));
+      _mm256_store_pd(field[7 + 3 * x + y], _mm256_mul_pd(s, sum));
+    }
+  __m256d qb = _mm256_setzero_pd();
+  for (int m = 0; m < 3; ++m)
+    for (int d = 0; d < 3; ++d) qb = _mm256_add_pd(qb, _mm256_mul_pd(b[m][d], b[m][d]));
+  for (int d = 0; d < 3; ++d) qb = _mm256_add_pd(qb, _mm256_mul_pd(sb[d], sb[d]));
+  _mm256_store_pd(field[16], _mm256_mul_pd(s, _mm256_add_pd(_mm256_set1_pd(rest.qa), qb)));
+  for (int l = 0; l < 4; ++l) {
+    double* r = reinterpret_cast<double*>(&out[l]);
+    for (int f = 0; f < 17; ++f) r[f] = field[f][l];
+  }
+}
+#endif
+
 // Calls visit(k, record) with triangle t's record in every frame k of [kb, ke) (all frames by
 // default), on centred positions.
 template <class Visit>
@@ -106,7 +157,17 @@ void for_each_frame_record(const MeshAnimation& a, size_t t, const Centring& c, 
   for (int m = 0; m < 3; ++m)
     for (int d = 0; d < 3; ++d) ra[m][d] = a.rest[3 * a.triangles[3 * t + size_t(m)] + size_t(d)] - c.rest[size_t(d)];
   const RestTriangle rest(ra);
-  for (size_t k = kb; k < std::min(ke, a.frame_count()); ++k) {
+  ke = std::min(ke, a.frame_count());
+  size_t k = kb;
+#if defined(__x86_64__)
+  if (rest.area > 0 && detail::cpu_has_avx2())
+    for (; k + 4 <= ke; k += 4) {
+      RigidRecord four[4];
+      four_frame_records(a, t, c, rest, k, four);
+      for (size_t l = 0; l < 4; ++l) visit(k + l, four[l]);
+    }
+#endif
+  for (; k < ke; ++k) {
     const float* f = a.frame(k).data();
     double rb[3][3];
     for (int m = 0; m < 3; ++m)
