@@ -76,7 +76,9 @@ struct EncodeResult {
   double free_erms = 0;            // with attach_joints: erms before the joints were attached
   int lloyd_moves = 0;
   int joined_components = 0;
-  std::vector<std::pair<int, double>> tolerance_search;  // (bones, erms) tried by --tolerance
+  // (bones, erms) tried by the bone-count search, in order. A count that met the tolerance before
+  // its refinement ended shows the erms it stopped at; the chosen count shows its finished fit's.
+  std::vector<std::pair<int, double>> tolerance_search;
 };
 
 // Encodes `animation`. Deterministic for a given input and options, at any thread count.
