@@ -1089,21 +1089,42 @@ TEST(SkinningData, HorseGallopWeightsMeetTheLocalityRule) {
 // (which took the 8 rounds the loop used to stop at, and 32 once the rounds ran until nothing
 // changed), and every other vertex still meets the rule.
 // The locality rule walks these lists: every neighbour along a triangle edge once, ascending, and
-// never the vertex itself (a degenerate triangle repeats a corner), at any thread count.
+// never the vertex itself (a degenerate triangle repeats a corner).
 TEST(MeshEdges, ListEachNeighbourOnceInOrder) {
   MeshAnimation a;
   a.rest.assign(3 * 7, 0.0f);
   a.frames = a.rest;
   a.triangles = {0, 1, 2, 0, 2, 3, 2, 0, 1, 4, 4, 5};  // vertex 6 is on no triangle
   const std::vector<std::vector<uint32_t>> expected = {{1, 2, 3}, {0, 2}, {0, 1, 3}, {0, 2}, {5}, {4}, {}};
-  for (int threads : {1, 2, 3}) {
-    const MeshEdges e = mesh_edges(a, threads);
-    ASSERT_EQ(e.begin.size(), 8u);
-    for (size_t i = 0; i < 7; ++i)
-      EXPECT_EQ(std::vector<uint32_t>(e.neighbours.begin() + e.begin[i], e.neighbours.begin() + e.begin[i + 1]), expected[i])
-          << "vertex " << i << ", " << threads << " threads";
-    EXPECT_EQ(e.neighbours.size(), size_t(e.begin[7]));
+  const MeshEdges e = mesh_edges(a);
+  ASSERT_EQ(e.begin.size(), 8u);
+  for (size_t i = 0; i < 7; ++i)
+    EXPECT_EQ(std::vector<uint32_t>(e.neighbours.begin() + e.begin[i], e.neighbours.begin() + e.begin[i + 1]), expected[i])
+        << "vertex " << i;
+  EXPECT_EQ(e.neighbours.size(), size_t(e.begin[7]));
+}
+
+// The lists are sorted on the threads: a grid large enough to be split gives the same lists on
+// 1, 2 and 3 threads, and an inner vertex has its 6 grid neighbours.
+TEST(MeshEdges, SameListsAtAnyThreadCount) {
+  constexpr uint32_t N = 60;  // N x N vertices, two triangles per cell
+  MeshAnimation a;
+  a.rest.assign(3 * N * N, 0.0f);
+  a.frames = a.rest;
+  for (uint32_t y = 0; y + 1 < N; ++y)
+    for (uint32_t x = 0; x + 1 < N; ++x) {
+      const uint32_t v = y * N + x;
+      a.triangles.insert(a.triangles.end(), {v, v + 1, v + N, v + 1, v + N + 1, v + N});
+    }
+  const MeshEdges one = mesh_edges(a, 1);
+  for (int threads : {2, 3}) {
+    const MeshEdges more = mesh_edges(a, threads);
+    EXPECT_EQ(more.begin, one.begin) << threads << " threads";
+    EXPECT_EQ(more.neighbours, one.neighbours) << threads << " threads";
   }
+  const uint32_t inner = 30 * N + 30;
+  EXPECT_EQ(std::vector<uint32_t>(one.neighbours.begin() + one.begin[inner], one.neighbours.begin() + one.begin[inner + 1]),
+            (std::vector<uint32_t>{inner - N, inner - N + 1, inner - 1, inner + 1, inner + N - 1, inner + N}));
 }
 
 TEST(Skinning, LocalityLeavesAVertexOnNoTriangleAlone) {

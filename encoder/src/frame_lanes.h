@@ -52,4 +52,17 @@ __attribute__((target("avx2"), always_inline)) inline void four_frame_position(c
   for (size_t c = 0; c < 3; ++c) xyz[c] = _mm256_cvtps_pd(_mm_setr_ps(p[c], p[step + c], p[2 * step + c], p[3 * step + c]));
 }
 
+// R_jk v + t_jk for frames k .. k+3, one frame per lane: y[c] = ((M_c0 v0 + M_c1 v1) + M_c2 v2) + t_c,
+// apply()'s operations in its order with no fused multiply-add. `m` points at bone j's entries
+// in FrameTransforms::M at frame k; v0..v2 hold the rest position's coordinates in every lane.
+__attribute__((target("avx2"), always_inline)) inline void four_frame_apply(const double* m, size_t F, __m256d v0, __m256d v1,
+                                                                            __m256d v2, __m256d y[3]) {
+  for (size_t c = 0; c < 3; ++c) {
+    __m256d r = _mm256_mul_pd(_mm256_loadu_pd(m + (3 * c) * F), v0);
+    r = _mm256_add_pd(r, _mm256_mul_pd(_mm256_loadu_pd(m + (3 * c + 1) * F), v1));
+    r = _mm256_add_pd(r, _mm256_mul_pd(_mm256_loadu_pd(m + (3 * c + 2) * F), v2));
+    y[c] = _mm256_add_pd(r, _mm256_loadu_pd(m + (9 + c) * F));
+  }
+}
+
 }  // namespace ossify::encoder::detail

@@ -54,15 +54,10 @@ __attribute__((target("avx2"))) void four_frame_squared_errors(const MeshAnimati
     for (int s = 0; s < 4; ++s) {
       const double w = skin.weights[4 * i + size_t(s)];
       if (w == 0) continue;
-      const double* m = &fr.M[12 * size_t(skin.bones[4 * i + size_t(s)]) * F + k];
       const __m256d ws = _mm256_set1_pd(w);
-      for (int c = 0; c < 3; ++c) {
-        __m256d y = _mm256_mul_pd(_mm256_loadu_pd(m + (3 * c) * F), v0);
-        y = _mm256_add_pd(y, _mm256_mul_pd(_mm256_loadu_pd(m + (3 * c + 1) * F), v1));
-        y = _mm256_add_pd(y, _mm256_mul_pd(_mm256_loadu_pd(m + (3 * c + 2) * F), v2));
-        y = _mm256_add_pd(y, _mm256_loadu_pd(m + (9 + c) * F));
-        p[c] = _mm256_add_pd(p[c], _mm256_mul_pd(ws, y));
-      }
+      __m256d y[3];
+      detail::four_frame_apply(&fr.M[12 * size_t(skin.bones[4 * i + size_t(s)]) * F + k], F, v0, v1, v2, y);
+      for (int c = 0; c < 3; ++c) p[c] = _mm256_add_pd(p[c], _mm256_mul_pd(ws, y[c]));
     }
     __m256d target[3];
     detail::four_frame_position(f0 + 3 * i, step, i + 1 < V, target);

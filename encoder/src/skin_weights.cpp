@@ -198,15 +198,7 @@ __attribute__((target("avx2"))) size_t support_gram_avx2(const MeshAnimation& a,
     __m256d f[3];
     four_frame_position(&a.frame(k)[3 * i], a.rest.size(), i + 1 < a.vertex_count(), f);
     __m256d y[4][3];
-    for (int s = 0; s < n; ++s) {
-      const double* m = &fr.M[12 * size_t(bones[s]) * F + k];
-      for (int c = 0; c < 3; ++c) {
-        __m256d r = _mm256_mul_pd(_mm256_loadu_pd(m + (3 * c) * F), v0);
-        r = _mm256_add_pd(r, _mm256_mul_pd(_mm256_loadu_pd(m + (3 * c + 1) * F), v1));
-        r = _mm256_add_pd(r, _mm256_mul_pd(_mm256_loadu_pd(m + (3 * c + 2) * F), v2));
-        y[s][c] = _mm256_add_pd(r, _mm256_loadu_pd(m + (9 + c) * F));
-      }
-    }
+    for (int s = 0; s < n; ++s) four_frame_apply(&fr.M[12 * size_t(bones[s]) * F + k], F, v0, v1, v2, y[s]);
     for (int x = 0; x < n; ++x) {
       for (int z = x; z < n; ++z) {
         __m256d d = _mm256_add_pd(_mm256_mul_pd(y[x][0], y[z][0]), _mm256_mul_pd(y[x][1], y[z][1]));
