@@ -8,7 +8,7 @@ root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 build="${1:-$root/build/release}"
 data="$build/data"
 bash "$root/scripts/extract_data.sh" "$data" "$root/../shared/data" >/dev/null
-ossify="$build/tools/ossify"
+ossify="${OSSIFY_BIN:-$build/tools/ossify}"
 echo "| dataset | bones | META | VPOS | TRIS | SKIN | SKEL | TRAK | file bytes | ratio | bpvf | erms (file) | erms (float rig) | baseline bytes | baseline ratio | rig vs baseline |"
 echo "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
 run() {

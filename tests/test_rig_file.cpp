@@ -11,6 +11,7 @@
 #include "golden_rig_v1.h"
 #include "golden_rig_v2.h"
 #include "golden_rig_v3.h"
+#include "golden_rig_v4.h"
 #include "ossify/formats/atomic_file.h"
 #include "ossify/formats/crc32.h"
 #include "ossify/formats/rig_file.h"
@@ -66,9 +67,14 @@ TEST(RigFile, WritingIsDeterministic) {
 // positions within step/2 per coordinate, each bone's decoded global transform within its local
 // quantization (error compensation keeps parents' errors from adding up), and weights within
 // one quantization step.
-TEST(RigFile, QuantizedErrorStaysWithinTheStatedBound) {
+// Weights of at most 8 bits are stored one byte each, wider ones in two: both widths.
+class QuantizedBound : public ::testing::TestWithParam<int> {};
+INSTANTIATE_TEST_SUITE_P(RigFile, QuantizedBound, ::testing::Values(7, 12));
+
+TEST_P(QuantizedBound, DecodedErrorStaysWithinTheStatedQuantization) {
   const Rig rig = test::chain_rig(40, 6, 10);
   RigQuantization q;
+  q.weight_bits = GetParam();
   auto bytes = encode_rig_file(rig, q);
   ASSERT_TRUE(bytes) << bytes.message();
   auto info = inspect_rig_file(*bytes);
@@ -88,6 +94,14 @@ TEST(RigFile, QuantizedErrorStaysWithinTheStatedBound) {
     for (int s = 0; s < 4; ++s) {
       const float w = back->skin_weights[4 * i + size_t(s)];
       sum16 += uint32_t(std::lround(double(w) * 65535));
+      // Each bone's weight within a step of the original's (an influence that rounds to 0 goes).
+      const float original = rig.skin_weights[4 * i + size_t(s)];
+      if (original == 0) continue;
+      float decoded = 0;
+      for (int s2 = 0; s2 < 4; ++s2)
+        if (back->skin_weights[4 * i + size_t(s2)] > 0 && back->skin_bones[4 * i + size_t(s2)] == rig.skin_bones[4 * i + size_t(s)])
+          decoded += back->skin_weights[4 * i + size_t(s2)];
+      EXPECT_NEAR(decoded, original, max_dw) << "vertex " << i << " bone " << rig.skin_bones[4 * i + size_t(s)];
     }
     EXPECT_EQ(sum16, 65535u) << "vertex " << i << ": quantized weights must sum to exactly 65535";
   }
@@ -174,16 +188,16 @@ TEST(RigFile, RejectsRigsThatCannotBeStored) {
 // The current version's bytes of a tiny rig, frozen. If this fails, the format changed: bump
 // kRigFileVersion, keep loading the older versions, and freeze the new bytes beside these.
 TEST(RigFileGolden, CurrentVersionBytesAreFrozen) {
-  static_assert(kRigFileVersion == 3, "freeze the new version's bytes in a golden_rig_vN.h");
+  static_assert(kRigFileVersion == 4, "freeze the new version's bytes in a golden_rig_vN.h");
   const Rig rig = test::chain_rig(4, 2, 2);
   auto bytes = encode_rig_file(rig);
   ASSERT_TRUE(bytes);
-  const std::vector<uint8_t> golden(std::begin(test::kGoldenRigV3), std::end(test::kGoldenRigV3));
+  const std::vector<uint8_t> golden(std::begin(test::kGoldenRigV4), std::end(test::kGoldenRigV4));
   if (std::getenv("OSSIFY_PRINT_GOLDEN")) {
     for (size_t n = 0; n < bytes->size(); ++n) std::printf("0x%02x,%s", (*bytes)[n], n % 16 == 15 ? "\n" : " ");
     std::printf("\n");
   }
-  EXPECT_EQ(*bytes, golden) << "the writer no longer produces the frozen version-3 bytes";
+  EXPECT_EQ(*bytes, golden) << "the writer no longer produces the frozen version-4 bytes";
 }
 
 // Every version ever written still loads, and gives the rig it was written from.
@@ -205,7 +219,8 @@ void expect_golden_loads(std::span<const uint8_t> golden, uint32_t version) {
 
 TEST(RigFileGolden, VersionOneFileStillLoads) { expect_golden_loads(test::kGoldenRigV1, 1); }
 TEST(RigFileGolden, VersionTwoFileStillLoads) { expect_golden_loads(test::kGoldenRigV2, 2); }
-TEST(RigFileGolden, VersionThreeFileLoads) { expect_golden_loads(test::kGoldenRigV3, 3); }
+TEST(RigFileGolden, VersionThreeFileStillLoads) { expect_golden_loads(test::kGoldenRigV3, 3); }
+TEST(RigFileGolden, VersionFourFileLoads) { expect_golden_loads(test::kGoldenRigV4, 4); }
 
 TEST(RigFileBadBytes, EveryTruncationIsRejected) {
   for (bool lossless : {false, true}) {

@@ -394,6 +394,40 @@ uint16_t zigzag16(int32_t d) {
 }
 int32_t unzigzag16(uint16_t z) { return int32_t(int16_t(uint16_t((z >> 1) ^ uint16_t(-(z & 1))))); }
 
+// The vertex codec stores each byte as its difference from the previous vertex's. On residuals,
+// which are already differences from a prediction, that differences them again: two independent
+// small values differ by about twice as much, one bit more per byte. Version 4 therefore stores
+// running sums of the residuals' low bytes (as signed bytes) and of their high bytes, so the
+// codec's own difference gives back each residual (horse-gallop at 30 bones, 11 bits: VPOS
+// 21,578 -> 17,016 B). `lanes` holds V x 4 uint16 (x, y, z, 0): mode 1's zigzagged residuals on
+// input, the sums on output; the sums' bytes lie in memory as the codec reads them.
+void running_byte_sums(std::span<uint16_t> lanes) {
+  uint8_t low[3] = {0, 0, 0}, high[3] = {0, 0, 0};
+  for (size_t n = 0; n + 3 < lanes.size(); n += 4)
+    for (size_t d = 0; d < 3; ++d) {
+      const uint16_t r = uint16_t(unzigzag16(lanes[n + d]));  // the residual modulo 2^16
+      const uint8_t l = uint8_t(r);
+      // r − (signed low byte) is a multiple of 256 modulo 2^16: its high byte is the rest.
+      const uint8_t h = uint8_t(uint16_t(r - uint16_t(int16_t(int8_t(l)))) >> 8);
+      low[d] = uint8_t(low[d] + l), high[d] = uint8_t(high[d] + h);
+      uint8_t* out = reinterpret_cast<uint8_t*>(&lanes[n + d]);
+      out[0] = low[d], out[1] = high[d];
+    }
+}
+
+// The inverse of running_byte_sums: any bytes give some residuals, which the caller range-checks.
+void undo_running_byte_sums(std::span<uint16_t> lanes) {
+  uint8_t low[3] = {0, 0, 0}, high[3] = {0, 0, 0};
+  for (size_t n = 0; n + 3 < lanes.size(); n += 4)
+    for (size_t d = 0; d < 3; ++d) {
+      uint8_t* in = reinterpret_cast<uint8_t*>(&lanes[n + d]);
+      const uint8_t l = uint8_t(in[0] - low[d]), h = uint8_t(in[1] - high[d]);
+      low[d] = in[0], high[d] = in[1];
+      const uint16_t r = uint16_t(uint16_t(h << 8) + uint16_t(int16_t(int8_t(l))));
+      lanes[n + d] = zigzag16(int16_t(r));
+    }
+}
+
 // ---- section encoders ----
 
 std::vector<uint8_t> encode_positions(const Rig& rig, const RigQuantization& q, const PositionGrid& g,
@@ -419,7 +453,8 @@ std::vector<uint8_t> encode_positions(const Rig& rig, const RigQuantization& q, 
     for (int d = 0; d < 3; ++d) residuals[4 * n + size_t(d)] = zigzag16(qi[3 * x + size_t(d)] - pred[d]);
     ++n;
   });
-  w.u8(1);  // quantized, parallelogram residuals in traversal order
+  running_byte_sums(residuals);
+  w.u8(3);  // quantized, parallelogram residuals in traversal order, as running byte sums
   put_vertex_stream(w, residuals.data(), V, 8);
   return w.bytes;
 }
@@ -582,7 +617,15 @@ std::vector<uint8_t> encode_skin(const Rig& rig, const RigQuantization& q, std::
     put_vertex_stream(w, bones8.data(), V, 4);
   else
     put_vertex_stream(w, bones16.data(), V, 8);
-  put_vertex_stream(w, weights.data(), V, 8);
+  if (q.weight_bits <= 8) {
+    // Version 4: one byte per weight when they fit. The codec still spends 2 bits per 16 vertices
+    // on each all-zero byte column (horse-gallop at 30 bones, 7 bits: 12,851 -> 12,323 B).
+    std::vector<uint8_t> narrow(4 * V);
+    for (size_t n = 0; n < 4 * V; ++n) narrow[n] = uint8_t(weights[n]);
+    put_vertex_stream(w, narrow.data(), V, 4);
+  } else {
+    put_vertex_stream(w, weights.data(), V, 8);
+  }
   return w.bytes;
 }
 
@@ -675,7 +718,7 @@ std::vector<uint8_t> encode_tracks(const Rig& rig, const RigQuantization& q, flo
 // loads, so a loader that runs repeatedly stops allocating after its first file.
 struct DecodeScratch {
   std::vector<uint16_t> positions, bones16, weights, unorm16;
-  std::vector<uint8_t> bones8;
+  std::vector<uint8_t> bones8, weights8;
   std::vector<int16_t> rotations;
   std::vector<int32_t> translations;
   std::vector<float> l_rot, l_trans;
@@ -691,14 +734,15 @@ DecodeScratch& scratch() {
 Status decode_positions(std::span<const uint8_t> bytes, const Meta& m, Rig& rig) {
   Reader r(bytes, "VPOS");
   // Version 1 has no mode byte: float32 when lossless, else quantized in index order.
-  const uint8_t mode = m.version >= 2 ? r.u8("mode") : ((m.flags & kFlagLossless) ? 0 : 2);
+  uint8_t mode = m.version >= 2 ? r.u8("mode") : ((m.flags & kFlagLossless) ? 0 : 2);
   if (r.failed()) return Error{r.error()};
   if ((mode == 0) != bool(m.flags & kFlagLossless)) return Error{"section VPOS: mode " + std::to_string(mode) + " contradicts META"};
   if (mode == 0) {
     if (!get_vertex_stream(r, rig.rest_positions, m.V, 12, "rest positions")) return Error{r.error()};
-  } else if (mode == 1 || mode == 2) {
+  } else if (mode == 1 || mode == 2 || (mode == 3 && m.version >= 4)) {
     std::vector<uint16_t>& qp = scratch().positions;
     if (!get_vertex_stream(r, qp, m.V, 8, "rest positions")) return Error{r.error()};
+    if (mode == 3) undo_running_byte_sums(qp), mode = 1;
     rig.rest_positions.resize(3 * size_t(m.V));
     const int32_t maxq = int32_t((1u << m.grid.bits) - 1);
     if (mode == 2) {
@@ -788,7 +832,15 @@ Status decode_skin(std::span<const uint8_t> bytes, const Meta& m, Rig& rig) {
   std::vector<uint16_t>& b16 = scratch().bones16;
   std::vector<uint16_t>& q = scratch().weights;
   const bool ok = width == 1 ? get_vertex_stream(r, b8, V, 4, "bone indices") : get_vertex_stream(r, b16, V, 8, "bone indices");
-  if (!ok || !get_vertex_stream(r, q, V, 8, "weights")) return Error{r.error()};
+  if (!ok) return Error{r.error()};
+  if (m.version >= 4 && m.weight_bits <= 8) {
+    std::vector<uint8_t>& narrow = scratch().weights8;
+    if (!get_vertex_stream(r, narrow, V, 4, "weights")) return Error{r.error()};
+    q.resize(4 * V);
+    for (size_t n = 0; n < 4 * V; ++n) q[n] = narrow[n];
+  } else if (!get_vertex_stream(r, q, V, 8, "weights")) {
+    return Error{r.error()};
+  }
   if (!r.at_end()) return Error{"section SKIN: unexpected bytes after the weights"};
   const uint32_t sentinel = width == 1 ? 0xffu : 0xffffu, max_q = (1u << m.weight_bits) - 1;
   // unorm16 of every stored level, once per load rather than a 64-bit division per weight.

@@ -28,7 +28,9 @@ namespace ossify {
 // [kRigFileOldestVersion, kRigFileVersion]; any change to the bytes bumps kRigFileVersion.
 // Version 2 predicts the quantized rest positions across the triangles (VPOS gains a mode byte).
 // Version 3 stores the quantized skin in the same traversal order as the positions.
-inline constexpr uint32_t kRigFileVersion = 3;
+// Version 4 stores the position residuals as running byte sums (VPOS mode 3), and weights of at
+// most 8 bits in one byte each.
+inline constexpr uint32_t kRigFileVersion = 4;
 inline constexpr uint32_t kRigFileOldestVersion = 1;
 
 // How a rig is quantized on its way into the file. Tolerances are relative to d, the diagonal of the
