@@ -65,6 +65,7 @@ Status refine_and_reseed(const MeshAnimation& a, size_t J, const EncodeOptions& 
   RefineOptions ro = refine_options(o);
   ro.max_iterations = o.refine_iterations - f.refine.iterations;
   ro.stop_at_error = stop_at_sq;
+  if (o.reseed_rounds > 0) ro.min_relative_improvement = o.reseed_after_gain;
   auto rep = refine_rig(a, f.labels, J, f.transforms, f.skin, ro, progress);
   if (!rep) return rep.error();
   if (f.partial) {
@@ -106,8 +107,9 @@ Result<Fit> fit_bones(const MeshAnimation& a, std::vector<uint32_t> labels, size
 
 }  // namespace
 
-Result<EncodeResult> encode(const MeshAnimation& input, const EncodeOptions& o, const ProgressFn& progress) {
+Result<EncodeResult> encode(const MeshAnimation& input, const EncodeOptions& options, const ProgressFn& progress) {
   const auto start = std::chrono::steady_clock::now();
+  const EncodeOptions& o = options;
   if (input.triangle_count() == 0) return Error{input.name + ": no triangles to encode"};
   if (input.frame_count() == 0) return Error{input.name + ": no frames to encode"};
   // Seams and unindexed meshes split vertices that move together, which cuts the face adjacency
@@ -117,6 +119,8 @@ Result<EncodeResult> encode(const MeshAnimation& input, const EncodeOptions& o, 
   const bool welded = weld.animation.vertex_count() < input.vertex_count();
   const MeshAnimation& a = welded ? weld.animation : input;
   if (o.max_influences < 1 || o.max_influences > 4) return Error{"--max-influences must be 1..4"};
+  if (o.reseed_rounds < 0) return Error{"--reseed must be >= 0"};
+  if (!(o.reseed_after_gain > 0)) return Error{"the gain that ends the refinement before re-seeding must be > 0"};
   if (o.refine_iterations < 0) return Error{"--refine must be >= 0"};
   if (o.support_steps < 0) return Error{"--support-steps must be >= 0"};
   if (o.polish_iterations < 0) return Error{"--polish must be >= 0"};
@@ -248,6 +252,7 @@ Result<EncodeResult> encode(const MeshAnimation& input, const EncodeOptions& o, 
   {
     char settings[224], extra[64] = "";
     if (o.support_steps > 0) std::snprintf(extra, sizeof extra, " support_steps=%d", o.support_steps);
+    if (o.reseed_rounds > 0) std::snprintf(extra + std::strlen(extra), sizeof extra - std::strlen(extra), " reseed=%d", o.reseed_rounds);
     if (o.polish_iterations != EncodeOptions{}.polish_iterations)
       std::snprintf(extra + std::strlen(extra), sizeof extra - std::strlen(extra), " polish=%d", o.polish_iterations);
     std::snprintf(settings, sizeof settings, "ossify encode bones=%zu max_influences=%d refine=%d locality=%s%s%s%s", J,

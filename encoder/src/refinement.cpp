@@ -298,9 +298,14 @@ std::vector<uint32_t> relabel_triangles(const MeshAnimation& a, const SkinWeight
 
 namespace {
 
-// Weight steps that would raise the error in a row before a loop without the support-keeping
-// fallback gives up.
-constexpr int kMaxFailedWeightSteps = 4;
+// Weight steps that would raise the error (with the new labels and with the old) in a row before
+// a loop without the support-keeping fallback gives up. Near convergence the next steps fail too,
+// each costing two weight solves: with 4, horse-gallop at 30 bones spent its last 4 of 31
+// iterations so, and the refine took 0.70 s against 0.58 s with 1, for erms 1.04019 against
+// 1.04007 after the polish; the eleven Dem Bones rows moved by under 0.02% (geometric mean of
+// erms over Dem Bones' 0.9614 against 0.9615). The retry with the old labels still runs: it
+// rescued 4 steps on those rows.
+constexpr int kMaxFailedWeightSteps = 1;
 
 // The weight half of a support step, after the transform step moved `tr` from `saved`: every
 // vertex's weights refitted on the bones it already has. Returns the new error, or, where rounding
@@ -377,7 +382,7 @@ Result<int> alternate(const MeshAnimation& a, std::vector<uint32_t>& labels, siz
     const double gain = last_full_error > 0 ? (last_full_error - next) / last_full_error / double(it - last_full) : 0.0;
     last_full = it, last_full_error = next;
     current = next;
-    // A failed step's small gain says little about the next full step, unless failures repeat.
+    // A failed step's small gain says little about the next full step; failures end the loop.
     if (support_fallback ? gain < min_gain : (failed >= kMaxFailedWeightSteps || (failed == 0 && gain < min_gain))) break;
     // After a kept full step, the next iteration starts from nothing but the state: a new loop
     // from it (last full step "before" it, no failures) runs the same iterations.

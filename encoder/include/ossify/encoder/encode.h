@@ -34,14 +34,23 @@ struct EncodeOptions {
   bool enforce_locality = true;
   bool thorough_refine = false;  // RefineOptions::thorough
   // After refining, this many rounds of reseed_bones (each a restart of the most redundant bone on
-  // the worst-fitted patch, then a refinement, kept only when it fits better). Each round costs
-  // about one more refinement; none runs with refine_iterations = 0. On the eleven peer rows of
-  // docs/results.md one round brought the geometric-mean erms from 0.985 of Dem Bones' to 0.929,
-  // two to 0.912, four to 0.890. Off by default: a
-  // restarted bone sits where the fit was worst, not where an animator puts a bone, and the
-  // skeleton suffers (horse-gallop 30: joints leave the rest box; Fox Survey: 50% of the true
-  // edges against 60%), as does the ratio within the 2% quantization budget (59.3:1 against 60.6:1).
+  // the worst-fitted patch, then a short refinement, kept only when it fits better; then a full
+  // refinement). With the bone-count search, every candidate count is re-seeded and judged by its
+  // re-seeded error. None runs with refine_iterations = 0. One round, measured on 2026-12-18
+  // (docs/encoder.md): horse-gallop 30 bones erms 1.040 -> 0.910 in about the same time, since the
+  // refinement before it stops at reseed_after_gain; on the eleven Dem Bones rows of
+  // docs/results.md the geometric mean of erms over Dem Bones' goes from 0.961 to 0.920, 9 rows at
+  // or below it against 7. Off by default for the skeleton: a restarted bone sits where the fit
+  // was worst, not where an animator puts one (CesiumMan at 19 bones: 10 of 13 true edges and a
+  // mean joint error of 3.3% of the diagonal, against 11 of 13 and 2.6%, below issue 5's floors;
+  // horse-gallop 30 bones with attached joints: a joint leaves its bones' box).
   int reseed_rounds = 0;
+  // With re-seeding, the refinement before the rounds stops once its relative gain per iteration
+  // falls below this, instead of RefineOptions::min_relative_improvement (1e-3): the rounds and the
+  // full refinement after them carry the fit on. horse-gallop 30 bones with one round: 11 + 10 + 8
+  // iterations and erms 0.910 at 2e-3, against 28 + 10 + 16 and 0.833 at 1e-3, which takes 0.4 s more;
+  // the eleven rows 0.920 at 2e-3, 0.915 at 1e-3.
+  double reseed_after_gain = 2e-3;
   // attach_joints() after the skeleton: every child's joint stays on its parent in every frame
   // (fixed bone lengths), at some cost in error. Off by default.
   bool attach_joints = false;

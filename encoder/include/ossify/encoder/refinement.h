@@ -70,7 +70,7 @@ double skinning_squared_error(const MeshAnimation& animation, const SkinWeights&
 // raise the error is retried with the old labels, then dropped (the transform step alone is an
 // exact minimiser) or, with `thorough`, replaced by a step that keeps every vertex's bones (which
 // cannot break locality), so the error never increases within a phase. Without `thorough`, a
-// phase also ends after 4 failed weight steps in a row.
+// phase also ends at the first weight step that fails so.
 // Errors: cancelled via `progress`.
 Result<RefineReport> refine_rig(const MeshAnimation& animation, std::vector<uint32_t>& labels, size_t bone_count,
                                 std::vector<RigidTransform>& transforms, SkinWeights& skin, const RefineOptions& options,
