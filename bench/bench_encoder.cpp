@@ -176,10 +176,11 @@ BENCHMARK(BM_ClusterHorseSubdivided)->Unit(benchmark::kMillisecond)->Iterations(
 // below is that size). Counters: each stage's
 // seconds, erms, and the process's peak resident memory so far (so run it alone:
 // --benchmark_filter=BM_EncodeHorse).
-void encode_case(benchmark::State& state, const MeshAnimation& a) {
+void encode_case(benchmark::State& state, const MeshAnimation& a, int reseed_rounds = 0) {
   encoder::EncodeResult last;
   encoder::EncodeOptions options;
   options.bones = 30;
+  options.reseed_rounds = reseed_rounds;
   for (auto _ : state) {
     auto r = encoder::encode(a, options);
     if (!r) {
@@ -194,6 +195,7 @@ void encode_case(benchmark::State& state, const MeshAnimation& a) {
   state.counters["erms"] = last.metrics.erms;
   state.counters["refine_iterations"] = last.refine.iterations;
   state.counters["polish_s"] = last.time.polish;
+  if (reseed_rounds > 0) state.counters["reseed_s"] = last.time.reseed;
   state.counters["triangles"] = double(a.triangle_count());
   rusage usage{};
   getrusage(RUSAGE_SELF, &usage);
@@ -204,6 +206,12 @@ void BM_EncodeHorseGallop30(benchmark::State& state) {
   if (a) encode_case(state, *a);
 }
 BENCHMARK(BM_EncodeHorseGallop30)->Unit(benchmark::kMillisecond)->Iterations(1)->UseRealTime();
+// With one round of bone re-seeding (--reseed 1): DESIGN.md §8's erms <= 1.0 at 30 bones.
+void BM_EncodeHorseGallop30Reseed1(benchmark::State& state) {
+  const MeshAnimation* a = dataset(state, "horse-gallop");
+  if (a) encode_case(state, *a, 1);
+}
+BENCHMARK(BM_EncodeHorseGallop30Reseed1)->Unit(benchmark::kMillisecond)->Iterations(1)->UseRealTime();
 void BM_EncodeHorseSubdivided30(benchmark::State& state) {
   const MeshAnimation* a = dataset(state, "horse-gallop");
   if (a) encode_case(state, subdivided(*a));
