@@ -415,17 +415,13 @@ void running_byte_sums(std::span<uint16_t> lanes) {
     }
 }
 
-// The inverse of running_byte_sums: any bytes give some residuals, which the caller range-checks.
-void undo_running_byte_sums(std::span<uint16_t> lanes) {
-  uint8_t low[3] = {0, 0, 0}, high[3] = {0, 0, 0};
-  for (size_t n = 0; n + 3 < lanes.size(); n += 4)
-    for (size_t d = 0; d < 3; ++d) {
-      uint8_t* in = reinterpret_cast<uint8_t*>(&lanes[n + d]);
-      const uint8_t l = uint8_t(in[0] - low[d]), h = uint8_t(in[1] - high[d]);
-      low[d] = in[0], high[d] = in[1];
-      const uint16_t r = uint16_t(uint16_t(h << 8) + uint16_t(int16_t(int8_t(l))));
-      lanes[n + d] = zigzag16(int16_t(r));
-    }
+// The inverse of running_byte_sums for one coordinate: its residual (modulo 2^16) from the two
+// bytes the codec gave back and the previous vertex's, which it then replaces. Any bytes give
+// some residual, which the caller range-checks.
+inline int32_t residual_from_sums(const uint8_t* sums, uint8_t& low, uint8_t& high) {
+  const uint8_t l = uint8_t(sums[0] - low), h = uint8_t(sums[1] - high);
+  low = sums[0], high = sums[1];
+  return int32_t(int16_t(uint16_t(uint16_t(h << 8) + uint16_t(int16_t(int8_t(l))))));
 }
 
 // ---- section encoders ----
@@ -734,7 +730,7 @@ DecodeScratch& scratch() {
 Status decode_positions(std::span<const uint8_t> bytes, const Meta& m, Rig& rig) {
   Reader r(bytes, "VPOS");
   // Version 1 has no mode byte: float32 when lossless, else quantized in index order.
-  uint8_t mode = m.version >= 2 ? r.u8("mode") : ((m.flags & kFlagLossless) ? 0 : 2);
+  const uint8_t mode = m.version >= 2 ? r.u8("mode") : ((m.flags & kFlagLossless) ? 0 : 2);
   if (r.failed()) return Error{r.error()};
   if ((mode == 0) != bool(m.flags & kFlagLossless)) return Error{"section VPOS: mode " + std::to_string(mode) + " contradicts META"};
   if (mode == 0) {
@@ -742,7 +738,6 @@ Status decode_positions(std::span<const uint8_t> bytes, const Meta& m, Rig& rig)
   } else if (mode == 1 || mode == 2 || (mode == 3 && m.version >= 4)) {
     std::vector<uint16_t>& qp = scratch().positions;
     if (!get_vertex_stream(r, qp, m.V, 8, "rest positions")) return Error{r.error()};
-    if (mode == 3) undo_running_byte_sums(qp), mode = 1;
     rig.rest_positions.resize(3 * size_t(m.V));
     const int32_t maxq = int32_t((1u << m.grid.bits) - 1);
     if (mode == 2) {
@@ -756,6 +751,8 @@ Status decode_positions(std::span<const uint8_t> bytes, const Meta& m, Rig& rig)
       qi.resize(3 * size_t(m.V));
       int32_t* const out = qi.data();
       const uint16_t* residual = qp.data();
+      const bool sums = mode == 3;
+      uint8_t low[3] = {0, 0, 0}, high[3] = {0, 0, 0};
       bool bad = false;
       std::vector<uint32_t>& order = scratch().order;
       order.clear();
@@ -763,7 +760,9 @@ Status decode_positions(std::span<const uint8_t> bytes, const Meta& m, Rig& rig)
       traverse_predict(rig.triangles, m.V, qi, scratch().seen, [&](uint32_t x, const int32_t pred[3]) {
         order.push_back(x);
         for (int d = 0; d < 3; ++d) {
-          const int32_t v = int32_t(uint16_t(uint32_t(pred[d] + unzigzag16(residual[d]))));
+          const int32_t rd = sums ? residual_from_sums(reinterpret_cast<const uint8_t*>(residual + d), low[d], high[d])
+                                  : unzigzag16(residual[d]);
+          const int32_t v = int32_t(uint16_t(uint32_t(pred[d] + rd)));
           bad |= v > maxq;
           out[3 * x + size_t(d)] = v;
         }
