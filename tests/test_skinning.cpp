@@ -892,7 +892,8 @@ TEST(SkinningData, CheburashkaFromItsTrueBonesRecoversTheTrueWeights) {
   ASSERT_TRUE(var) << var.message()
 
 // One round of re-seeding takes horse-gallop at 30 bones under issue 4's erms target. Measured:
-// erms 0.836 as fitted, polished (0.850 unpolished; without re-seeding 1.040, 1.049 unpolished).
+// erms 0.910 as fitted, polished (without re-seeding 1.040); 0.836 before the refinement ahead of
+// the round stopped at EncodeOptions::reseed_after_gain.
 TEST(SkinningData, HorseGallopReseededReachesOneErms) {
   OSSIFY_LOAD_HORSE_GALLOP(a);
   EncodeOptions o;
@@ -904,6 +905,26 @@ TEST(SkinningData, HorseGallopReseededReachesOneErms) {
   std::printf("horse-gallop 30 bones, 1 re-seeding round (%d kept): erms %.4f\n", r->reseed->rounds_kept, r->metrics.erms);
   EXPECT_EQ(r->reseed->rounds_kept, 1);
   EXPECT_LE(r->metrics.erms, 1.0);
+}
+
+// The refinement ahead of the re-seeding stops early (reseed_after_gain). When no round is kept,
+// it must still end where the refinement alone ends: horse-gallop at 10 bones rejects its round
+// (measured: the restart refines to 56.2 against 54.3 for the rig it would replace), and before
+// this was handled it stayed at the early stop, erms 4.595 against 4.444.
+TEST(SkinningData, RejectedReseedingEndsWhereTheRefinementAloneDoes) {
+  OSSIFY_LOAD_HORSE_GALLOP(a);
+  EncodeOptions o;
+  o.bones = 10;
+  auto plain = encode(*a, o);
+  o.reseed_rounds = 1;
+  auto reseeded = encode(*a, o);
+  ASSERT_TRUE(plain && reseeded);
+  ASSERT_TRUE(reseeded->reseed);
+  EXPECT_EQ(reseeded->reseed->rounds_kept, 0);
+  EXPECT_EQ(reseeded->refine.iterations, plain->refine.iterations);
+  EXPECT_EQ(reseeded->rig.skin_weights, plain->rig.skin_weights);
+  EXPECT_EQ(reseeded->rig.rotations, plain->rig.rotations);
+  EXPECT_EQ(reseeded->metrics.erms, plain->metrics.erms);
 }
 
 // --tolerance with --reseed judges each bone count by its re-seeded rig: the search used to read

@@ -55,6 +55,15 @@ RefineOptions refine_options(const EncodeOptions& o) {
   return ro;
 }
 
+// A refinement resumed from where `into` stopped: one trace, as if the loop had not stopped (the
+// resumed trace's first entry is the state it started from).
+void append_refinement(RefineReport& into, const RefineReport& resumed) {
+  into.iterations += resumed.iterations;
+  into.squared_error.insert(into.squared_error.end(), resumed.squared_error.begin() + 1, resumed.squared_error.end());
+  into.stopped_at_error = resumed.stopped_at_error;
+  into.resumable = resumed.resumable;
+}
+
 // The refinement of `f` from its current state (up to what is left of its iterations, stopping
 // at `stop_at_sq` when > 0: RefineOptions::stop_at_error), then the re-seeding unless the
 // refinement stopped there. A fit whose refinement stopped is `partial`; finish it by calling
@@ -65,17 +74,14 @@ Status refine_and_reseed(const MeshAnimation& a, size_t J, const EncodeOptions& 
   RefineOptions ro = refine_options(o);
   ro.max_iterations = o.refine_iterations - f.refine.iterations;
   ro.stop_at_error = stop_at_sq;
-  if (o.reseed_rounds > 0) ro.min_relative_improvement = o.reseed_after_gain;
+  // Only loops that can be resumed exactly stop early ahead of the re-seeding (RefineReport::resumable).
+  if (o.reseed_rounds > 0 && !o.thorough_refine && o.support_steps == 0) ro.min_relative_improvement = o.reseed_after_gain;
   auto rep = refine_rig(a, f.labels, J, f.transforms, f.skin, ro, progress);
   if (!rep) return rep.error();
-  if (f.partial) {
-    // Resumed: one trace, as if the loop had not stopped (its first entry is the state it stopped at).
-    f.refine.iterations += rep->iterations;
-    f.refine.squared_error.insert(f.refine.squared_error.end(), rep->squared_error.begin() + 1, rep->squared_error.end());
-    f.refine.stopped_at_error = rep->stopped_at_error;
-  } else {
+  if (f.partial)
+    append_refinement(f.refine, *rep);
+  else
     f.refine = std::move(*rep);
-  }
   time.refine += seconds_since(t);
   f.final_sq = f.refine.squared_error.back();
   f.partial = f.refine.stopped_at_error;
@@ -89,6 +95,22 @@ Status refine_and_reseed(const MeshAnimation& a, size_t J, const EncodeOptions& 
   f.reseed = std::move(*re);
   time.reseed += seconds_since(t);
   f.final_sq = f.reseed->squared_error.back();
+  // No round kept: the rig is the refinement stopped at reseed_after_gain. Finish it as the
+  // refinement alone would have, from where it stopped, unless it would have stopped there too.
+  const RefineOptions plain = refine_options(o);
+  const std::vector<double>& e = f.refine.squared_error;
+  const double last_gain = e.size() >= 2 && e[e.size() - 2] > 0 ? (e[e.size() - 2] - e.back()) / e[e.size() - 2] : 0.0;
+  if (f.reseed->rounds_kept == 0 && f.refine.resumable && f.refine.iterations < o.refine_iterations &&
+      !(last_gain < plain.min_relative_improvement)) {
+    t = std::chrono::steady_clock::now();
+    RefineOptions rest = plain;
+    rest.max_iterations = o.refine_iterations - f.refine.iterations;
+    auto more = refine_rig(a, f.labels, J, f.transforms, f.skin, rest, progress);
+    if (!more) return more.error();
+    append_refinement(f.refine, *more);
+    time.refine += seconds_since(t);
+    f.final_sq = f.refine.squared_error.back();
+  }
   return {};
 }
 

@@ -327,7 +327,8 @@ std::optional<double> refit_step(const MeshAnimation& a, size_t J, std::vector<R
 Result<int> alternate(const MeshAnimation& a, std::vector<uint32_t>& labels, size_t J, std::vector<RigidTransform>& tr,
                       SkinWeights& skin, const SkinningOptions& so, const MeshEdges* edges, int max_iterations, int support_steps, double min_gain,
                       bool support_fallback, double& current, std::vector<double>& trace, const ProgressFn& progress,
-                      double progress_from, double progress_span, double stop_at = 0, bool* stopped = nullptr) {
+                      double progress_from, double progress_span, double stop_at = 0, bool* stopped = nullptr,
+                      bool* resumable = nullptr) {
   const int threads = so.threads;
   int iterations = 0, failed = 0;
   // The last full weight step: its iteration and the error after it (the input state at first).
@@ -391,6 +392,7 @@ Result<int> alternate(const MeshAnimation& a, std::vector<uint32_t>& labels, siz
       break;
     }
   }
+  if (resumable) *resumable = iterations > 0 && failed == 0 && support_steps == 0 && !support_fallback;
   return iterations;
 }
 
@@ -464,7 +466,8 @@ Result<RefineReport> refine_rig(const MeshAnimation& a, std::vector<uint32_t>& l
   // Phase 2, with locality inside the loop, so that the transforms adapt to the valid weights.
   const double from = o.thorough ? 0.5 : 0.0;
   auto n = alternate(a, labels, J, tr, skin, o.skinning, &edges, o.max_iterations, o.support_steps, o.min_relative_improvement, o.thorough, current,
-                     report.squared_error, progress, from, 1.0 - from, o.stop_at_error, &report.stopped_at_error);
+                     report.squared_error, progress, from, 1.0 - from, o.stop_at_error, &report.stopped_at_error,
+                     &report.resumable);
   if (!n) return n.error();
   report.iterations = *n;
   if (progress) progress("refine", 1.0);

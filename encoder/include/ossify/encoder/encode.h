@@ -47,7 +47,9 @@ struct EncodeOptions {
   int reseed_rounds = 0;
   // With re-seeding, the refinement before the rounds stops once its relative gain per iteration
   // falls below this, instead of RefineOptions::min_relative_improvement (1e-3): the rounds and the
-  // full refinement after them carry the fit on. horse-gallop 30 bones with one round: 11 + 10 + 8
+  // full refinement after them carry the fit on; when no round is kept, the refinement goes on
+  // from where it stopped, to where it would have ended. Not with thorough_refine or
+  // support_steps, whose loops cannot be resumed exactly. horse-gallop 30 bones with one round: 11 + 10 + 8
   // iterations and erms 0.910 at 2e-3, against 28 + 10 + 16 and 0.833 at 1e-3, which takes 0.4 s more;
   // the eleven rows 0.920 at 2e-3, 0.915 at 1e-3.
   double reseed_after_gain = 2e-3;

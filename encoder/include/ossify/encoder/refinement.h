@@ -50,6 +50,11 @@ struct RefineReport {
   // The loop stopped at options.stop_at_error. refine_rig again on the returned state, with
   // max_iterations less `iterations`, goes on exactly as the loop would have.
   bool stopped_at_error = false;
+  // The last iteration was a kept full weight step (no support steps, no `thorough`): refine_rig
+  // again on the returned state, with what is left of max_iterations and a lower
+  // min_relative_improvement, goes on exactly as one loop with that gain would have. The
+  // re-seeding's early start relies on it when no round is kept.
+  bool resumable = false;
 };
 
 // Σ_k Σ_i ‖Σ_s w_is (R_jk v_i + t_jk) − v_ik‖² for a skin and F x J transforms.
