@@ -51,7 +51,7 @@ struct EncodeOptions {
   // from where it stopped, to where it would have ended. Not with thorough_refine or
   // support_steps, whose loops cannot be resumed exactly. horse-gallop 30 bones with one round: 11 + 10 + 8
   // iterations and erms 0.910 at 2e-3, against 28 + 10 + 16 and 0.833 at 1e-3, which takes 0.4 s more;
-  // the eleven rows 0.920 at 2e-3, 0.915 at 1e-3.
+  // the eleven rows 0.917 at 2e-3, 0.915 at 1e-3.
   double reseed_after_gain = 2e-3;
   // attach_joints() after the skeleton: every child's joint stays on its parent in every frame
   // (fixed bone lengths), at some cost in error. Off by default.
