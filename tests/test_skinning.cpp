@@ -178,6 +178,56 @@ TEST(Skinning, RefinementStoppedAtAnErrorResumesExactly) {
   }
 }
 
+// Re-seeding starts after a refinement stopped at a looser gain (EncodeOptions::reseed_after_gain)
+// and, when no round is kept, resumes it at the usual gain: stopped and resumed, the refinement
+// must end where one run at the usual gain ends, and the stopped loop must say it can be resumed.
+TEST(Skinning, RefinementStoppedAtALooserGainResumesExactly) {
+  MeshAnimation a = bulging_tube();
+  const size_t J = 3;
+  ClusteringOptions co;
+  co.target_clusters = int(J);
+  auto clusters = cluster_faces(a, co);
+  ASSERT_TRUE(clusters) << clusters.message();
+  for (bool locality : {true, false}) {
+    SCOPED_TRACE(locality ? "locality on" : "locality off");
+    RefineOptions ro;
+    ro.skinning.enforce_locality = locality;
+    std::vector<uint32_t> labels = clusters->labels, labels2 = labels;
+    std::vector<RigidTransform> tr = clusters->transforms, tr2 = tr;
+    SkinWeights skin = solve_skin_weights(a, labels, J, tr, ro.skinning), skin2 = skin;
+    auto whole = refine_rig(a, labels, J, tr, skin, ro);
+    ASSERT_TRUE(whole) << whole.message();
+    // A looser gain that the loop first falls under at iteration k, while the usual one goes on.
+    const std::vector<double>& e = whole->squared_error;
+    double looser = 0, smallest = 1;
+    size_t k = 0;
+    for (size_t n = 1; n < e.size() && k == 0; ++n) {
+      const double g = (e[n - 1] - e[n]) / e[n - 1];
+      if (n >= 2 && g < smallest && g >= ro.min_relative_improvement && n + 1 < e.size()) k = n, looser = 0.5 * (g + smallest);
+      smallest = std::min(smallest, g);
+    }
+    ASSERT_GT(k, 0u) << "no iteration to stop at inside the refinement";
+    RefineOptions stopping = ro;
+    stopping.min_relative_improvement = looser;
+    auto first = refine_rig(a, labels2, J, tr2, skin2, stopping);
+    ASSERT_TRUE(first) << first.message();
+    EXPECT_EQ(size_t(first->iterations), k);
+    EXPECT_TRUE(first->resumable);
+    RefineOptions rest = ro;
+    rest.max_iterations = ro.max_iterations - first->iterations;
+    auto second = refine_rig(a, labels2, J, tr2, skin2, rest);
+    ASSERT_TRUE(second) << second.message();
+    EXPECT_EQ(first->iterations + second->iterations, whole->iterations);
+    std::vector<double> joined = first->squared_error;
+    joined.insert(joined.end(), second->squared_error.begin() + 1, second->squared_error.end());
+    EXPECT_EQ(joined, whole->squared_error);
+    EXPECT_EQ(skin2.bones, skin.bones);
+    EXPECT_EQ(skin2.weights, skin.weights);
+    ASSERT_EQ(tr2.size(), tr.size());
+    EXPECT_EQ(std::memcmp(tr2.data(), tr.data(), tr.size() * sizeof(RigidTransform)), 0);
+  }
+}
+
 TEST(Skinning, ThoroughRefinementNeverIncreasesTheErrorWithinAPhase) {
   MeshAnimation a = bulging_tube();
   EncodeOptions o;

@@ -129,9 +129,8 @@ Result<Fit> fit_bones(const MeshAnimation& a, std::vector<uint32_t> labels, size
 
 }  // namespace
 
-Result<EncodeResult> encode(const MeshAnimation& input, const EncodeOptions& options, const ProgressFn& progress) {
+Result<EncodeResult> encode(const MeshAnimation& input, const EncodeOptions& o, const ProgressFn& progress) {
   const auto start = std::chrono::steady_clock::now();
-  const EncodeOptions& o = options;
   if (input.triangle_count() == 0) return Error{input.name + ": no triangles to encode"};
   if (input.frame_count() == 0) return Error{input.name + ": no frames to encode"};
   // Seams and unindexed meshes split vertices that move together, which cuts the face adjacency

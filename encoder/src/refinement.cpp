@@ -442,7 +442,7 @@ Result<RefineReport> refine_rig(const MeshAnimation& a, std::vector<uint32_t>& l
     report.unconstrained_error.push_back(free_error);
     auto n = alternate(a, free_labels, J, free_tr, free_skin, free, nullptr, o.max_iterations, o.support_steps, o.min_relative_improvement,
                        o.thorough, free_error, report.unconstrained_error, progress, 0.0, local ? 0.5 : 1.0,
-                       o.stop_at_error, &report.stopped_at_error);
+                       o.stop_at_error, &report.stopped_at_error, &report.resumable);
     if (!n) return n.error();
     report.unconstrained_iterations = *n;
     if (!local) {
