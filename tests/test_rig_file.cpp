@@ -12,6 +12,7 @@
 #include "golden_rig_v2.h"
 #include "golden_rig_v3.h"
 #include "golden_rig_v4.h"
+#include "golden_rig_v5.h"
 #include "ossify/formats/atomic_file.h"
 #include "ossify/formats/crc32.h"
 #include "ossify/formats/rig_file.h"
@@ -188,16 +189,16 @@ TEST(RigFile, RejectsRigsThatCannotBeStored) {
 // The current version's bytes of a tiny rig, frozen. If this fails, the format changed: bump
 // kRigFileVersion, keep loading the older versions, and freeze the new bytes beside these.
 TEST(RigFileGolden, CurrentVersionBytesAreFrozen) {
-  static_assert(kRigFileVersion == 4, "freeze the new version's bytes in a golden_rig_vN.h");
+  static_assert(kRigFileVersion == 5, "freeze the new version's bytes in a golden_rig_vN.h");
   const Rig rig = test::chain_rig(4, 2, 2);
   auto bytes = encode_rig_file(rig);
   ASSERT_TRUE(bytes);
-  const std::vector<uint8_t> golden(std::begin(test::kGoldenRigV4), std::end(test::kGoldenRigV4));
+  const std::vector<uint8_t> golden(std::begin(test::kGoldenRigV5), std::end(test::kGoldenRigV5));
   if (std::getenv("OSSIFY_PRINT_GOLDEN")) {
     for (size_t n = 0; n < bytes->size(); ++n) std::printf("0x%02x,%s", (*bytes)[n], n % 16 == 15 ? "\n" : " ");
     std::printf("\n");
   }
-  EXPECT_EQ(*bytes, golden) << "the writer no longer produces the frozen version-4 bytes";
+  EXPECT_EQ(*bytes, golden) << "the writer no longer produces the frozen version-5 bytes";
 }
 
 // Every version ever written still loads, and gives the rig it was written from.
@@ -220,7 +221,8 @@ void expect_golden_loads(std::span<const uint8_t> golden, uint32_t version) {
 TEST(RigFileGolden, VersionOneFileStillLoads) { expect_golden_loads(test::kGoldenRigV1, 1); }
 TEST(RigFileGolden, VersionTwoFileStillLoads) { expect_golden_loads(test::kGoldenRigV2, 2); }
 TEST(RigFileGolden, VersionThreeFileStillLoads) { expect_golden_loads(test::kGoldenRigV3, 3); }
-TEST(RigFileGolden, VersionFourFileLoads) { expect_golden_loads(test::kGoldenRigV4, 4); }
+TEST(RigFileGolden, VersionFourFileStillLoads) { expect_golden_loads(test::kGoldenRigV4, 4); }
+TEST(RigFileGolden, VersionFiveFileLoads) { expect_golden_loads(test::kGoldenRigV5, 5); }
 
 TEST(RigFileBadBytes, EveryTruncationIsRejected) {
   for (bool lossless : {false, true}) {

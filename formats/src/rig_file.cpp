@@ -8,6 +8,7 @@
 #include <cstring>
 #include <limits>
 #include <numeric>
+#include <type_traits>
 
 #include "ossify/formats/atomic_file.h"
 #include "ossify/formats/crc32.h"
@@ -319,9 +320,12 @@ Result<Parsed> parse_container(std::span<const uint8_t> b) {
 // them), then the vertices no triangle uses, in index order. For each it predicts the quantized
 // position from vertices already visited: the parallelogram a + b − c across the edge (a, b) of
 // the nearest of the last 16 triangles (a, b, c) that shares it, else the edge's midpoint, else a visited
-// neighbour, else the last visited vertex. visit(x, pred) must leave q[x] set (the decoder decodes
-// it there). Writer and loader run this very function, so they agree on every prediction.
+// neighbour, else the last visited vertex. visit(x, pred, from) must leave q[x] set (the decoder
+// decodes it there); `from` names the visited vertices the prediction came from: (a, b, c), (a, b,
+// kNoVertex), (neighbour, kNoVertex, kNoVertex) or (last, kNoVertex, kNoVertex), or all kNoVertex
+// for the very first. Writer and loader run this very function, so they agree on every prediction.
 constexpr size_t kPredictionWindow = 16;  // triangles searched back for the shared edge
+constexpr uint32_t kNoVertex = 0xffffffffu;
 
 template <class Visit>
 void traverse_predict(std::span<const uint32_t> tris, size_t V, std::vector<int32_t>& q_vec, std::vector<uint8_t>& seen_vec,
@@ -333,8 +337,8 @@ void traverse_predict(std::span<const uint32_t> tris, size_t V, std::vector<int3
   const int32_t* const q = q_vec.data();
   const uint32_t* const tp = tris.data();
   int64_t last = -1;
-  auto visit_one = [&](uint32_t x, const int32_t pred[3]) {
-    visit(x, pred);
+  auto visit_one = [&](uint32_t x, const int32_t pred[3], const uint32_t from[3]) {
+    visit(x, pred, from);
     seen[x] = 1;
     last = x;
   };
@@ -346,7 +350,9 @@ void traverse_predict(std::span<const uint32_t> tris, size_t V, std::vector<int3
       if (seen[x]) continue;
       const uint32_t a = v[(k + 1) % 3], b = v[(k + 2) % 3];
       int32_t pred[3] = {0, 0, 0};
+      uint32_t from[3] = {kNoVertex, kNoVertex, kNoVertex};
       if (seen[a] && seen[b]) {
+        from[0] = a, from[1] = b;
         // Earlier triangles are wholly visited, so their third vertex is known. In strip order
         // the neighbour across (a, b) is nearly always among the last few triangles.
         bool done = false;
@@ -355,6 +361,7 @@ void traverse_predict(std::span<const uint32_t> tris, size_t V, std::vector<int3
           const bool has_a = w[0] == a || w[1] == a || w[2] == a, has_b = w[0] == b || w[1] == b || w[2] == b;
           if (!(has_a && has_b)) continue;
           const uint32_t c = w[0] != a && w[0] != b ? w[0] : w[1] != a && w[1] != b ? w[1] : w[2];
+          from[2] = c;
           for (int d = 0; d < 3; ++d) pred[d] = q[3 * a + size_t(d)] + q[3 * b + size_t(d)] - q[3 * c + size_t(d)];
           done = true;
           break;
@@ -363,29 +370,48 @@ void traverse_predict(std::span<const uint32_t> tris, size_t V, std::vector<int3
           for (int d = 0; d < 3; ++d) pred[d] = (q[3 * a + size_t(d)] + q[3 * b + size_t(d)]) / 2;
       } else if (seen[a] || seen[b]) {
         const uint32_t n = seen[a] ? a : b;
+        from[0] = n;
         for (int d = 0; d < 3; ++d) pred[d] = q[3 * n + size_t(d)];
       } else if (last >= 0) {
+        from[0] = uint32_t(last);
         for (int d = 0; d < 3; ++d) pred[d] = q[3 * size_t(last) + size_t(d)];
       }
-      visit_one(x, pred);
+      visit_one(x, pred, from);
     }
   }
   for (uint32_t x = 0; x < V; ++x) {
     if (seen[x]) continue;
     int32_t pred[3] = {0, 0, 0};
+    const uint32_t from[3] = {last >= 0 ? uint32_t(last) : kNoVertex, kNoVertex, kNoVertex};
     if (last >= 0)
       for (int d = 0; d < 3; ++d) pred[d] = q[3 * size_t(last) + size_t(d)];
-    visit_one(x, pred);
+    visit_one(x, pred, from);
   }
 }
 
-// The vertices in traverse_predict's visiting order.
-void traversal_order(std::span<const uint32_t> tris, size_t V, std::vector<uint32_t>& order, std::vector<int32_t>& q,
-                     std::vector<uint8_t>& seen) {
-  order.clear();
-  order.reserve(V);
+// Records, in visiting order, each vertex and the visiting slots (indices into that order) of the
+// vertices its prediction came from, kNoVertex where there is none. `slot_of` is scratch (V).
+struct TraversalRecorder {
+  uint32_t* order;
+  uint32_t* from;    // 3 per slot
+  uint32_t* slot_of;
+  uint32_t next = 0;
+  void operator()(uint32_t x, const uint32_t f[3]) {
+    order[next] = x;
+    for (int k = 0; k < 3; ++k) from[3 * next + uint32_t(k)] = f[k] == kNoVertex ? kNoVertex : slot_of[f[k]];
+    slot_of[x] = next++;
+  }
+};
+
+// The vertices in traverse_predict's visiting order, and TraversalRecorder's `from` slots.
+void traversal_order(std::span<const uint32_t> tris, size_t V, std::vector<uint32_t>& order, std::vector<uint32_t>& from,
+                     std::vector<uint32_t>& slot_of, std::vector<int32_t>& q, std::vector<uint8_t>& seen) {
+  order.resize(V);
+  from.resize(3 * V);
+  slot_of.resize(V);
   q.assign(3 * V, 0);
-  traverse_predict(tris, V, q, seen, [&](uint32_t x, const int32_t*) { order.push_back(x); });
+  TraversalRecorder record{order.data(), from.data(), slot_of.data()};
+  traverse_predict(tris, V, q, seen, [&](uint32_t x, const int32_t*, const uint32_t f[3]) { record(x, f); });
 }
 
 uint16_t zigzag16(int32_t d) {
@@ -424,6 +450,43 @@ inline int32_t residual_from_sums(const uint8_t* sums, uint8_t& low, uint8_t& hi
   return int32_t(int16_t(uint16_t(uint16_t(h << 8) + uint16_t(int16_t(int8_t(l))))));
 }
 
+// Version 5 predicts a vertex's stored weights (the first three of its four slots; the fourth is
+// always 0) from the vertices its position prediction came from (traverse_predict's `from`) that
+// carry the same bones: the parallelogram a + b − c when all three do, the mean of a and b when
+// those two do, else whichever of a and b does, else the previous vertex in storage order (which
+// is what the vertex codec's own difference takes). Skin weights vary smoothly over the mesh.
+// Measured on horse-gallop at 30 bones, 7-bit weights: 12,100 -> 10,810 B; the mean of every
+// earlier neighbour with the same bones gave 10,680 B but needs the mesh's adjacency at load.
+// `bones` and `weights` are in storage order (4 per slot), and `from` holds TraversalRecorder's
+// slots, each earlier than `slot`.
+template <class Bone, class Weight>
+inline void predict_weights(size_t slot, const uint32_t from[3], const Bone* bones, const Weight* weights, int32_t pred[3]) {
+  using Set = std::conditional_t<sizeof(Bone) == 1, uint32_t, uint64_t>;  // a slot's four bones at once
+  auto set_of = [&](size_t t) {
+    Set v;
+    std::memcpy(&v, bones + 4 * t, sizeof v);
+    return v;
+  };
+  const Set own = set_of(slot);
+  auto same = [&](uint32_t t) { return t != kNoVertex && set_of(t) == own; };
+  const bool a = same(from[0]), b = same(from[1]);
+  const Weight* wa = weights + 4 * size_t(from[0]);
+  const Weight* wb = weights + 4 * size_t(from[1]);
+  if (a && b) {
+    if (same(from[2])) {
+      const Weight* wc = weights + 4 * size_t(from[2]);
+      for (size_t d = 0; d < 3; ++d) pred[d] = int32_t(wa[d]) + int32_t(wb[d]) - int32_t(wc[d]);
+    } else {
+      for (size_t d = 0; d < 3; ++d) pred[d] = (int32_t(wa[d]) + int32_t(wb[d]) + 1) >> 1;
+    }
+  } else if (a || b) {
+    const Weight* w = a ? wa : wb;
+    for (size_t d = 0; d < 3; ++d) pred[d] = int32_t(w[d]);
+  } else {
+    for (size_t d = 0; d < 3; ++d) pred[d] = slot > 0 ? int32_t(weights[4 * (slot - 1) + d]) : 0;
+  }
+}
+
 // ---- section encoders ----
 
 std::vector<uint8_t> encode_positions(const Rig& rig, const RigQuantization& q, const PositionGrid& g,
@@ -445,7 +508,7 @@ std::vector<uint8_t> encode_positions(const Rig& rig, const RigQuantization& q, 
   std::vector<uint16_t> residuals(4 * V, 0);
   std::vector<uint8_t> seen;
   size_t n = 0;
-  traverse_predict(decoded_triangles, V, qi, seen, [&](uint32_t x, const int32_t pred[3]) {
+  traverse_predict(decoded_triangles, V, qi, seen, [&](uint32_t x, const int32_t pred[3], const uint32_t*) {
     for (int d = 0; d < 3; ++d) residuals[4 * n + size_t(d)] = zigzag16(qi[3 * x + size_t(d)] - pred[d]);
     ++n;
   });
@@ -541,7 +604,7 @@ SkinBasis skin_basis(const Rig& rig) {
 }
 
 std::vector<uint8_t> encode_skin(const Rig& rig, const RigQuantization& q, std::span<const uint32_t> order,
-                                 const SkinBasis& basis) {
+                                 std::span<const uint32_t> from, const SkinBasis& basis) {
   Writer w;
   const size_t V = rig.vertex_count(), J = rig.bone_count();
   if (q.lossless) {
@@ -613,14 +676,31 @@ std::vector<uint8_t> encode_skin(const Rig& rig, const RigQuantization& q, std::
     put_vertex_stream(w, bones8.data(), V, 4);
   else
     put_vertex_stream(w, bones16.data(), V, 8);
+  // Version 5: each weight as its residual from predict_weights, stored as running sums (as the
+  // positions are) so that the codec's own difference gives the residual back.
+  std::vector<int32_t> residual(3 * V);
+  for (size_t slot = 0; slot < V; ++slot) {
+    int32_t pred[3];
+    if (width == 1)
+      predict_weights(slot, &from[3 * slot], bones8.data(), weights.data(), pred);
+    else
+      predict_weights(slot, &from[3 * slot], bones16.data(), weights.data(), pred);
+    for (size_t d = 0; d < 3; ++d) residual[3 * slot + d] = int32_t(weights[4 * slot + d]) - pred[d];
+  }
   if (q.weight_bits <= 8) {
-    // Version 4: one byte per weight when they fit. The codec still spends 2 bits per 16 vertices
-    // on each all-zero byte column (horse-gallop at 30 bones, 7 bits: 12,851 -> 12,323 B).
-    std::vector<uint8_t> narrow(4 * V);
-    for (size_t n = 0; n < 4 * V; ++n) narrow[n] = uint8_t(weights[n]);
+    // Version 4 on: one byte per weight when they fit. The codec still spends 2 bits per 16
+    // vertices on each all-zero byte column (horse-gallop at 30 bones, 7 bits: 12,851 -> 12,323 B).
+    std::vector<uint8_t> narrow(4 * V, 0);
+    uint8_t sum[3] = {0, 0, 0};
+    for (size_t slot = 0; slot < V; ++slot)
+      for (size_t d = 0; d < 3; ++d) narrow[4 * slot + d] = sum[d] = uint8_t(sum[d] + uint8_t(residual[3 * slot + d]));
     put_vertex_stream(w, narrow.data(), V, 4);
   } else {
-    put_vertex_stream(w, weights.data(), V, 8);
+    std::vector<uint16_t> lanes(4 * V, 0);
+    for (size_t slot = 0; slot < V; ++slot)
+      for (size_t d = 0; d < 3; ++d) lanes[4 * slot + d] = zigzag16(residual[3 * slot + d]);
+    running_byte_sums(lanes);
+    put_vertex_stream(w, lanes.data(), V, 8);
   }
   return w.bytes;
 }
@@ -721,6 +801,8 @@ struct DecodeScratch {
   std::vector<int32_t> quantized;
   std::vector<uint8_t> seen;
   std::vector<uint32_t> order;  // the positions' traversal order, for the skin (version 3)
+  std::vector<uint32_t> from;   // and where each prediction came from, for the weights (version 5)
+  std::vector<uint32_t> slot_of;
 };
 DecodeScratch& scratch() {
   thread_local DecodeScratch s;
@@ -755,10 +837,12 @@ Status decode_positions(std::span<const uint8_t> bytes, const Meta& m, Rig& rig)
       uint8_t low[3] = {0, 0, 0}, high[3] = {0, 0, 0};
       bool bad = false;
       std::vector<uint32_t>& order = scratch().order;
-      order.clear();
-      order.reserve(m.V);
-      traverse_predict(rig.triangles, m.V, qi, scratch().seen, [&](uint32_t x, const int32_t pred[3]) {
-        order.push_back(x);
+      order.resize(m.V);
+      scratch().from.resize(3 * size_t(m.V));
+      scratch().slot_of.resize(m.V);
+      TraversalRecorder record{order.data(), scratch().from.data(), scratch().slot_of.data()};
+      traverse_predict(rig.triangles, m.V, qi, scratch().seen, [&](uint32_t x, const int32_t pred[3], const uint32_t f[3]) {
+        record(x, f);
         for (int d = 0; d < 3; ++d) {
           const int32_t rd = sums ? residual_from_sums(reinterpret_cast<const uint8_t*>(residual + d), low[d], high[d])
                                   : unzigzag16(residual[d]);
@@ -832,8 +916,9 @@ Status decode_skin(std::span<const uint8_t> bytes, const Meta& m, Rig& rig) {
   std::vector<uint16_t>& q = scratch().weights;
   const bool ok = width == 1 ? get_vertex_stream(r, b8, V, 4, "bone indices") : get_vertex_stream(r, b16, V, 8, "bone indices");
   if (!ok) return Error{r.error()};
-  if (m.version >= 4 && m.weight_bits <= 8) {
-    std::vector<uint8_t>& narrow = scratch().weights8;
+  const bool narrow_weights = m.version >= 4 && m.weight_bits <= 8;
+  std::vector<uint8_t>& narrow = scratch().weights8;
+  if (narrow_weights) {
     if (!get_vertex_stream(r, narrow, V, 4, "weights")) return Error{r.error()};
     q.resize(4 * V);
     for (size_t n = 0; n < 4 * V; ++n) q[n] = narrow[n];
@@ -850,10 +935,36 @@ Status decode_skin(std::span<const uint8_t> bytes, const Meta& m, Rig& rig) {
   rig.skin_weights.resize(4 * V);
   // Version 3 stores the skin in the positions' traversal order; earlier versions in index order.
   const uint32_t* order = nullptr;
+  const bool predicted = m.version >= 5;
   if (m.version >= 3) {
     std::vector<uint32_t>& o = scratch().order;
-    if (o.size() != V) traversal_order(rig.triangles, V, o, scratch().quantized, scratch().seen);
+    std::vector<uint32_t>& from = scratch().from;
+    if (o.size() != V || from.size() != 3 * V)
+      traversal_order(rig.triangles, V, o, from, scratch().slot_of, scratch().quantized, scratch().seen);
     order = o.data();
+  }
+  if (predicted) {
+    // Undo predict_weights slot by slot: every prediction reads earlier slots, already undone.
+    const uint32_t* from = scratch().from.data();
+    uint8_t low[3] = {0, 0, 0}, high[3] = {0, 0, 0};
+    for (size_t i = 0; i < V; ++i) {
+      int32_t pred[3];
+      if (width == 1)
+        predict_weights(i, from + 3 * i, b8.data(), q.data(), pred);
+      else
+        predict_weights(i, from + 3 * i, b16.data(), q.data(), pred);
+      for (size_t d = 0; d < 3; ++d) {
+        if (narrow_weights) {
+          const uint8_t stored = narrow[4 * i + d];
+          const int8_t residual = int8_t(uint8_t(stored - low[d]));
+          low[d] = stored;
+          q[4 * i + d] = uint8_t(pred[d] + residual);
+        } else {
+          const int32_t residual = residual_from_sums(reinterpret_cast<const uint8_t*>(&q[4 * i + d]), low[d], high[d]);
+          q[4 * i + d] = uint16_t(pred[d] + residual);
+        }
+      }
+    }
   }
   for (size_t i = 0; i < V; ++i) {
     const size_t v = order ? order[i] : i;
@@ -1003,6 +1114,7 @@ struct EncodeCache {
   bool lossless = false;
   std::vector<uint8_t> triangles;            // the TRIS section
   std::vector<uint32_t> storage_order;       // the skin's vertex order
+  std::vector<uint32_t> storage_from;        // TraversalRecorder's `from` slots (3 per vertex)
   std::vector<uint32_t> decoded_triangles;   // as the loader decodes them: the positions' traversal
   SkinBasis skin;                            // quantized files only
 };
@@ -1027,7 +1139,8 @@ Result<EncodeCache> encode_cache(const Rig& rig, bool lossless) {
   } else {
     std::vector<int32_t> scratch_q;
     std::vector<uint8_t> seen;
-    traversal_order(c.decoded_triangles, rig.vertex_count(), c.storage_order, scratch_q, seen);
+    std::vector<uint32_t> slot_of;
+    traversal_order(c.decoded_triangles, rig.vertex_count(), c.storage_order, c.storage_from, slot_of, scratch_q, seen);
     c.skin = skin_basis(rig);
   }
   return c;
@@ -1062,7 +1175,7 @@ Result<std::vector<uint8_t>> encode_with_cache(const Rig& rig, const RigQuantiza
   std::array<std::vector<uint8_t>, kSectionCount> sections;
   sections[kTris] = cache.triangles;
   sections[kVpos] = encode_positions(rig, q, grid, cache.decoded_triangles);
-  sections[kSkin] = encode_skin(rig, q, cache.storage_order, cache.skin);
+  sections[kSkin] = encode_skin(rig, q, cache.storage_order, cache.storage_from, cache.skin);
   sections[kSkel] = encode_skeleton(rig);
   sections[kTrak] = encode_tracks(rig, q, translation_step, frame_major);
   {

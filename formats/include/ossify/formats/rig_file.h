@@ -30,7 +30,8 @@ namespace ossify {
 // Version 3 stores the quantized skin in the same traversal order as the positions.
 // Version 4 stores the position residuals as running byte sums (VPOS mode 3), and weights of at
 // most 8 bits in one byte each.
-inline constexpr uint32_t kRigFileVersion = 4;
+// Version 5 predicts each vertex's weights from the vertices its position was predicted from.
+inline constexpr uint32_t kRigFileVersion = 5;
 inline constexpr uint32_t kRigFileOldestVersion = 1;
 
 // How a rig is quantized on its way into the file. Tolerances are relative to d, the diagonal of the
