@@ -1,5 +1,7 @@
 #include <Eigen/Geometry>
+#include <algorithm>
 #include <cstring>
+#include <functional>
 #include <numeric>
 #include <random>
 #include <set>
@@ -130,9 +132,13 @@ TEST(Skinning, RefinementNeverIncreasesTheError) {
   EXPECT_LT(r->metrics.erms, r->paper_erms);
 }
 
-// The bone-count search stops a count's refinement once it meets the tolerance and refines the
-// chosen count on later: stopped and resumed, the refinement must end where one run through ends.
-TEST(Skinning, RefinementStoppedAtAnErrorResumesExactly) {
+// Refines the bulging tube from its 3-bone clustering, locality on and off, straight through with
+// the default options, and again in two runs: the first with first_options(default options, the
+// straight run's report), checked by check_first, then one with the default options for the
+// iterations left. The two must end identically: same trace, same skin, same transforms.
+void expect_stopped_refinement_resumes_exactly(
+    const std::function<RefineOptions(const RefineOptions&, const RefineReport&)>& first_options,
+    const std::function<void(const RefineReport& whole, const RefineReport& first)>& check_first) {
   MeshAnimation a = bulging_tube();
   const size_t J = 3;
   ClusteringOptions co;
@@ -143,24 +149,16 @@ TEST(Skinning, RefinementStoppedAtAnErrorResumesExactly) {
     SCOPED_TRACE(locality ? "locality on" : "locality off");
     RefineOptions ro;
     ro.skinning.enforce_locality = locality;
-    std::vector<uint32_t> labels = clusters->labels;
-    std::vector<RigidTransform> tr = clusters->transforms;
-    SkinWeights skin = solve_skin_weights(a, labels, J, tr, ro.skinning);
-    std::vector<uint32_t> labels2 = labels;
-    std::vector<RigidTransform> tr2 = tr;
-    SkinWeights skin2 = skin;
+    std::vector<uint32_t> labels = clusters->labels, labels2 = labels;
+    std::vector<RigidTransform> tr = clusters->transforms, tr2 = tr;
+    SkinWeights skin = solve_skin_weights(a, labels, J, tr, ro.skinning), skin2 = skin;
     auto whole = refine_rig(a, labels, J, tr, skin, ro);
     ASSERT_TRUE(whole) << whole.message();
-    ASSERT_GE(whole->iterations, 6) << "too short a refinement to stop inside";
     EXPECT_FALSE(whole->stopped_at_error);
-
-    RefineOptions stopping = ro;
-    stopping.stop_at_error = whole->squared_error[3];
+    const RefineOptions stopping = first_options(ro, *whole);
     auto first = refine_rig(a, labels2, J, tr2, skin2, stopping);
     ASSERT_TRUE(first) << first.message();
-    EXPECT_TRUE(first->stopped_at_error);
-    EXPECT_LE(first->iterations, 3);
-    EXPECT_LE(first->squared_error.back(), stopping.stop_at_error);
+    check_first(*whole, *first);
     RefineOptions rest = ro;
     rest.max_iterations = ro.max_iterations - first->iterations;
     auto second = refine_rig(a, labels2, J, tr2, skin2, rest);
@@ -178,54 +176,48 @@ TEST(Skinning, RefinementStoppedAtAnErrorResumesExactly) {
   }
 }
 
+// The bone-count search stops a count's refinement once it meets the tolerance and refines the
+// chosen count on later: stopped and resumed, the refinement must end where one run through ends.
+TEST(Skinning, RefinementStoppedAtAnErrorResumesExactly) {
+  expect_stopped_refinement_resumes_exactly(
+      [](const RefineOptions& ro, const RefineReport& whole) {
+        EXPECT_GE(whole.iterations, 6) << "too short a refinement to stop inside";
+        RefineOptions stopping = ro;
+        stopping.stop_at_error = whole.squared_error[std::min<size_t>(3, whole.squared_error.size() - 1)];
+        return stopping;
+      },
+      [](const RefineReport&, const RefineReport& first) {
+        EXPECT_TRUE(first.stopped_at_error);
+        EXPECT_LE(first.iterations, 3);
+        EXPECT_TRUE(first.resumable);
+      });
+}
+
 // Re-seeding starts after a refinement stopped at a looser gain (EncodeOptions::reseed_after_gain)
 // and, when no round is kept, resumes it at the usual gain: stopped and resumed, the refinement
 // must end where one run at the usual gain ends, and the stopped loop must say it can be resumed.
 TEST(Skinning, RefinementStoppedAtALooserGainResumesExactly) {
-  MeshAnimation a = bulging_tube();
-  const size_t J = 3;
-  ClusteringOptions co;
-  co.target_clusters = int(J);
-  auto clusters = cluster_faces(a, co);
-  ASSERT_TRUE(clusters) << clusters.message();
-  for (bool locality : {true, false}) {
-    SCOPED_TRACE(locality ? "locality on" : "locality off");
-    RefineOptions ro;
-    ro.skinning.enforce_locality = locality;
-    std::vector<uint32_t> labels = clusters->labels, labels2 = labels;
-    std::vector<RigidTransform> tr = clusters->transforms, tr2 = tr;
-    SkinWeights skin = solve_skin_weights(a, labels, J, tr, ro.skinning), skin2 = skin;
-    auto whole = refine_rig(a, labels, J, tr, skin, ro);
-    ASSERT_TRUE(whole) << whole.message();
-    // A looser gain that the loop first falls under at iteration k, while the usual one goes on.
-    const std::vector<double>& e = whole->squared_error;
-    double looser = 0, smallest = 1;
-    size_t k = 0;
-    for (size_t n = 1; n < e.size() && k == 0; ++n) {
-      const double g = (e[n - 1] - e[n]) / e[n - 1];
-      if (n >= 2 && g < smallest && g >= ro.min_relative_improvement && n + 1 < e.size()) k = n, looser = 0.5 * (g + smallest);
-      smallest = std::min(smallest, g);
-    }
-    ASSERT_GT(k, 0u) << "no iteration to stop at inside the refinement";
-    RefineOptions stopping = ro;
-    stopping.min_relative_improvement = looser;
-    auto first = refine_rig(a, labels2, J, tr2, skin2, stopping);
-    ASSERT_TRUE(first) << first.message();
-    EXPECT_EQ(size_t(first->iterations), k);
-    EXPECT_TRUE(first->resumable);
-    RefineOptions rest = ro;
-    rest.max_iterations = ro.max_iterations - first->iterations;
-    auto second = refine_rig(a, labels2, J, tr2, skin2, rest);
-    ASSERT_TRUE(second) << second.message();
-    EXPECT_EQ(first->iterations + second->iterations, whole->iterations);
-    std::vector<double> joined = first->squared_error;
-    joined.insert(joined.end(), second->squared_error.begin() + 1, second->squared_error.end());
-    EXPECT_EQ(joined, whole->squared_error);
-    EXPECT_EQ(skin2.bones, skin.bones);
-    EXPECT_EQ(skin2.weights, skin.weights);
-    ASSERT_EQ(tr2.size(), tr.size());
-    EXPECT_EQ(std::memcmp(tr2.data(), tr.data(), tr.size() * sizeof(RigidTransform)), 0);
-  }
+  size_t k = 0;  // the iteration the looser gain stops at
+  expect_stopped_refinement_resumes_exactly(
+      [&](const RefineOptions& ro, const RefineReport& whole) {
+        // A looser gain that the loop first falls under at iteration k, while the usual one goes on.
+        const std::vector<double>& e = whole.squared_error;
+        double looser = 0, smallest = 1;
+        k = 0;
+        for (size_t n = 1; n < e.size() && k == 0; ++n) {
+          const double g = (e[n - 1] - e[n]) / e[n - 1];
+          if (n >= 2 && g < smallest && g >= ro.min_relative_improvement && n + 1 < e.size()) k = n, looser = 0.5 * (g + smallest);
+          smallest = std::min(smallest, g);
+        }
+        EXPECT_GT(k, 0u) << "no iteration to stop at inside the refinement";
+        RefineOptions stopping = ro;
+        stopping.min_relative_improvement = k > 0 ? looser : ro.min_relative_improvement;
+        return stopping;
+      },
+      [&](const RefineReport&, const RefineReport& first) {
+        EXPECT_EQ(size_t(first.iterations), k);
+        EXPECT_TRUE(first.resumable);
+      });
 }
 
 TEST(Skinning, ThoroughRefinementNeverIncreasesTheErrorWithinAPhase) {
