@@ -470,17 +470,18 @@ inline void predict_weights(size_t slot, const uint32_t from[3], const Bone* bon
   const Set own = set_of(slot);
   auto same = [&](uint32_t t) { return t != kNoVertex && set_of(t) == own; };
   const bool a = same(from[0]), b = same(from[1]);
-  const Weight* wa = weights + 4 * size_t(from[0]);
-  const Weight* wb = weights + 4 * size_t(from[1]);
+  // Pointers only to slots that exist: kNoVertex is not one.
+  auto at = [&](uint32_t t) { return weights + 4 * size_t(t); };
   if (a && b) {
+    const Weight *wa = at(from[0]), *wb = at(from[1]);
     if (same(from[2])) {
-      const Weight* wc = weights + 4 * size_t(from[2]);
+      const Weight* wc = at(from[2]);
       for (size_t d = 0; d < 3; ++d) pred[d] = int32_t(wa[d]) + int32_t(wb[d]) - int32_t(wc[d]);
     } else {
       for (size_t d = 0; d < 3; ++d) pred[d] = (int32_t(wa[d]) + int32_t(wb[d]) + 1) >> 1;
     }
   } else if (a || b) {
-    const Weight* w = a ? wa : wb;
+    const Weight* w = at(a ? from[0] : from[1]);
     for (size_t d = 0; d < 3; ++d) pred[d] = int32_t(w[d]);
   } else {
     for (size_t d = 0; d < 3; ++d) pred[d] = slot > 0 ? int32_t(weights[4 * (slot - 1) + d]) : 0;
