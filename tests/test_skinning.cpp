@@ -235,9 +235,11 @@ TEST(Skinning, ThoroughRefinementNeverIncreasesTheErrorWithinAPhase) {
   expect_same_at_one_and_two_threads(a, o);
 }
 
-// The polish after the skeleton: the fit never gets worse, no vertex gains or loses a bone, and the
-// skeleton (tree, root, joints) is the one the unpolished rig gets.
-TEST(Skinning, PolishKeepsTheBonesAndTheSkeleton) {
+// The polish after the skeleton: the fit never gets worse, no vertex loses a bone, no two bones
+// come to share a vertex that shared none (so the bone graph the tree came from keeps its edges),
+// and the skeleton (tree, root, joints) is the one the unpolished rig gets. With polish_growth off
+// no vertex gains a bone either.
+TEST(Skinning, PolishKeepsTheSkeletonAndEveryBone) {
   MeshAnimation a = bulging_tube();
   EncodeOptions o;
   o.bones = 3;
@@ -245,12 +247,16 @@ TEST(Skinning, PolishKeepsTheBonesAndTheSkeleton) {
   auto plain = encode(a, o);
   o.polish_iterations = EncodeOptions{}.polish_iterations;
   auto r = encode(a, o);
-  ASSERT_TRUE(plain && r);
+  o.polish_growth = false;
+  auto fixed = encode(a, o);
+  o.polish_growth = true;
+  ASSERT_TRUE(plain && r && fixed);
   expect_valid_skin(r->rig);
   EXPECT_EQ(plain->polish.iterations, 0);
   EXPECT_GT(r->polish.iterations, 0);
   expect_non_increasing(r->polish.squared_error);
   EXPECT_LT(r->metrics.erms, plain->metrics.erms);
+  EXPECT_LE(r->metrics.erms, fixed->metrics.erms);
   EXPECT_EQ(r->rig.parents, plain->rig.parents);
   EXPECT_EQ(r->rig.joints, plain->rig.joints);
   auto bones_of = [](const Rig& rig, size_t i) {
@@ -259,7 +265,20 @@ TEST(Skinning, PolishKeepsTheBonesAndTheSkeleton) {
       if (rig.skin_weights[4 * i + s] > 0) b.insert(rig.skin_bones[4 * i + s]);
     return b;
   };
-  for (size_t i = 0; i < r->rig.vertex_count(); ++i) EXPECT_EQ(bones_of(r->rig, i), bones_of(plain->rig, i)) << "vertex " << i;
+  auto pairs_of = [&](const Rig& rig) {
+    std::set<std::pair<uint16_t, uint16_t>> p;
+    for (size_t i = 0; i < rig.vertex_count(); ++i)
+      for (uint16_t x : bones_of(rig, i))
+        for (uint16_t z : bones_of(rig, i)) p.insert({x, z});
+    return p;
+  };
+  for (size_t i = 0; i < r->rig.vertex_count(); ++i) {
+    const std::set<uint16_t> before = bones_of(plain->rig, i), after = bones_of(r->rig, i);
+    EXPECT_TRUE(std::includes(after.begin(), after.end(), before.begin(), before.end())) << "vertex " << i << " lost a bone";
+    EXPECT_EQ(bones_of(fixed->rig, i), before) << "vertex " << i;
+  }
+  const auto pairs_before = pairs_of(plain->rig), pairs_after = pairs_of(r->rig);
+  EXPECT_TRUE(std::includes(pairs_before.begin(), pairs_before.end(), pairs_after.begin(), pairs_after.end()));
   // The progress callback reports it, and can stop it.
   o.polish_iterations = EncodeOptions{}.polish_iterations;
   int polish_calls = 0;
@@ -1144,6 +1163,67 @@ TEST(SkinningData, HorseGallopWeightsMeetTheLocalityRule) {
     EXPECT_GE(again.locality_rounds, 2) << J << " bones";
     EXPECT_LT(again.locality_rounds, 32) << "converged";
     EXPECT_EQ(weights_breaking_locality(*a, labels, J, again), 0u) << J << " bones";
+  }
+}
+
+// Growing weights from the neighbours (the polish's growth) on a refined horse-gallop rig keeps
+// the locality rule, never raises the error, takes no vertex past max_influences, drops no bone,
+// joins no pair of bones that shared no vertex, and does not depend on the thread count. Measured:
+// a few hundred vertices grow in each of the first steps.
+TEST(SkinningData, GrowingFromNeighboursKeepsLocality) {
+  OSSIFY_LOAD_HORSE_GALLOP(a);
+  const size_t J = 30;
+  auto c = cluster_faces(*a, {.target_clusters = int(J)});
+  ASSERT_TRUE(c) << c.message();
+  std::vector<uint32_t> labels = c->labels;
+  std::vector<RigidTransform> tr = c->transforms;
+  SkinWeights skin = solve_skin_weights(*a, labels, J, tr, SkinningOptions{});
+  RefineOptions ro;
+  ro.max_iterations = 6;
+  ASSERT_TRUE(refine_rig(*a, labels, J, tr, skin, ro));
+  ASSERT_EQ(weights_breaking_locality(*a, labels, J, skin), 0u);
+  const MeshEdges edges = mesh_edges(*a);
+  auto pairs_of = [&](const SkinWeights& s) {
+    std::vector<uint8_t> p(J * J, 0);
+    for (size_t i = 0; i < a->vertex_count(); ++i)
+      for (int x = 0; x < 4 && s.weights[4 * i + size_t(x)] > 0; ++x)
+        for (int z = 0; z < 4 && s.weights[4 * i + size_t(z)] > 0; ++z) p[s.bones[4 * i + size_t(x)] * J + s.bones[4 * i + size_t(z)]] = 1;
+    return p;
+  };
+  for (int max_influences : {4, 2}) {
+    SCOPED_TRACE("max_influences " + std::to_string(max_influences));
+    SkinWeights grown = skin, grown_one_thread = skin;
+    double error = skinning_squared_error(*a, skin, tr, J);
+    const size_t n = grow_weights_from_neighbours(*a, J, tr, grown, edges, max_influences, 2);
+    grow_weights_from_neighbours(*a, J, tr, grown_one_thread, edges, max_influences, 1);
+    std::printf("horse-gallop 30 bones, up to %d influences: %zu vertices grew\n", max_influences, n);
+    EXPECT_GT(n, 0u);
+    EXPECT_EQ(grown.bones, grown_one_thread.bones);
+    EXPECT_EQ(grown.weights, grown_one_thread.weights);
+    EXPECT_LE(skinning_squared_error(*a, grown, tr, J), error);
+    EXPECT_EQ(weights_breaking_locality(*a, labels, J, grown), 0u);
+    const std::vector<uint8_t> before = pairs_of(skin), after = pairs_of(grown);
+    for (size_t p = 0; p < J * J; ++p) EXPECT_LE(after[p], before[p]) << "bones " << p / J << " and " << p % J;
+    for (size_t i = 0; i < a->vertex_count(); ++i) {
+      int had = 0, has = 0;
+      for (int s = 0; s < 4; ++s) {
+        had += skin.weights[4 * i + size_t(s)] > 0, has += grown.weights[4 * i + size_t(s)] > 0;
+        if (skin.weights[4 * i + size_t(s)] > 0) {
+          bool kept = false;
+          for (int t = 0; t < 4; ++t) kept |= grown.weights[4 * i + size_t(t)] > 0 && grown.bones[4 * i + size_t(t)] == skin.bones[4 * i + size_t(s)];
+          EXPECT_TRUE(kept) << "vertex " << i << " lost bone " << skin.bones[4 * i + size_t(s)];
+        }
+      }
+      EXPECT_TRUE(has == had || (has == had + 1 && has <= max_influences)) << "vertex " << i;
+    }
+    for (size_t i = 0; i < a->vertex_count(); ++i) {
+      double sum = 0;
+      for (int s = 0; s < 4; ++s) {
+        EXPECT_GE(grown.weights[4 * i + size_t(s)], 0.0);
+        sum += grown.weights[4 * i + size_t(s)];
+      }
+      EXPECT_NEAR(sum, 1.0, 1e-6) << "vertex " << i;
+    }
   }
 }
 

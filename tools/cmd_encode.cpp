@@ -16,7 +16,7 @@ int run_encode(int argc, char** argv) {
   values.insert({"--bones", "--tolerance", "--max-influences", "--refine", "--threads", "--stop-after", "-o",
                  "--position-tolerance", "--rotation-bits", "--translation-tolerance", "--weight-bits", "--quant-budget",
                  "--joint-regularization", "--reseed", "--support-steps", "--polish"});
-  auto args = parse_or_report("encode", argc, argv, values, {"--weld", "--no-locality", "--lossless", "--thorough", "--attach-joints"});
+  auto args = parse_or_report("encode", argc, argv, values, {"--weld", "--no-locality", "--lossless", "--thorough", "--attach-joints", "--polish-keep-bones"});
   if (!args) return 2;
   if (args->positional().size() != 1) {
     std::fprintf(stderr, "ossify encode: expected one INPUT\n");
@@ -38,6 +38,7 @@ int run_encode(int argc, char** argv) {
   eo.reseed_rounds = int(args->integer("--reseed", eo.reseed_rounds, 0, 1000));
   eo.support_steps = int(args->integer("--support-steps", eo.support_steps, 0, 100));
   eo.polish_iterations = int(args->integer("--polish", eo.polish_iterations, 0, 10000));
+  eo.polish_growth = !args->has("--polish-keep-bones");
   eo.attach_joints = args->has("--attach-joints");
   eo.skeleton.joint_regularization =
       args->number("--joint-regularization", eo.skeleton.joint_regularization, 0.0, 1e6);

@@ -253,7 +253,8 @@ Result<EncodeResult> encode(const MeshAnimation& input, const EncodeOptions& o, 
   } else if (o.polish_iterations > 0 && o.refine_iterations > 0 && !o.stop_after_clustering) {
     // After the skeleton, which the polish leaves valid: it keeps every vertex's bones.
     t = std::chrono::steady_clock::now();
-    auto polished = polish_rig(a, J, fit.transforms, fit.skin, o.polish_iterations, kPolishMinGain, o.threads, progress);
+    auto polished = polish_rig(a, J, fit.transforms, fit.skin, o.polish_iterations, kPolishMinGain, o.threads, progress,
+                               o.polish_growth ? o.max_influences : 0);
     if (!polished) return polished.error();
     out.polish = std::move(*polished);
     out.time.polish = seconds_since(t);

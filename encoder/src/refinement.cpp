@@ -399,17 +399,26 @@ Result<int> alternate(const MeshAnimation& a, std::vector<uint32_t>& labels, siz
 }  // namespace
 
 Result<PolishReport> polish_rig(const MeshAnimation& a, size_t J, std::vector<RigidTransform>& tr, SkinWeights& skin,
-                                int max_iterations, double min_gain, int threads, const ProgressFn& progress) {
+                                int max_iterations, double min_gain, int threads, const ProgressFn& progress,
+                                int grow_to_influences) {
   PolishReport report;
   double current = skinning_squared_error(a, skin, tr, J, threads);
   report.squared_error.push_back(current);
+  const bool grow = grow_to_influences > 1;
+  const MeshEdges edges = grow ? mesh_edges(a, threads) : MeshEdges{};
   for (int it = 0; it < max_iterations; ++it) {
     if (progress && !progress("polish", double(it) / double(max_iterations))) return Error{a.name + ": polish cancelled"};
     const std::vector<RigidTransform> saved = tr;
+    const SkinWeights before = skin;
     update_transforms(a, skin, J, tr, threads);
-    const std::optional<double> stepped = refit_step(a, J, tr, skin, saved, current, threads);
-    if (!stepped) break;
-    const double next = *stepped;
+    refit_weights_on_support(a, J, tr, skin, threads);
+    const size_t grown = grow ? grow_weights_from_neighbours(a, J, tr, skin, edges, grow_to_influences, threads) : 0;
+    const double next = skinning_squared_error(a, skin, tr, J, threads);
+    if (!(next <= current)) {  // each half is a minimiser: only rounding gets here
+      tr = saved, skin = before;
+      break;
+    }
+    report.grown += grown;
     report.squared_error.push_back(next);
     report.iterations = it + 1;
     const double gain = current > 0 ? (current - next) / current : 0.0;

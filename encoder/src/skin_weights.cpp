@@ -259,6 +259,87 @@ void refit_weights_on_support(const MeshAnimation& a, size_t J, const std::vecto
   }
 }
 
+size_t grow_weights_from_neighbours(const MeshAnimation& a, size_t J, const std::vector<RigidTransform>& tr, SkinWeights& skin,
+                                    const MeshEdges& edges, int max_influences, int threads) {
+  const size_t V = a.vertex_count(), F = a.frame_count();
+  const int cap = std::clamp(max_influences, 1, 4);
+  if (cap < 2 || edges.begin.size() != V + 1) return 0;
+  const detail::FrameTransforms frames = detail::frame_transforms(tr, J, F);
+  // Every vertex decides from the skin as it was: a bone that a neighbour carried then keeps its
+  // path through that neighbour, since no vertex loses a bone in this step.
+  const SkinWeights before = skin;
+  std::vector<uint8_t> pairs(J * J, 0);  // bones that share a vertex
+  for (size_t i = 0; i < V; ++i)
+    for (int x = 0; x < 4 && before.weights[4 * i + size_t(x)] > 0; ++x)
+      for (int z = 0; z < 4 && before.weights[4 * i + size_t(z)] > 0; ++z)
+        pairs[size_t(before.bones[4 * i + size_t(x)]) * J + before.bones[4 * i + size_t(z)]] = 1;
+  std::vector<uint8_t> grown(V, 0);
+  detail::parallel_for(V, threads, [&](size_t b, size_t e) {
+    for (size_t i = b; i < e; ++i) {
+      const uint16_t* own = &before.bones[4 * i];
+      const double* w = &before.weights[4 * i];
+      int n = 0;
+      while (n < 4 && w[n] > 0) ++n;  // slots are filled largest first
+      if (n == 0 || n >= cap) continue;
+      auto eligible = [&](uint32_t j) {  // not carried yet, and already sharing a vertex with every bone it has
+        for (int x = 0; x < n; ++x)
+          if (own[x] == j || !pairs[size_t(j) * J + own[x]]) return false;
+        return true;
+      };
+      double best_gain = 0;
+      uint16_t best_bones[4];
+      double best_w[4];
+      uint32_t tried[32];
+      int tried_n = 0;
+      for (uint32_t k = edges.begin[i]; k < edges.begin[i + 1]; ++k) {
+        const uint32_t u = edges.neighbours[k];
+        for (int s = 0; s < 4 && before.weights[4 * u + size_t(s)] > 0; ++s) {
+          const uint32_t j = before.bones[4 * u + size_t(s)];
+          if (!eligible(j) || std::find(tried, tried + tried_n, j) != tried + tried_n) continue;
+          if (tried_n < 32) tried[tried_n++] = j;
+          uint16_t bones[4];
+          std::copy(own, own + n, bones);
+          bones[n] = uint16_t(j);
+          const int m = n + 1;
+          double G[16], h[4];
+          detail::support_gram(a, frames, tr, i, bones, m, G, h);
+          double Gm[16], hm[4], wm[4], wo[4];
+          for (int x = 0; x < m; ++x) {
+            for (int z = 0; z < m; ++z) Gm[x * m + z] = x <= z ? G[4 * x + z] : G[4 * z + x];
+            hm[x] = h[x], wo[x] = x < n ? w[x] : 0.0;
+          }
+          const char allowed[4] = {1, 1, 1, 1};
+          simplex_solve(Gm, hm, size_t(m), allowed, wm);
+          // A weight that went to zero would drop a bone that another vertex's path may need.
+          bool every = true;
+          for (int x = 0; x < m; ++x) every &= wm[x] > 0;
+          const double gain = objective(Gm, hm, size_t(m), wo) - objective(Gm, hm, size_t(m), wm);
+          if (every && gain > best_gain) {
+            best_gain = gain;
+            std::copy(bones, bones + m, best_bones);
+            std::copy(wm, wm + m, best_w);
+          }
+        }
+      }
+      if (best_gain > 0) {
+        for (int x = 0; x <= n; ++x) skin.bones[4 * i + size_t(x)] = best_bones[x], skin.weights[4 * i + size_t(x)] = best_w[x];
+        grown[i] = 1;
+      }
+    }
+  });
+  size_t count = 0;
+  for (size_t i = 0; i < V; ++i) {
+    if (!grown[i]) continue;
+    ++count;
+    uint16_t* bones = &skin.bones[4 * i];
+    double* w = &skin.weights[4 * i];
+    for (int x = 1; x < 4; ++x)
+      for (int z = x; z > 0 && (w[z] > w[z - 1] || (w[z] == w[z - 1] && w[z] > 0 && bones[z] < bones[z - 1])); --z)
+        std::swap(w[z], w[z - 1]), std::swap(bones[z], bones[z - 1]);
+  }
+  return count;
+}
+
 std::vector<double> solve_simplex_least_squares(const std::vector<double>& G, const std::vector<double>& h, size_t n,
                                                 const std::vector<char>& allowed) {
   std::vector<double> w(n, 0.0);

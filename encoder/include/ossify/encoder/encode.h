@@ -65,6 +65,7 @@ struct EncodeOptions {
   // 1.049 -> 1.040 in 16 iterations, 0.24 s. 0 turns it off; it never runs with attach_joints
   // (whose refit fixes the bone lengths) or with refine_iterations = 0.
   int polish_iterations = 20;
+  bool polish_growth = true;
   bool stop_after_clustering = false;  // rig has bones and one rigid bone per triangle's vertices
   int threads = 0;
   ClusteringOptions clustering;  // target_clusters and threads are set from the fields above

@@ -81,19 +81,21 @@ Result<RefineReport> refine_rig(const MeshAnimation& animation, std::vector<uint
                                 std::vector<RigidTransform>& transforms, SkinWeights& skin, const RefineOptions& options,
                                 const ProgressFn& progress = {});
 
-// The polish after the skeleton (EncodeOptions::polish_iterations): support steps only, each the
-// transform step and then every vertex's weights refitted on the bones it already has, until the
-// relative gain falls below `min_relative_improvement` or after `max_iterations`. No vertex gains
-// or loses a bone, so the skeleton built before it (the tree from the bones that share vertices,
-// the root from the weights) still describes the rig, and the locality rule still holds.
+// The polish after the skeleton (EncodeOptions::polish_iterations): steps of the transforms, then
+// every vertex's weights refitted on the bones it already has, then, when grow_to_influences > 1,
+// grow_weights_from_neighbours up to that many influences, until the relative gain falls below
+// `min_relative_improvement` or after `max_iterations`. No vertex loses a bone and no two bones
+// come to share a vertex that shared none, so the skeleton built before it (the tree from the bone
+// graph, the root from the weights) still describes the rig, and the locality rule still holds.
 struct PolishReport {
   std::vector<double> squared_error;  // the input state, then every kept iteration; never increasing
   int iterations = 0;
+  size_t grown = 0;  // vertices that gained a bone, summed over the iterations
 };
 // Errors: cancelled via `progress` (stage "polish").
 Result<PolishReport> polish_rig(const MeshAnimation& animation, size_t bone_count, std::vector<RigidTransform>& transforms,
                                 SkinWeights& skin, int max_iterations, double min_relative_improvement, int threads = 0,
-                                const ProgressFn& progress = {});
+                                const ProgressFn& progress = {}, int grow_to_influences = 0);
 
 // Each triangle goes to the bone with the most weight over its three vertices; a bone that would
 // lose every triangle keeps its old ones (`labels`, T). The locality rule's seeds. The result

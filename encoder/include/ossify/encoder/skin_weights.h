@@ -44,6 +44,17 @@ SkinWeights solve_skin_weights(const MeshAnimation& animation, const std::vector
 void refit_weights_on_support(const MeshAnimation& animation, size_t bone_count, const std::vector<RigidTransform>& transforms,
                               SkinWeights& skin, int threads = 0);
 
+// Gives each vertex with fewer than `max_influences` bones the one more bone that lowers its error
+// most with every weight above zero, among the bones its mesh neighbours (`edges`, from
+// mesh_edges) carry that already share a vertex with each of its own. Returns how many vertices
+// grew. No vertex loses a bone, so a skin that met the locality rule still does (the neighbour is
+// a valid carrier of the new bone); the error for these transforms never rises; and no two bones
+// come to share a vertex that shared none before, so the bone graph a skeleton was built from
+// keeps its edges. The result does not depend on `threads`.
+size_t grow_weights_from_neighbours(const MeshAnimation& animation, size_t bone_count,
+                                    const std::vector<RigidTransform>& transforms, SkinWeights& skin, const MeshEdges& edges,
+                                    int max_influences = 4, int threads = 0);
+
 // The exact constrained solver for one vertex, exposed for tests: minimises wᵀ G w − 2 hᵀ w over
 // the probability simplex restricted to the indices with allowed[j] true. G is n x n row-major,
 // symmetric positive semi-definite. Returns w (n).
