@@ -67,6 +67,9 @@ TEST(Cli, EncodeTakesSupportSteps) {
   ASSERT_EQ(polished.exit_code, 0) << polished.err;
   EXPECT_NE(polished.out.find("\"polish_iterations\":0"), std::string::npos) << polished.out;
   EXPECT_NE(run_cli("info " + q(dir / "p.oss")).out.find("polish=0"), std::string::npos);
+  auto kept = run_cli("encode " + q(dir / "seq") + " --bones 2 --polish-keep-bones -o " + q(dir / "k.oss") + " --json");
+  ASSERT_EQ(kept.exit_code, 0) << kept.err;
+  EXPECT_NE(run_cli("info " + q(dir / "k.oss")).out.find("polish-keep-bones"), std::string::npos);
   auto bad = run_cli("encode " + q(dir / "seq") + " --bones 2 --support-steps -1 -o " + q(dir / "bad.oss"));
   EXPECT_EQ(bad.exit_code, 2) << bad.err;
   EXPECT_NE(bad.err.find("--support-steps"), std::string::npos) << bad.err;

@@ -272,11 +272,12 @@ Result<EncodeResult> encode(const MeshAnimation& input, const EncodeOptions& o, 
   rig.fps = a.fps;
   rig.source_name = a.name;
   {
-    char settings[224], extra[64] = "";
+    char settings[256], extra[96] = "";
     if (o.support_steps > 0) std::snprintf(extra, sizeof extra, " support_steps=%d", o.support_steps);
     if (o.reseed_rounds > 0) std::snprintf(extra + std::strlen(extra), sizeof extra - std::strlen(extra), " reseed=%d", o.reseed_rounds);
     if (o.polish_iterations != EncodeOptions{}.polish_iterations)
       std::snprintf(extra + std::strlen(extra), sizeof extra - std::strlen(extra), " polish=%d", o.polish_iterations);
+    if (!o.polish_growth) std::snprintf(extra + std::strlen(extra), sizeof extra - std::strlen(extra), " polish-keep-bones");
     std::snprintf(settings, sizeof settings, "ossify encode bones=%zu max_influences=%d refine=%d locality=%s%s%s%s", J,
                   o.max_influences, o.refine_iterations, o.enforce_locality ? "on" : "off",
                   o.thorough_refine ? " thorough" : "", extra, o.attach_joints ? " attach-joints" : "");

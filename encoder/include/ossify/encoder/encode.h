@@ -57,14 +57,19 @@ struct EncodeOptions {
   // (fixed bone lengths), at some cost in error. Off by default.
   bool attach_joints = false;
   // polish_rig() after the skeleton, up to this many iterations (stopping below 3e-4 relative
-  // gain): support steps that keep every vertex's bones, so the skeleton still describes the rig,
-  // and the joints stay where the refined bones' motions put them (refitting the joints to the
-  // polished motion moved them off the true ones: Fox Survey 6.1% -> 8.6% of the diagonal,
-  // CesiumMan 2.3% -> 3.1%). On the eleven Dem Bones rows the geometric mean of erms over Dem
-  // Bones' falls from 0.985 to 0.961 (7 rows at or below it, against 4); horse-gallop 30 bones
-  // 1.049 -> 1.040 in 16 iterations, 0.24 s. 0 turns it off; it never runs with attach_joints
-  // (whose refit fixes the bone lengths) or with refine_iterations = 0.
+  // gain): steps of the transforms and of every vertex's weights on its bones, which keep the
+  // skeleton describing the rig, and the joints stay where the refined bones' motions put them
+  // (refitting the joints to the polished motion moved them off the true ones: Fox Survey 6.1% ->
+  // 8.6% of the diagonal, CesiumMan 2.3% -> 3.1%). On the eleven Dem Bones rows the geometric mean
+  // of erms over Dem Bones' falls from 0.985 to 0.961 with fixed bones (7 rows at or below it,
+  // against 4). 0 turns it off; it never runs with attach_joints (whose refit fixes the bone
+  // lengths) or with refine_iterations = 0.
   int polish_iterations = 20;
+  // In each polish step, grow_weights_from_neighbours up to max_influences: a vertex may take a
+  // bone from a mesh neighbour that already shares a vertex with each of its bones. No bone is
+  // lost and no new pair of bones comes to share a vertex, so locality and the skeleton hold.
+  // Measured on 2026-12-18: horse-gallop 30 bones erms 1.040 -> 1.015 (20 iterations, +0.04-0.06 s;
+  // 1.003 with 40); the eleven rows 0.961 -> 0.939, 8 at or below Dem Bones against 7.
   bool polish_growth = true;
   bool stop_after_clustering = false;  // rig has bones and one rigid bone per triangle's vertices
   int threads = 0;
