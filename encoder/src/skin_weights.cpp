@@ -268,11 +268,27 @@ size_t grow_weights_from_neighbours(const MeshAnimation& a, size_t J, const std:
   // Every vertex decides from the skin as it was: a bone that a neighbour carried then keeps its
   // path through that neighbour, since no vertex loses a bone in this step.
   const SkinWeights before = skin;
-  std::vector<uint8_t> pairs(J * J, 0);  // bones that share a vertex
+  // The pairs of bones that share a vertex: a J x J bit table (8 MB at 8,192 bones), else sorted
+  // keys x·J + z for the thousands of bones `--bones` allows.
+  const bool table = J <= 8192;
+  std::vector<uint64_t> bits(table ? (J * J + 63) / 64 : 0), keys;
   for (size_t i = 0; i < V; ++i)
     for (int x = 0; x < 4 && before.weights[4 * i + size_t(x)] > 0; ++x)
-      for (int z = 0; z < 4 && before.weights[4 * i + size_t(z)] > 0; ++z)
-        pairs[size_t(before.bones[4 * i + size_t(x)]) * J + before.bones[4 * i + size_t(z)]] = 1;
+      for (int z = 0; z < 4 && before.weights[4 * i + size_t(z)] > 0; ++z) {
+        const uint64_t key = uint64_t(before.bones[4 * i + size_t(x)]) * J + before.bones[4 * i + size_t(z)];
+        if (table)
+          bits[key >> 6] |= uint64_t(1) << (key & 63);
+        else
+          keys.push_back(key);
+      }
+  if (!table) {
+    std::sort(keys.begin(), keys.end());
+    keys.erase(std::unique(keys.begin(), keys.end()), keys.end());
+  }
+  auto share = [&](uint32_t x, uint32_t z) {
+    const uint64_t key = uint64_t(x) * J + z;
+    return table ? (bits[key >> 6] >> (key & 63)) & 1 : std::binary_search(keys.begin(), keys.end(), key);
+  };
   std::vector<uint8_t> grown(V, 0);
   detail::parallel_for(V, threads, [&](size_t b, size_t e) {
     for (size_t i = b; i < e; ++i) {
@@ -283,7 +299,7 @@ size_t grow_weights_from_neighbours(const MeshAnimation& a, size_t J, const std:
       if (n == 0 || n >= cap) continue;
       auto eligible = [&](uint32_t j) {  // not carried yet, and already sharing a vertex with every bone it has
         for (int x = 0; x < n; ++x)
-          if (own[x] == j || !pairs[size_t(j) * J + own[x]]) return false;
+          if (own[x] == j || !share(j, own[x])) return false;
         return true;
       };
       double best_gain = 0;
