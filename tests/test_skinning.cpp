@@ -1225,6 +1225,23 @@ TEST(SkinningData, GrowingFromNeighboursKeepsLocality) {
       EXPECT_NEAR(sum, 1.0, 1e-6) << "vertex " << i;
     }
   }
+  // Past 8,192 bones the pairs are looked up in sorted keys, not a bit table: the same skin with
+  // every bone renumbered j -> j + 9000 (the bones below are idle) grows the same way.
+  const size_t big = J + 9000, F = a->frame_count();
+  std::vector<RigidTransform> tr_big(F * big);
+  for (size_t k = 0; k < F; ++k)
+    for (size_t j = 0; j < J; ++j) tr_big[k * big + j + 9000] = tr[k * J + j];
+  SkinWeights small = skin, renumbered = skin;
+  for (uint16_t& b : renumbered.bones) b = uint16_t(b + 9000);
+  const size_t n_small = grow_weights_from_neighbours(*a, J, tr, small, edges);
+  const size_t n_big = grow_weights_from_neighbours(*a, big, tr_big, renumbered, edges);
+  EXPECT_EQ(n_small, n_big);
+  EXPECT_EQ(renumbered.weights, small.weights);
+  for (size_t n = 0; n < small.bones.size(); ++n) {
+    if (small.weights[n] > 0) {
+      EXPECT_EQ(renumbered.bones[n], small.bones[n] + 9000) << "slot " << n;
+    }
+  }
 }
 
 // A vertex on no triangle (a stray point in an OBJ, say) is joined to no bone's triangles, so no
