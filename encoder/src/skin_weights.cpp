@@ -223,6 +223,17 @@ void support_gram(const MeshAnimation& a, const FrameTransforms& fr, const std::
 
 }  // namespace detail
 
+namespace {
+// Vertex i's slots largest weight first (ties by bone index), as every reader of a skin expects.
+void sort_slots_largest_first(SkinWeights& skin, size_t i) {
+  uint16_t* bones = &skin.bones[4 * i];
+  double* w = &skin.weights[4 * i];
+  for (int x = 1; x < 4; ++x)
+    for (int z = x; z > 0 && (w[z] > w[z - 1] || (w[z] == w[z - 1] && w[z] > 0 && bones[z] < bones[z - 1])); --z)
+      std::swap(w[z], w[z - 1]), std::swap(bones[z], bones[z - 1]);
+}
+}  // namespace
+
 void refit_weights_on_support(const MeshAnimation& a, size_t J, const std::vector<RigidTransform>& tr, SkinWeights& skin,
                               int threads) {
   const size_t V = a.vertex_count(), F = a.frame_count();
@@ -249,14 +260,7 @@ void refit_weights_on_support(const MeshAnimation& a, size_t J, const std::vecto
         for (int x = 0; x < n; ++x) w[x] = wn[x];
     }
   });
-  // Keep the slots largest first.
-  for (size_t i = 0; i < V; ++i) {
-    uint16_t* bones = &skin.bones[4 * i];
-    double* w = &skin.weights[4 * i];
-    for (int x = 1; x < 4; ++x)
-      for (int z = x; z > 0 && (w[z] > w[z - 1] || (w[z] == w[z - 1] && w[z] > 0 && bones[z] < bones[z - 1])); --z)
-        std::swap(w[z], w[z - 1]), std::swap(bones[z], bones[z - 1]);
-  }
+  for (size_t i = 0; i < V; ++i) sort_slots_largest_first(skin, i);
 }
 
 size_t grow_weights_from_neighbours(const MeshAnimation& a, size_t J, const std::vector<RigidTransform>& tr, SkinWeights& skin,
@@ -344,15 +348,8 @@ size_t grow_weights_from_neighbours(const MeshAnimation& a, size_t J, const std:
     }
   });
   size_t count = 0;
-  for (size_t i = 0; i < V; ++i) {
-    if (!grown[i]) continue;
-    ++count;
-    uint16_t* bones = &skin.bones[4 * i];
-    double* w = &skin.weights[4 * i];
-    for (int x = 1; x < 4; ++x)
-      for (int z = x; z > 0 && (w[z] > w[z - 1] || (w[z] == w[z - 1] && w[z] > 0 && bones[z] < bones[z - 1])); --z)
-        std::swap(w[z], w[z - 1]), std::swap(bones[z], bones[z - 1]);
-  }
+  for (size_t i = 0; i < V; ++i)
+    if (grown[i]) sort_slots_largest_first(skin, i), ++count;
   return count;
 }
 
