@@ -35,8 +35,8 @@ struct EncodeOptions {
   bool thorough_refine = false;  // RefineOptions::thorough
   // After refining, this many rounds of reseed_bones (each a restart of the most redundant bone on
   // the worst-fitted patch, then a short refinement, kept only when it fits better; then a full
-  // refinement). With the bone-count search, every candidate count is re-seeded and judged by its re-
-  // seeded error. None runs with refine_iterations = 0. One round, measured on 2026-12-18
+  // refinement). With the bone-count search, every candidate count is re-seeded and judged by its
+  // re-seeded error. None runs with refine_iterations = 0. One round, measured on 2026-12-18
   // (docs/encoder.md, before the growing polish): horse-gallop 30 bones erms 1.040 -> 0.910 in about
   // the same time, since the refinement before it stops at reseed_after_gain; on the eleven Dem Bones
   // rows of docs/results.md the geometric mean of erms over Dem Bones' goes from 0.961 to 0.917, 9
