@@ -232,6 +232,27 @@ void sort_slots_largest_first(SkinWeights& skin, size_t i) {
     for (int z = x; z > 0 && (w[z] > w[z - 1] || (w[z] == w[z - 1] && w[z] > 0 && bones[z] < bones[z - 1])); --z)
       std::swap(w[z], w[z - 1]), std::swap(bones[z], bones[z - 1]);
 }
+
+// Vertex i's best weights on exactly the n <= 4 bones `bones`, starting from `current` (n; 0 for a
+// bone it does not carry yet), into `out`. Returns how far the fit's objective falls, or 0 when it
+// does not, or when a weight would reach 0: that would drop a bone another vertex's locality path
+// may need.
+double fit_on_bones(const MeshAnimation& a, const detail::FrameTransforms& frames, const std::vector<RigidTransform>& tr,
+                    size_t i, const uint16_t* bones, int n, const double* current, double* out) {
+  double G[16], h[4];
+  detail::support_gram(a, frames, tr, i, bones, n, G, h);
+  double Gn[16] = {}, hn[4] = {};
+  for (int x = 0; x < n; ++x) {
+    for (int z = 0; z < n; ++z) Gn[x * n + z] = x <= z ? G[4 * x + z] : G[4 * z + x];
+    hn[x] = h[x];
+  }
+  const char allowed[4] = {1, 1, 1, 1};
+  simplex_solve(Gn, hn, size_t(n), allowed, out);
+  for (int x = 0; x < n; ++x)
+    if (!(out[x] > 0)) return 0;
+  const double gain = objective(Gn, hn, size_t(n), current) - objective(Gn, hn, size_t(n), out);
+  return gain > 0 ? gain : 0;
+}
 }  // namespace
 
 void refit_weights_on_support(const MeshAnimation& a, size_t J, const std::vector<RigidTransform>& tr, SkinWeights& skin,
@@ -245,19 +266,8 @@ void refit_weights_on_support(const MeshAnimation& a, size_t J, const std::vecto
       int n = 0;
       while (n < 4 && w[n] > 0) ++n;  // slots are filled largest first
       if (n < 2) continue;
-      double G[16], h[4];
-      detail::support_gram(a, frames, tr, i, bones, n, G, h);
-      double Gn[16], hn[4], wn[4], wo[4];
-      for (int x = 0; x < n; ++x) {
-        for (int z = 0; z < n; ++z) Gn[x * n + z] = x <= z ? G[4 * x + z] : G[4 * z + x];
-        hn[x] = h[x], wo[x] = w[x];
-      }
-      const char allowed[4] = {1, 1, 1, 1};
-      simplex_solve(Gn, hn, size_t(n), allowed, wn);
-      bool same_support = true;
-      for (int x = 0; x < n; ++x) same_support &= wn[x] > 0;
-      if (same_support && objective(Gn, hn, size_t(n), wn) < objective(Gn, hn, size_t(n), wo))
-        for (int x = 0; x < n; ++x) w[x] = wn[x];
+      double wn[4];
+      if (fit_on_bones(a, frames, tr, i, bones, n, w, wn) > 0) std::copy(wn, wn + n, w);
     }
   });
   for (size_t i = 0; i < V; ++i) sort_slots_largest_first(skin, i);
@@ -321,20 +331,10 @@ size_t grow_weights_from_neighbours(const MeshAnimation& a, size_t J, const std:
           std::copy(own, own + n, bones);
           bones[n] = uint16_t(j);
           const int m = n + 1;
-          double G[16], h[4];
-          detail::support_gram(a, frames, tr, i, bones, m, G, h);
-          double Gm[16], hm[4], wm[4], wo[4];
-          for (int x = 0; x < m; ++x) {
-            for (int z = 0; z < m; ++z) Gm[x * m + z] = x <= z ? G[4 * x + z] : G[4 * z + x];
-            hm[x] = h[x], wo[x] = x < n ? w[x] : 0.0;
-          }
-          const char allowed[4] = {1, 1, 1, 1};
-          simplex_solve(Gm, hm, size_t(m), allowed, wm);
-          // A weight that went to zero would drop a bone that another vertex's path may need.
-          bool every = true;
-          for (int x = 0; x < m; ++x) every &= wm[x] > 0;
-          const double gain = objective(Gm, hm, size_t(m), wo) - objective(Gm, hm, size_t(m), wm);
-          if (every && gain > best_gain) {
+          double wo[4] = {0, 0, 0, 0}, wm[4];
+          std::copy(w, w + n, wo);
+          const double gain = fit_on_bones(a, frames, tr, i, bones, m, wo, wm);
+          if (gain > best_gain) {
             best_gain = gain;
             std::copy(bones, bones + m, best_bones);
             std::copy(wm, wm + m, best_w);
