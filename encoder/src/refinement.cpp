@@ -396,6 +396,13 @@ Result<int> alternate(const MeshAnimation& a, std::vector<uint32_t>& labels, siz
   return iterations;
 }
 
+// A bone spreads one ring of vertices per growth pass (a vertex takes only what a neighbour
+// carried before the pass), and a pass costs a fifth of a polish step. Measured on 2026-12-18
+// (20 polish steps): horse-gallop 30 bones erms 1.0146 with 1 pass, 1.0072 with 2, 1.0065 with 3,
+// 1.0062 with 5; the polish took 0.157 -> 0.177 s with 2. The eleven Dem Bones rows: geometric
+// mean of erms over Dem Bones' 0.9390 -> 0.9367, every row lower or equal.
+constexpr int kGrowthPassesPerPolishStep = 2;
+
 }  // namespace
 
 Result<PolishReport> polish_rig(const MeshAnimation& a, size_t J, std::vector<RigidTransform>& tr, SkinWeights& skin,
@@ -412,7 +419,12 @@ Result<PolishReport> polish_rig(const MeshAnimation& a, size_t J, std::vector<Ri
     const SkinWeights before = skin;
     update_transforms(a, skin, J, tr, threads);
     refit_weights_on_support(a, J, tr, skin, threads);
-    const size_t grown = grow ? grow_weights_from_neighbours(a, J, tr, skin, edges, grow_to_influences, threads) : 0;
+    size_t grown = 0;
+    for (int pass = 0; grow && pass < kGrowthPassesPerPolishStep; ++pass) {
+      const size_t n = grow_weights_from_neighbours(a, J, tr, skin, edges, grow_to_influences, threads);
+      grown += n;
+      if (n == 0) break;
+    }
     const double next = skinning_squared_error(a, skin, tr, J, threads);
     if (!(next <= current)) {  // each half is a minimiser: only rounding gets here
       tr = saved, skin = before;
