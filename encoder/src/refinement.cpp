@@ -397,7 +397,7 @@ Result<int> alternate(const MeshAnimation& a, std::vector<uint32_t>& labels, siz
 }
 
 // A bone spreads one ring of vertices per growth pass (a vertex takes only what a neighbour
-// carried before the pass), and a pass costs a fifth of a polish step. Measured on 2026-12-18
+// carried before the pass), and a pass costs about a sixth of a polish step. Measured on 2026-12-18
 // (20 polish steps): horse-gallop 30 bones erms 1.0146 with 1 pass, 1.0072 with 2, 1.0065 with 3,
 // 1.0062 with 5; the polish took 0.157 -> 0.177 s with 2. The eleven Dem Bones rows: geometric
 // mean of erms over Dem Bones' 0.9390 -> 0.9367, every row lower or equal.

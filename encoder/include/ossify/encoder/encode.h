@@ -65,11 +65,13 @@ struct EncodeOptions {
   // against 4). 0 turns it off; it never runs with attach_joints (whose refit fixes the bone
   // lengths) or with refine_iterations = 0.
   int polish_iterations = 20;
-  // In each polish step, grow_weights_from_neighbours up to max_influences: a vertex may take a
+  // In each polish step, two passes of grow_weights_from_neighbours up to max_influences (each pass
+  // one more bone at most per vertex, refinement.cpp says why two): a vertex may take a
   // bone from a mesh neighbour that already shares a vertex with each of its bones. No bone is
   // lost and no new pair of bones comes to share a vertex, so locality and the skeleton hold.
-  // Measured on 2026-12-18: horse-gallop 30 bones erms 1.040 -> 1.015 (20 iterations, +0.04-0.06 s;
-  // 1.003 with 40); the eleven rows 0.961 -> 0.939, 8 at or below Dem Bones against 7.
+  // Measured on 2026-12-18 with one pass: horse-gallop 30 bones erms 1.040 -> 1.015 (20 iterations,
+  // +0.04-0.06 s; 1.003 with 40); the eleven rows 0.961 -> 0.939, 8 at or below Dem Bones against
+  // 7. With two: 1.007 and 0.937.
   bool polish_growth = true;
   bool stop_after_clustering = false;  // rig has bones and one rigid bone per triangle's vertices
   int threads = 0;
