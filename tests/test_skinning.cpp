@@ -1244,6 +1244,47 @@ TEST(SkinningData, GrowingFromNeighboursKeepsLocality) {
   }
 }
 
+// A polish step grows twice: a bone may reach a vertex two rings away from every vertex that carried
+// it, which one pass of grow_weights_from_neighbours (a neighbour's bone only) cannot do. The
+// invariants of growth hold for the step as a whole.
+TEST(SkinningData, PolishStepSpreadsABoneTwoRings) {
+  OSSIFY_LOAD_HORSE_GALLOP(a);
+  const size_t J = 30;
+  auto c = cluster_faces(*a, {.target_clusters = int(J)});
+  ASSERT_TRUE(c) << c.message();
+  std::vector<uint32_t> labels = c->labels;
+  std::vector<RigidTransform> tr = c->transforms;
+  SkinWeights skin = solve_skin_weights(*a, labels, J, tr, SkinningOptions{});
+  RefineOptions ro;
+  ro.max_iterations = 6;
+  ASSERT_TRUE(refine_rig(*a, labels, J, tr, skin, ro));
+  const SkinWeights input = skin;
+  auto polished = polish_rig(*a, J, tr, skin, 1, 0.0, 2, {}, 4);
+  ASSERT_TRUE(polished) << polished.message();
+  ASSERT_EQ(polished->iterations, 1);
+  EXPECT_LE(polished->squared_error.back(), polished->squared_error.front());
+  EXPECT_EQ(weights_breaking_locality(*a, labels, J, skin), 0u);
+  const MeshEdges edges = mesh_edges(*a);
+  auto carries = [](const SkinWeights& s, size_t i, uint32_t j) {
+    for (int x = 0; x < 4; ++x)
+      if (s.weights[4 * i + size_t(x)] > 0 && s.bones[4 * i + size_t(x)] == j) return true;
+    return false;
+  };
+  size_t gained = 0, two_rings = 0;
+  for (size_t i = 0; i < a->vertex_count(); ++i)
+    for (int x = 0; x < 4; ++x) {
+      const uint32_t j = skin.bones[4 * i + size_t(x)];
+      if (!(skin.weights[4 * i + size_t(x)] > 0) || carries(input, i, j)) continue;
+      ++gained;
+      bool from_neighbour = false;
+      for (uint32_t k = edges.begin[i]; k < edges.begin[i + 1]; ++k) from_neighbour |= carries(input, edges.neighbours[k], j);
+      two_rings += !from_neighbour;
+    }
+  std::printf("horse-gallop 30 bones, one polish step: %zu bones gained, %zu of them two rings out\n", gained, two_rings);
+  EXPECT_EQ(gained, polished->grown);
+  EXPECT_GT(two_rings, 0u);
+}
+
 // A vertex on no triangle (a stray point in an OBJ, say) is joined to no bone's triangles, so no
 // weight of it could pass the rule: it keeps its fit instead of being re-solved round after round
 // (which took the 8 rounds the loop used to stop at, and 32 once the rounds ran until nothing
