@@ -3,6 +3,7 @@
 #include <cstring>
 #include <functional>
 #include <numeric>
+#include <optional>
 #include <random>
 #include <set>
 #include <thread>
@@ -1170,17 +1171,33 @@ TEST(SkinningData, HorseGallopWeightsMeetTheLocalityRule) {
 // the locality rule, never raises the error, takes no vertex past max_influences, drops no bone,
 // joins no pair of bones that shared no vertex, and does not depend on the thread count. Measured:
 // a few hundred vertices grow in each of the first steps.
+// The growth tests' starting state: clustered into J bones, weights solved, then 6 refinement
+// iterations (short of convergence, so that vertices still have bones to gain).
+struct BrieflyRefined {
+  std::vector<uint32_t> labels;
+  std::vector<RigidTransform> tr;
+  SkinWeights skin;
+};
+std::optional<BrieflyRefined> refine_briefly(const MeshAnimation& a, size_t J) {
+  auto c = cluster_faces(a, {.target_clusters = int(J)});
+  if (!c) return ADD_FAILURE() << c.message(), std::nullopt;
+  BrieflyRefined r{c->labels, c->transforms, {}};
+  r.skin = solve_skin_weights(a, r.labels, J, r.tr, SkinningOptions{});
+  RefineOptions ro;
+  ro.max_iterations = 6;
+  auto refined = refine_rig(a, r.labels, J, r.tr, r.skin, ro);
+  if (!refined) return ADD_FAILURE() << refined.message(), std::nullopt;
+  return r;
+}
+
 TEST(SkinningData, GrowingFromNeighboursKeepsLocality) {
   OSSIFY_LOAD_HORSE_GALLOP(a);
   const size_t J = 30;
-  auto c = cluster_faces(*a, {.target_clusters = int(J)});
-  ASSERT_TRUE(c) << c.message();
-  std::vector<uint32_t> labels = c->labels;
-  std::vector<RigidTransform> tr = c->transforms;
-  SkinWeights skin = solve_skin_weights(*a, labels, J, tr, SkinningOptions{});
-  RefineOptions ro;
-  ro.max_iterations = 6;
-  ASSERT_TRUE(refine_rig(*a, labels, J, tr, skin, ro));
+  auto start = refine_briefly(*a, J);
+  ASSERT_TRUE(start);
+  const std::vector<uint32_t>& labels = start->labels;
+  const std::vector<RigidTransform>& tr = start->tr;
+  const SkinWeights& skin = start->skin;
   ASSERT_EQ(weights_breaking_locality(*a, labels, J, skin), 0u);
   const MeshEdges edges = mesh_edges(*a);
   auto pairs_of = [&](const SkinWeights& s) {
@@ -1250,20 +1267,16 @@ TEST(SkinningData, GrowingFromNeighboursKeepsLocality) {
 TEST(SkinningData, PolishStepSpreadsABoneTwoRings) {
   OSSIFY_LOAD_HORSE_GALLOP(a);
   const size_t J = 30;
-  auto c = cluster_faces(*a, {.target_clusters = int(J)});
-  ASSERT_TRUE(c) << c.message();
-  std::vector<uint32_t> labels = c->labels;
-  std::vector<RigidTransform> tr = c->transforms;
-  SkinWeights skin = solve_skin_weights(*a, labels, J, tr, SkinningOptions{});
-  RefineOptions ro;
-  ro.max_iterations = 6;
-  ASSERT_TRUE(refine_rig(*a, labels, J, tr, skin, ro));
-  const SkinWeights input = skin;
+  auto start = refine_briefly(*a, J);
+  ASSERT_TRUE(start);
+  std::vector<RigidTransform> tr = start->tr;
+  SkinWeights skin = start->skin;
+  const SkinWeights& input = start->skin;
   auto polished = polish_rig(*a, J, tr, skin, 1, 0.0, 2, {}, 4);
   ASSERT_TRUE(polished) << polished.message();
   ASSERT_EQ(polished->iterations, 1);
   EXPECT_LE(polished->squared_error.back(), polished->squared_error.front());
-  EXPECT_EQ(weights_breaking_locality(*a, labels, J, skin), 0u);
+  EXPECT_EQ(weights_breaking_locality(*a, start->labels, J, skin), 0u);
   const MeshEdges edges = mesh_edges(*a);
   auto carries = [](const SkinWeights& s, size_t i, uint32_t j) {
     for (int x = 0; x < 4; ++x)
