@@ -362,6 +362,54 @@ TEST(Skinning, ReseedingMovesARedundantBoneToTheWorstFittedPart) {
   }
 }
 
+// A bone that no vertex carries (the refinement can starve one) costs nothing to retire, so the
+// first round restarts it, before any redundant pair. Here bone 3 holds one triangle of segment 0
+// and no weight, and bone 2 spans segments 2 and 3.
+TEST(Skinning, ReseedingRestartsAnIdleBoneFirst) {
+  std::vector<int> part;
+  MeshAnimation a = test::jointed_tube(4, 12, &part);
+  const size_t T = a.triangle_count(), J = 4;
+  std::vector<uint32_t> labels(T);
+  for (size_t f = 0; f < T; ++f) labels[f] = part[f] <= 0 ? 0u : part[f] == 1 ? 1u : 2u;
+  const size_t lone = size_t(std::find(part.begin(), part.end(), 0) - part.begin());
+  ASSERT_LT(lone, T);
+  labels[lone] = 3;
+  std::vector<RigidTransform> tr = fit_cluster_transforms(a, labels, J);
+  RefineOptions ro;
+  SkinWeights skin = solve_skin_weights(a, labels, J, tr, ro.skinning);
+  for (size_t i = 0; i < a.vertex_count(); ++i) {  // bone 3's weight to bone 0, which moves the same
+    double moved = 0;
+    for (int s = 0; s < 4; ++s)
+      if (skin.bones[4 * i + size_t(s)] == 3) moved += skin.weights[4 * i + size_t(s)], skin.weights[4 * i + size_t(s)] = 0;
+    if (moved == 0) continue;
+    int slot = -1;
+    for (int s = 0; s < 4; ++s)
+      if (skin.weights[4 * i + size_t(s)] > 0 && skin.bones[4 * i + size_t(s)] == 0) slot = s;
+    for (int s = 0; s < 4 && slot < 0; ++s)
+      if (skin.weights[4 * i + size_t(s)] == 0) slot = s, skin.bones[4 * i + size_t(s)] = 0;
+    ASSERT_GE(slot, 0);
+    skin.weights[4 * i + size_t(slot)] += moved;
+  }
+  auto carried = [&](uint32_t j) {
+    for (size_t x = 0; x < skin.weights.size(); ++x)
+      if (skin.weights[x] > 0 && skin.bones[x] == j) return true;
+    return false;
+  };
+  ASSERT_FALSE(carried(3));
+  const double before = skinning_squared_error(a, skin, tr, J);
+  ReseedOptions rs;
+  rs.max_rounds = 1;
+  rs.refine = ro;
+  auto rep = reseed_bones(a, labels, J, tr, skin, rs);
+  ASSERT_TRUE(rep) << rep.message();
+  const double after = skinning_squared_error(a, skin, tr, J);
+  std::printf("re-seeding an idle bone: squared error %.4g -> %.4g\n", before, after);
+  ASSERT_EQ(rep->rounds_kept, 1);
+  EXPECT_EQ(rep->restarted, std::vector<uint32_t>{3});
+  EXPECT_TRUE(carried(3));
+  EXPECT_LT(after, 0.5 * before);
+}
+
 // A round that cannot help leaves the state exactly as it was.
 TEST(Skinning, ReseedingLeavesAnExactRigAlone) {
   MeshAnimation a = test::jointed_tube(3, 10);

@@ -81,6 +81,41 @@ bool redundant_pair(const MeshAnimation& a, const SkinWeights& skin, const std::
   return best >= 0;
 }
 
+// The lowest-numbered bone that no vertex carries, or J when every bone carries some weight. The
+// refinement can starve a bone (its triangles keep it as a locality seed, but its neighbours fit
+// them better); retiring it costs nothing, so a round restarts it before any redundant one.
+uint32_t idle_bone(const SkinWeights& skin, size_t J) {
+  std::vector<char> carried(J, 0);
+  for (size_t x = 0; x < skin.weights.size(); ++x)
+    if (skin.weights[x] > 0) carried[skin.bones[x]] = 1;
+  return uint32_t(std::find(carried.begin(), carried.end(), 0) - carried.begin());
+}
+
+// The bone other than `except` with the most weight over triangle f's three vertices (lowest
+// index on ties); `except` itself when no other bone has any.
+uint32_t heaviest_bone_of_triangle(const MeshAnimation& a, const SkinWeights& skin, size_t f, uint32_t except) {
+  uint32_t bones[12];
+  double sums[12];
+  int n = 0;
+  for (int m = 0; m < 3; ++m) {
+    const size_t i = a.triangles[3 * f + size_t(m)];
+    for (int s = 0; s < 4; ++s) {
+      const double w = skin.weights[4 * i + size_t(s)];
+      const uint32_t j = skin.bones[4 * i + size_t(s)];
+      if (!(w > 0) || j == except) continue;
+      int at = 0;
+      while (at < n && bones[at] != j) ++at;
+      if (at == n) bones[n] = j, sums[n] = 0, ++n;
+      sums[at] += w;
+    }
+  }
+  uint32_t best = except;
+  double most = 0;
+  for (int x = 0; x < n; ++x)
+    if (sums[x] > most || (sums[x] == most && most > 0 && bones[x] < best)) most = sums[x], best = bones[x];
+  return best;
+}
+
 // The vertices of the breadth-first reach from `seed`, `count` of them at most, in visiting order.
 // reseed_bones asks for V / 2J: half a bone's share of the mesh. On the eleven peer rows of
 // docs/results.md, with 2 rounds (before the per-round iteration cap), that gave a geometric-mean
@@ -147,7 +182,11 @@ Result<ReseedReport> reseed_bones(const MeshAnimation& a, std::vector<uint32_t>&
   for (int round = 0; round < o.max_rounds; ++round) {
     if (progress && !progress("reseed", double(round) / double(o.max_rounds))) return Error{a.name + ": bone re-seeding cancelled"};
     uint32_t retired = 0, kept = 0;
-    if (!redundant_pair(a, skin, tr, J, retired, kept)) break;
+    const uint32_t idle = idle_bone(skin, J);
+    if (idle < J)
+      retired = idle;
+    else if (!redundant_pair(a, skin, tr, J, retired, kept))
+      break;
     ++report.rounds_tried;
     std::vector<double> residual = vertex_residuals(a, skin, tr, J);
     for (size_t i = 0; i < V; ++i)
@@ -159,8 +198,8 @@ Result<ReseedReport> reseed_bones(const MeshAnimation& a, std::vector<uint32_t>&
     for (uint32_t i : patch) in_patch[i] = 1;
 
     std::vector<uint32_t> next_labels = labels;
-    for (uint32_t& l : next_labels)
-      if (l == retired) l = kept;
+    for (size_t f = 0; f < T; ++f)
+      if (next_labels[f] == retired) next_labels[f] = idle < J ? heaviest_bone_of_triangle(a, skin, f, retired) : kept;
     size_t taken = 0;
     for (size_t f = 0; f < T; ++f)
       if (in_patch[a.triangles[3 * f]] && in_patch[a.triangles[3 * f + 1]] && in_patch[a.triangles[3 * f + 2]])

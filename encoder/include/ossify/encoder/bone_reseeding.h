@@ -39,10 +39,12 @@ struct ReseedReport {
 
 // Updates `labels` (T), `transforms` (F x J) and `skin` in place when a round helps; leaves them
 // as they were otherwise. A round:
-//   1. picks, among the pairs of bones that share a vertex, the one whose motions differ least
-//      on the vertices either carries (Σ_k Σ_i (w_ix + w_iy) ‖(T_xk − T_yk) ṽ_i‖²), and retires
-//      the lighter of the two (by Σ_i w_ij),
-//      its triangles going to the other;
+//   1. retires a bone that no vertex carries, if there is one (the refinement can starve a bone;
+//      retiring it costs nothing), each of its triangles going to the bone with the most weight on
+//      the triangle's vertices; else picks, among the pairs of bones that share a vertex, the one
+//      whose motions differ least on the vertices either carries
+//      (Σ_k Σ_i (w_ix + w_iy) ‖(T_xk − T_yk) ṽ_i‖²), and retires the lighter of the two (by
+//      Σ_i w_ij), its triangles going to the other;
 //   2. restarts it on the patch around the vertex with the largest residual (outside the patches
 //      of earlier rounds that did not help): the V / 2J vertices nearest it breadth-first, fitted
 //      rigidly in every frame (Horn), their triangles labelled with the restarted bone;
