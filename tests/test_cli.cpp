@@ -70,6 +70,9 @@ TEST(Cli, EncodeTakesSupportSteps) {
   auto kept = run_cli("encode " + q(dir / "seq") + " --bones 2 --polish-keep-bones -o " + q(dir / "k.oss") + " --json");
   ASSERT_EQ(kept.exit_code, 0) << kept.err;
   EXPECT_NE(run_cli("info " + q(dir / "k.oss")).out.find("polish-keep-bones"), std::string::npos);
+  auto idle = run_cli("encode " + q(dir / "seq") + " --bones 2 --keep-idle-bones -o " + q(dir / "i.oss") + " --json");
+  ASSERT_EQ(idle.exit_code, 0) << idle.err;
+  EXPECT_NE(run_cli("info " + q(dir / "i.oss")).out.find("keep-idle-bones"), std::string::npos);
   auto bad = run_cli("encode " + q(dir / "seq") + " --bones 2 --support-steps -1 -o " + q(dir / "bad.oss"));
   EXPECT_EQ(bad.exit_code, 2) << bad.err;
   EXPECT_NE(bad.err.find("--support-steps"), std::string::npos) << bad.err;

@@ -95,9 +95,11 @@ TEST(SkeletonData, CesiumManRecoversTheTrueTree) {
 
 TEST(SkeletonData, FoxEveryClip) {
   OSSIFY_REQUIRE_DATA(path, "gltf-Fox/Fox.glb", false);
-  // Clips exercise different joints. Measured: Survey 47% / 8.2% (the fox mostly stands, so
-  // many of its bones barely move and their joints are ill-determined), Walk 93% / 2.7%,
-  // Run 94% / 1.4%; these bounds guard that. Survey measured 60% / 6.4% while the locality
+  // Clips exercise different joints. Measured: Survey 44% (7 of 16 edges) / 7.5% (the fox mostly
+  // stands, so many of its bones barely move and their joints are ill-determined), Walk 93% / 2.7%,
+  // Run 94% / 1.4%; these bounds guard that. Survey was 47% (7 of 15) / 8.2% with one of its 24
+  // bones carrying no vertex: restarted (EncodeOptions::restart_idle_bones), it matches one more
+  // true bone, the same 7 edges are recovered, and erms goes 0.065 -> 0.051. Survey measured 60% / 6.4% while the locality
   // rounds stopped at 8 with weights still breaking the rule: its refinement then gave up after
   // 13 iterations at erms 0.217, and now runs on to 0.073. On this clip a closer fit has always
   // cost tree edges (re-seeding and support steps did the same).
@@ -105,7 +107,7 @@ TEST(SkeletonData, FoxEveryClip) {
     const char* clip;
     double edges, joint_error;
   };
-  for (const Floor& floor : {Floor{"0", 0.45, 0.09}, Floor{"1", 0.9, 0.03}, Floor{"2", 0.9, 0.02}}) {
+  for (const Floor& floor : {Floor{"0", 0.43, 0.08}, Floor{"1", 0.9, 0.03}, Floor{"2", 0.9, 0.02}}) {
     const char* clip = floor.clip;
     auto a = load_fox_clip(path, clip);
     ASSERT_TRUE(a) << a.message();
@@ -115,6 +117,39 @@ TEST(SkeletonData, FoxEveryClip) {
     EXPECT_GE(c.edge_recovery, floor.edges) << label;
     EXPECT_LE(c.mean_joint_error, floor.joint_error) << label;
   }
+}
+
+// The Fox's Survey at 20 bones leaves two bones that no vertex carries after the refinement. They
+// are restarted on the worst-fitted parts (a restart can starve another bone, which the next round
+// restarts: 3 rounds, measured), which fits the clip closer (erms 0.080 -> 0.028), and every bone of
+// the rig carries weight.
+TEST(SkeletonData, FoxSurveyRestartsItsIdleBones) {
+  OSSIFY_REQUIRE_DATA(path, "gltf-Fox/Fox.glb", false);
+  auto a = load_fox_clip(path, "0");
+  ASSERT_TRUE(a) << a.message();
+  encoder::EncodeOptions o;
+  o.bones = 20;
+  o.restart_idle_bones = false;
+  auto kept = encoder::encode(*a, o);
+  o.restart_idle_bones = true;
+  auto restarted = encoder::encode(*a, o);
+  ASSERT_TRUE(kept && restarted);
+  auto idle = [](const Rig& rig) {
+    std::vector<char> carried(rig.parents.size(), 0);
+    for (size_t x = 0; x < rig.skin_weights.size(); ++x)
+      if (rig.skin_weights[x] > 0) carried[rig.skin_bones[x]] = 1;
+    return std::count(carried.begin(), carried.end(), 0);
+  };
+  std::printf("Fox Survey, 20 bones: %td idle bones, erms %.4f; restarted: %td idle, erms %.4f (%d of %d rounds kept)\n",
+              idle(kept->rig), kept->metrics.erms, idle(restarted->rig), restarted->metrics.erms,
+              restarted->reseed ? restarted->reseed->rounds_kept : 0, restarted->reseed ? restarted->reseed->rounds_tried : 0);
+  EXPECT_GT(idle(kept->rig), 0);
+  EXPECT_FALSE(kept->reseed);
+  EXPECT_EQ(idle(restarted->rig), 0);
+  ASSERT_TRUE(restarted->reseed);
+  EXPECT_GE(restarted->reseed->rounds_tried, idle(kept->rig));
+  EXPECT_LE(restarted->reseed->rounds_tried, 4);
+  EXPECT_LT(restarted->metrics.erms, 0.5 * kept->metrics.erms);
 }
 
 // Support steps fit the Fox's walk closer, at a cost to the skeleton that keeps them off by

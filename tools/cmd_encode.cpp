@@ -16,7 +16,7 @@ int run_encode(int argc, char** argv) {
   values.insert({"--bones", "--tolerance", "--max-influences", "--refine", "--threads", "--stop-after", "-o",
                  "--position-tolerance", "--rotation-bits", "--translation-tolerance", "--weight-bits", "--quant-budget",
                  "--joint-regularization", "--reseed", "--support-steps", "--polish"});
-  auto args = parse_or_report("encode", argc, argv, values, {"--weld", "--no-locality", "--lossless", "--thorough", "--attach-joints", "--polish-keep-bones"});
+  auto args = parse_or_report("encode", argc, argv, values, {"--weld", "--no-locality", "--lossless", "--thorough", "--attach-joints", "--polish-keep-bones", "--keep-idle-bones"});
   if (!args) return 2;
   if (args->positional().size() != 1) {
     std::fprintf(stderr, "ossify encode: expected one INPUT\n");
@@ -39,6 +39,7 @@ int run_encode(int argc, char** argv) {
   eo.support_steps = int(args->integer("--support-steps", eo.support_steps, 0, 100));
   eo.polish_iterations = int(args->integer("--polish", eo.polish_iterations, 0, 10000));
   eo.polish_growth = !args->has("--polish-keep-bones");
+  eo.restart_idle_bones = !args->has("--keep-idle-bones");
   eo.attach_joints = args->has("--attach-joints");
   eo.skeleton.joint_regularization =
       args->number("--joint-regularization", eo.skeleton.joint_regularization, 0.0, 1e6);
@@ -173,8 +174,11 @@ int run_encode(int argc, char** argv) {
     std::printf("  time: load %.3f s, clustering %.3f s, skinning %.3f s, refine %.3f s (%d iterations), skeleton %.4f s\n",
                 load_s, result->time.clustering, result->time.skinning, result->time.refine, result->refine.iterations,
                 result->time.skeleton);
-    if (result->reseed)
+    if (result->reseed && eo.reseed_rounds > 0)
       std::printf("  bone re-seeding in %.3f s: %d of %d rounds kept\n", result->time.reseed, result->reseed->rounds_kept,
+                  result->reseed->rounds_tried);
+    else if (result->reseed)
+      std::printf("  idle bones restarted in %.3f s: %d of %d kept\n", result->time.reseed, result->reseed->rounds_kept,
                   result->reseed->rounds_tried);
     if (result->joint_refit)
       std::printf("  joints attached in %.3f s (%d iterations): erms %.4f before\n", result->time.attach_joints,

@@ -15,7 +15,7 @@ const char* kUsage =
     "  info    INPUT [--rest REST.obj] [--fps F] [--clip NAME|INDEX] [--weld] [--json]\n"
     "  convert INPUT [--rest REST.obj] [--fps F] [--clip ...] [--weld] -o (X.pc2 | X.mdd | DIR/) [--json]\n"
     "  encode  INPUT [--rest REST.obj] [--bones N | --tolerance E] [--max-influences 1..4] [--refine ITERS]\n"
-    "          [--threads N] [--fps F] [--clip ...] [--weld] [--no-locality] [--thorough] [--reseed N] [--support-steps N] [--polish N] [--polish-keep-bones] [--joint-regularization R]\n"
+    "          [--threads N] [--fps F] [--clip ...] [--weld] [--no-locality] [--thorough] [--reseed N] [--support-steps N] [--polish N] [--polish-keep-bones] [--keep-idle-bones] [--joint-regularization R]\n"
     "          [--attach-joints] [--stop-after clustering]\n"
     "          [-o OUT.oss [--lossless | --position-tolerance T --rotation-bits B --translation-tolerance T\n"
     "          --weight-bits B]] [--json]\n"

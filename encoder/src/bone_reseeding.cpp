@@ -85,10 +85,8 @@ bool redundant_pair(const MeshAnimation& a, const SkinWeights& skin, const std::
 // refinement can starve a bone (its triangles keep it as a locality seed, but its neighbours fit
 // them better); retiring it costs nothing, so a round restarts it before any redundant one.
 uint32_t idle_bone(const SkinWeights& skin, size_t J) {
-  std::vector<char> carried(J, 0);
-  for (size_t x = 0; x < skin.weights.size(); ++x)
-    if (skin.weights[x] > 0) carried[skin.bones[x]] = 1;
-  return uint32_t(std::find(carried.begin(), carried.end(), 0) - carried.begin());
+  const std::vector<uint32_t> idle = idle_bones(skin, J);
+  return idle.empty() ? uint32_t(J) : idle.front();
 }
 
 // The bone other than `except` with the most weight over triangle f's three vertices (lowest
@@ -170,6 +168,16 @@ std::vector<RigidTransform> patch_motion(const MeshAnimation& a, const std::vect
 
 }  // namespace
 
+std::vector<uint32_t> idle_bones(const SkinWeights& skin, size_t J) {
+  std::vector<char> carried(J, 0);
+  for (size_t x = 0; x < skin.weights.size(); ++x)
+    if (skin.weights[x] > 0) carried[skin.bones[x]] = 1;
+  std::vector<uint32_t> idle;
+  for (size_t j = 0; j < J; ++j)
+    if (!carried[j]) idle.push_back(uint32_t(j));
+  return idle;
+}
+
 Result<ReseedReport> reseed_bones(const MeshAnimation& a, std::vector<uint32_t>& labels, size_t J,
                                   std::vector<RigidTransform>& tr, SkinWeights& skin, const ReseedOptions& o,
                                   const ProgressFn& progress) {
@@ -185,7 +193,7 @@ Result<ReseedReport> reseed_bones(const MeshAnimation& a, std::vector<uint32_t>&
     const uint32_t idle = idle_bone(skin, J);
     if (idle < J)
       retired = idle;
-    else if (!redundant_pair(a, skin, tr, J, retired, kept))
+    else if (o.idle_only || !redundant_pair(a, skin, tr, J, retired, kept))
       break;
     ++report.rounds_tried;
     std::vector<double> residual = vertex_residuals(a, skin, tr, J);

@@ -85,10 +85,13 @@ Status refine_and_reseed(const MeshAnimation& a, size_t J, const EncodeOptions& 
   time.refine += seconds_since(t);
   f.final_sq = f.refine.squared_error.back();
   f.partial = f.refine.stopped_at_error;
-  if (f.partial || o.reseed_rounds <= 0 || o.refine_iterations <= 0) return {};
+  if (f.partial || o.refine_iterations <= 0) return {};
+  const size_t idle = o.restart_idle_bones && o.reseed_rounds <= 0 ? idle_bones(f.skin, J).size() : 0;
+  if (o.reseed_rounds <= 0 && idle == 0) return {};
   t = std::chrono::steady_clock::now();
   ReseedOptions rs;
-  rs.max_rounds = o.reseed_rounds;
+  rs.max_rounds = o.reseed_rounds > 0 ? o.reseed_rounds : 4;
+  rs.idle_only = o.reseed_rounds <= 0;
   rs.refine = refine_options(o);
   auto re = reseed_bones(a, f.labels, J, f.transforms, f.skin, rs, progress);
   if (!re) return re.error();
@@ -272,12 +275,14 @@ Result<EncodeResult> encode(const MeshAnimation& input, const EncodeOptions& o, 
   rig.fps = a.fps;
   rig.source_name = a.name;
   {
-    char settings[256], extra[96] = "";
+    char settings[256], extra[128] = "";
     if (o.support_steps > 0) std::snprintf(extra, sizeof extra, " support_steps=%d", o.support_steps);
     if (o.reseed_rounds > 0) std::snprintf(extra + std::strlen(extra), sizeof extra - std::strlen(extra), " reseed=%d", o.reseed_rounds);
     if (o.polish_iterations != EncodeOptions{}.polish_iterations)
       std::snprintf(extra + std::strlen(extra), sizeof extra - std::strlen(extra), " polish=%d", o.polish_iterations);
     if (!o.polish_growth) std::snprintf(extra + std::strlen(extra), sizeof extra - std::strlen(extra), " polish-keep-bones");
+    if (!o.restart_idle_bones && o.reseed_rounds <= 0)
+      std::snprintf(extra + std::strlen(extra), sizeof extra - std::strlen(extra), " keep-idle-bones");
     std::snprintf(settings, sizeof settings, "ossify encode bones=%zu max_influences=%d refine=%d locality=%s%s%s%s", J,
                   o.max_influences, o.refine_iterations, o.enforce_locality ? "on" : "off",
                   o.thorough_refine ? " thorough" : "", extra, o.attach_joints ? " attach-joints" : "");

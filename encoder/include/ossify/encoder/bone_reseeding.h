@@ -26,7 +26,13 @@ struct ReseedOptions {
   // one. With --thorough --reseed 4, 10 kept every Dem Bones row at or below Dem Bones and cut
   // the time by 19-37% on the horse rows (horse-collapse 10: 15.1 -> 9.5 s).
   int trial_iterations = 10;
+  // Restart only bones that no vertex carries: the rounds end when none is left (or after
+  // max_rounds).
+  bool idle_only = false;
 };
+
+// The bones (ascending) that no vertex of `skin` carries.
+std::vector<uint32_t> idle_bones(const SkinWeights& skin, size_t bone_count);
 
 struct ReseedReport {
   int rounds_tried = 0;

@@ -45,6 +45,14 @@ struct EncodeOptions {
   // mean joint error of 3.3% of the diagonal, against 11 of 13 and 2.6%, below issue 5's floors;
   // horse-gallop 30 bones with attached joints: a joint leaves its bones' box).
   int reseed_rounds = 0;
+  // Without re-seeding, a refined rig with bones that no vertex carries (the refinement can starve
+  // a bone whose neighbours fit its triangles better) restarts them on the worst-fitted patches,
+  // up to 4 rounds while one is idle (a restart can starve another bone), keeping the rounds that
+  // fit better (reseed_bones with ReseedOptions::idle_only); rigs without such bones are
+  // untouched. Measured on 2026-12-18, on Fox: Survey 20 bones (2 idle, 3 rounds) erms 0.080 ->
+  // 0.028 for +0.3 s, 24 bones (1 idle) 0.065 -> 0.051, Walk 28 bones (1 idle) 0.163 -> 0.099; none
+  // of the eleven Dem Bones rows, cheburashka or CesiumMan has an idle bone. CLI: --keep-idle-bones.
+  bool restart_idle_bones = true;
   // With re-seeding, the refinement before the rounds stops once its relative gain per iteration
   // falls below this, instead of RefineOptions::min_relative_improvement (1e-3): the rounds and the
   // full refinement after them carry the fit on; when no round is kept, the refinement goes on
