@@ -84,9 +84,10 @@ Result<RefineReport> refine_rig(const MeshAnimation& animation, std::vector<uint
 // The polish after the skeleton (EncodeOptions::polish_iterations): steps of the transforms, then
 // every vertex's weights refitted on the bones it already has, then, when grow_to_influences > 1,
 // two passes of grow_weights_from_neighbours up to that many influences, until the relative gain
-// falls below `min_relative_improvement` or after `max_iterations`. No vertex loses a bone and no two bones
-// come to share a vertex that shared none, so the skeleton built before it (the tree from the bone
-// graph, the root from the weights) still describes the rig, and the locality rule still holds.
+// falls below `min_relative_improvement` or after `max_iterations`. No vertex loses a bone and no
+// two bones come to share a vertex that shared none, so the skeleton built before it (the tree
+// from the bone graph, the root from the weights) still describes the rig, and the locality rule
+// still holds.
 struct PolishReport {
   std::vector<double> squared_error;  // the input state, then every kept iteration; never increasing
   int iterations = 0;
