@@ -25,6 +25,20 @@ Result<MeshAnimation> load_fox_clip(const std::string& path, const char* clip) {
   return load_mesh_animation(path, lo);
 }
 
+// One Fox clip encoded at `bones` bones twice: with the defaults, then with `change` applied.
+template <class Change>
+std::pair<Result<encoder::EncodeResult>, Result<encoder::EncodeResult>> encode_fox_clip_twice(const std::string& path,
+                                                                                             const char* clip, int bones,
+                                                                                             Change change) {
+  auto a = load_fox_clip(path, clip);
+  if (!a) return {a.error(), a.error()};
+  encoder::EncodeOptions o;
+  o.bones = bones;
+  auto first = encoder::encode(*a, o);
+  change(o);
+  return {std::move(first), encoder::encode(*a, o)};
+}
+
 SkeletonComparison encode_and_compare(const MeshAnimation& a, const encoder::TrueSkeleton& truth, int bones,
                                       const char* label, double* stage_s = nullptr, bool attach_joints = false) {
   encoder::EncodeOptions o;
@@ -125,14 +139,7 @@ TEST(SkeletonData, FoxEveryClip) {
 // the rig carries weight.
 TEST(SkeletonData, FoxSurveyRestartsItsIdleBones) {
   OSSIFY_REQUIRE_DATA(path, "gltf-Fox/Fox.glb", false);
-  auto a = load_fox_clip(path, "0");
-  ASSERT_TRUE(a) << a.message();
-  encoder::EncodeOptions o;
-  o.bones = 20;
-  o.restart_idle_bones = false;
-  auto kept = encoder::encode(*a, o);
-  o.restart_idle_bones = true;
-  auto restarted = encoder::encode(*a, o);
+  auto [restarted, kept] = encode_fox_clip_twice(path, "0", 20, [](encoder::EncodeOptions& o) { o.restart_idle_bones = false; });
   ASSERT_TRUE(kept && restarted);
   auto idle = [](const Rig& rig) {
     std::vector<char> carried(rig.parents.size(), 0);
@@ -158,14 +165,10 @@ TEST(SkeletonData, FoxSurveyRestartsItsIdleBones) {
 // Survey (0.073 / 0.105) no longer gains since its default refinement runs to the end.
 TEST(SkeletonData, FoxSupportStepsFitCloser) {
   OSSIFY_REQUIRE_DATA(path, "gltf-Fox/Fox.glb", false);
-  auto a = load_fox_clip(path, "1");
-  ASSERT_TRUE(a) << a.message();
-  encoder::EncodeOptions o;
-  o.bones = 24;
-  auto plain = encoder::encode(*a, o);
-  o.support_steps = 2;
-  o.refine_iterations = 60;
-  auto closer = encoder::encode(*a, o);
+  auto [plain, closer] = encode_fox_clip_twice(path, "1", 24, [](encoder::EncodeOptions& o) {
+    o.support_steps = 2;
+    o.refine_iterations = 60;
+  });
   ASSERT_TRUE(plain && closer);
   std::printf("Fox Walk, 24 bones: erms %.3f, with 2 support steps %.3f\n", plain->metrics.erms, closer->metrics.erms);
   EXPECT_LT(closer->metrics.erms, 0.8 * plain->metrics.erms);
