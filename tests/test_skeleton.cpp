@@ -109,19 +109,20 @@ TEST(SkeletonData, CesiumManRecoversTheTrueTree) {
 
 TEST(SkeletonData, FoxEveryClip) {
   OSSIFY_REQUIRE_DATA(path, "gltf-Fox/Fox.glb", false);
-  // Clips exercise different joints. Measured: Survey 44% (7 of 16 edges) / 7.5% (the fox mostly
-  // stands, so many of its bones barely move and their joints are ill-determined), Walk 93% / 2.7%,
-  // Run 94% / 1.4%; these bounds guard that. Survey was 47% (7 of 15) / 8.2% with one of its 24
-  // bones carrying no vertex: restarted (EncodeOptions::restart_idle_bones), it matches one more
-  // true bone, the same 7 edges are recovered, and erms goes 0.065 -> 0.051. Survey measured 60% / 6.4% while the locality
-  // rounds stopped at 8 with weights still breaking the rule: its refinement then gave up after
-  // 13 iterations at erms 0.217, and now runs on to 0.073. On this clip a closer fit has always
-  // cost tree edges (re-seeding and support steps did the same).
+  // Clips exercise different joints. Measured on 2026-12-18: Survey 62% (10 of 16 edges) / 5.6%
+  // (the fox mostly stands, so many of its bones barely move and their joints are ill-determined),
+  // Walk 94% / 1.8%, Run 94% / 1.4%; these bounds guard that. Before idle bones were restarted
+  // (EncodeOptions::restart_idle_bones: 7 of Survey's 24 bones and 2 of Walk's carried less than
+  // a vertex's weight), Survey was 47% (7 of 15) / 8.2% at erms 0.065 (now 0.021) and Walk 93% /
+  // 2.8% at 0.239 (now 0.161). Survey measured 60% / 6.4% while the locality rounds stopped at 8
+  // with weights still breaking the rule: its refinement then gave up after 13 iterations at erms
+  // 0.217. Until the restarts, a closer fit on this clip had always cost tree edges (re-seeding
+  // and support steps did).
   struct Floor {
     const char* clip;
     double edges, joint_error;
   };
-  for (const Floor& floor : {Floor{"0", 0.43, 0.08}, Floor{"1", 0.9, 0.03}, Floor{"2", 0.9, 0.02}}) {
+  for (const Floor& floor : {Floor{"0", 0.55, 0.07}, Floor{"1", 0.9, 0.025}, Floor{"2", 0.9, 0.02}}) {
     const char* clip = floor.clip;
     auto a = load_fox_clip(path, clip);
     ASSERT_TRUE(a) << a.message();
@@ -133,10 +134,10 @@ TEST(SkeletonData, FoxEveryClip) {
   }
 }
 
-// The Fox's Survey at 20 bones leaves two bones that no vertex carries after the refinement. They
-// are restarted on the worst-fitted parts (a restart can starve another bone, which the next round
-// restarts: 3 rounds, measured), which fits the clip closer (erms 0.080 -> 0.028), and every bone of
-// the rig carries weight.
+// The Fox's Survey at 20 bones leaves two bones that no vertex carries after the refinement (and
+// more that carry less than a vertex's weight). They are restarted on the worst-fitted parts (a
+// restart can starve another bone, which the next round restarts: 4 rounds, all kept, measured),
+// which fits the clip closer (erms 0.080 -> 0.024), and every bone of the rig carries weight.
 TEST(SkeletonData, FoxSurveyRestartsItsIdleBones) {
   OSSIFY_REQUIRE_DATA(path, "gltf-Fox/Fox.glb", false);
   auto [restarted, kept] = encode_fox_clip_twice(path, "0", 20, [](encoder::EncodeOptions& o) { o.restart_idle_bones = false; });
@@ -159,21 +160,6 @@ TEST(SkeletonData, FoxSurveyRestartsItsIdleBones) {
   EXPECT_LT(restarted->metrics.erms, 0.5 * kept->metrics.erms);
 }
 
-// Support steps fit the Fox's walk closer, at a cost to the skeleton that keeps them off by
-// default. Measured at 24 bones, erms without / with 2 support steps (60 iterations), the polish
-// on both sides: Walk 0.248 / 0.178, Run 0.180 / 0.158; Run's mean joint error 1.4% / 3.1%.
-// Survey (0.073 / 0.105) no longer gains since its default refinement runs to the end.
-TEST(SkeletonData, FoxSupportStepsFitCloser) {
-  OSSIFY_REQUIRE_DATA(path, "gltf-Fox/Fox.glb", false);
-  auto [plain, closer] = encode_fox_clip_twice(path, "1", 24, [](encoder::EncodeOptions& o) {
-    o.support_steps = 2;
-    o.refine_iterations = 60;
-  });
-  ASSERT_TRUE(plain && closer);
-  std::printf("Fox Walk, 24 bones: erms %.3f, with 2 support steps %.3f\n", plain->metrics.erms, closer->metrics.erms);
-  EXPECT_LT(closer->metrics.erms, 0.8 * plain->metrics.erms);
-}
-
 // --attach-joints on the Fox's walk, where attaching by refitted rotations alone twisted bones
 // about joints they do not turn on (erms 3.1) and the joint moves, unbounded, flew joints off by
 // hundreds of diagonals. The attached joints depend on the refined rig to its last bits (changing
@@ -183,7 +169,8 @@ TEST(SkeletonData, FoxSupportStepsFitCloser) {
 // fourth in a row): edges recovered 80-94%, mean 88.0% (82-94%, 89.6%); mean joint error
 // 2.6-6.3% of the diagonal, mean 5.1% (3.4-7.2%, 5.1%); max 7.1-19.4% (9.2-27.8%). At three
 // counts, 22 / 24 / 26, a floor of 85% on each held before and failed after at 26 bones (12 of
-// 15 edges), while 28 bones failed it before (14 of 17).
+// 15 edges), while 28 bones failed it before (14 of 17). Since idle bones restart: edges 86-94%,
+// mean 90.3%; mean joint error 2.6-5.7%, mean 4.4%; max 7.1-21.0%.
 TEST(SkeletonData, FoxWalkWithAttachedJoints) {
   OSSIFY_REQUIRE_DATA(path, "gltf-Fox/Fox.glb", false);
   auto a = load_fox_clip(path, "1");

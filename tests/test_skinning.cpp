@@ -410,6 +410,16 @@ TEST(Skinning, ReseedingRestartsAnIdleBoneFirst) {
   EXPECT_LT(after, 0.5 * before);
 }
 
+// Idle means less weight than one vertex carries, and the lightest comes first.
+TEST(Skinning, IdleBonesCarryLessThanAVertexLightestFirst) {
+  SkinWeights skin;
+  // Vertices 0-4 on bone 0; vertex 5 shares bone 0 with bone 3 (0.6) and bone 1 (0.3); bone 2 has
+  // nothing; bone 4 carries exactly one vertex's weight over two vertices.
+  skin.bones = {0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 3, 1, 0, 4, 0, 0, 0, 4, 0, 0, 0};
+  skin.weights = {1, 0, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0, 0.1, 0.6, 0.3, 0, 0.5, 0, 0, 0, 0.5, 0, 0, 0};
+  EXPECT_EQ(idle_bones(skin, 5), (std::vector<uint32_t>{2, 1, 3}));
+}
+
 // A round that cannot help leaves the state exactly as it was.
 TEST(Skinning, ReseedingLeavesAnExactRigAlone) {
   MeshAnimation a = test::jointed_tube(3, 10);

@@ -129,8 +129,10 @@ int run_encode(int argc, char** argv) {
         .field("refine_iterations", result->refine.iterations)
         .field("polish_iterations", result->polish.iterations)
         .field("root", size_t(0));
-    if (result->reseed)
+    if (result->reseed && eo.reseed_rounds > 0)
       j.field("reseed_rounds_tried", result->reseed->rounds_tried).field("reseed_rounds_kept", result->reseed->rounds_kept);
+    else if (result->reseed)
+      j.field("idle_restarts_tried", result->reseed->rounds_tried).field("idle_restarts_kept", result->reseed->rounds_kept);
     if (result->joint_refit)
       j.field("erms_unattached", result->free_erms).field("attach_iterations", result->joint_refit->iterations);
     j.key("parents").begin_array();

@@ -81,13 +81,20 @@ bool redundant_pair(const MeshAnimation& a, const SkinWeights& skin, const std::
   return best >= 0;
 }
 
-// The lowest-numbered bone that no vertex carries, or J when every bone carries some weight. The
-// refinement can starve a bone (its triangles keep it as a locality seed, but its neighbours fit
-// them better); retiring it costs nothing, so a round restarts it before any redundant one.
+// The lightest idle bone (idle_bones), or J when there is none. The refinement can starve a bone
+// (its triangles keep it as a locality seed, but its neighbours fit them better); retiring it
+// costs next to nothing, so a round restarts it before any redundant one.
 uint32_t idle_bone(const SkinWeights& skin, size_t J) {
   const std::vector<uint32_t> idle = idle_bones(skin, J);
   return idle.empty() ? uint32_t(J) : idle.front();
 }
+
+// Less weight than one vertex carries: the bone does next to nothing. Bones with no weight at all
+// were the first case seen (Fox Survey at 20 bones: 2); with this bound, Fox Survey 24 bones had
+// 7 (0 with no weight) and Walk 24 bones 2, and restarting them lowered erms 0.065 -> 0.021 and
+// 0.239 -> 0.161 against 0.051 and 0.239 for the weightless ones only. None of the eleven Dem
+// Bones rows, cheburashka or CesiumMan has one.
+constexpr double kIdleBoneWeight = 1.0;
 
 // The bone other than `except` with the most weight over triangle f's three vertices (lowest
 // index on ties); `except` itself when no other bone has any.
@@ -169,12 +176,13 @@ std::vector<RigidTransform> patch_motion(const MeshAnimation& a, const std::vect
 }  // namespace
 
 std::vector<uint32_t> idle_bones(const SkinWeights& skin, size_t J) {
-  std::vector<char> carried(J, 0);
+  std::vector<double> carried(J, 0);  // Σ_i w_ij
   for (size_t x = 0; x < skin.weights.size(); ++x)
-    if (skin.weights[x] > 0) carried[skin.bones[x]] = 1;
+    if (skin.weights[x] > 0) carried[skin.bones[x]] += skin.weights[x];
   std::vector<uint32_t> idle;
   for (size_t j = 0; j < J; ++j)
-    if (!carried[j]) idle.push_back(uint32_t(j));
+    if (carried[j] < kIdleBoneWeight) idle.push_back(uint32_t(j));
+  std::stable_sort(idle.begin(), idle.end(), [&](uint32_t x, uint32_t y) { return carried[x] < carried[y]; });
   return idle;
 }
 

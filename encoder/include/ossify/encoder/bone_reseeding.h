@@ -26,12 +26,12 @@ struct ReseedOptions {
   // one. With --thorough --reseed 4, 10 kept every Dem Bones row at or below Dem Bones and cut
   // the time by 19-37% on the horse rows (horse-collapse 10: 15.1 -> 9.5 s).
   int trial_iterations = 10;
-  // Restart only bones that no vertex carries: the rounds end when none is left (or after
-  // max_rounds).
+  // Restart only idle bones (idle_bones): the rounds end when none is left (or after max_rounds).
   bool idle_only = false;
 };
 
-// The bones (ascending) that no vertex of `skin` carries.
+// The idle bones of `skin`: those whose weights sum to less than one vertex's (Σ_i w_ij < 1),
+// lightest first (ties by index).
 std::vector<uint32_t> idle_bones(const SkinWeights& skin, size_t bone_count);
 
 struct ReseedReport {
@@ -45,9 +45,9 @@ struct ReseedReport {
 
 // Updates `labels` (T), `transforms` (F x J) and `skin` in place when a round helps; leaves them
 // as they were otherwise. A round:
-//   1. retires a bone that no vertex carries, if there is one (the refinement can starve a bone;
-//      retiring it costs nothing), each of its triangles going to the bone with the most weight on
-//      the triangle's vertices; else picks, among the pairs of bones that share a vertex, the one
+//   1. retires the lightest idle bone (idle_bones), if there is one (the refinement can starve a
+//      bone; retiring it costs next to nothing), each of its triangles going to the bone with the
+//      most weight on the triangle's vertices; else picks, among the pairs of bones that share a vertex, the one
 //      whose motions differ least on the vertices either carries
 //      (Σ_k Σ_i (w_ix + w_iy) ‖(T_xk − T_yk) ṽ_i‖²), and retires the lighter of the two (by
 //      Σ_i w_ij), its triangles going to the other;

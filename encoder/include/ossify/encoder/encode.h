@@ -27,9 +27,11 @@ struct EncodeOptions {
   int refine_iterations = 40; // per phase, support steps included; 0: the paper's pipeline alone
   // RefineOptions::support_steps: cheap steps that refit weights on each vertex's bones between
   // two full weight steps. Off by default: on the eleven Dem Bones rows (before the polish), 2 (with --refine 60)
-  // lowers the geometric mean of erms over Dem Bones' from 0.985 to 0.954, and Fox's erms by
-  // 15-41%, but the rigs' skeletons suffer (Fox Survey: 47% of the true edges against 60%; Fox
-  // Run: mean joint error 3.1% against 1.4%).
+  // lowers the geometric mean of erms over Dem Bones' from 0.985 to 0.954, and it lowered Fox's
+  // erms by 15-41% before idle bones were restarted, but the rigs' skeletons suffer (Fox Survey: 47% of the true edges
+  // against 60%; Fox Run: mean joint error 3.1% against 1.4%). Since the restarts, the defaults fit
+  // Fox closer than 2 support steps with 60 iterations (24 bones: Survey 0.021 against 0.032, Walk
+  // 0.161 against 0.164, Run 0.175 against 0.199).
   int support_steps = 0;
   bool enforce_locality = true;
   bool thorough_refine = false;  // RefineOptions::thorough
@@ -45,13 +47,16 @@ struct EncodeOptions {
   // mean joint error of 3.3% of the diagonal, against 11 of 13 and 2.6%, below issue 5's floors;
   // horse-gallop 30 bones with attached joints: a joint leaves its bones' box).
   int reseed_rounds = 0;
-  // Without re-seeding, a refined rig with bones that no vertex carries (the refinement can starve
-  // a bone whose neighbours fit its triangles better) restarts them on the worst-fitted patches,
-  // up to 4 rounds while one is idle (a restart can starve another bone), keeping the rounds that
-  // fit better (reseed_bones with ReseedOptions::idle_only); rigs without such bones are
-  // untouched. Measured on 2026-12-18, on Fox: Survey 20 bones (2 idle, 3 rounds) erms 0.080 ->
-  // 0.028 for +0.3 s, 24 bones (1 idle) 0.065 -> 0.051, Walk 28 bones (1 idle) 0.163 -> 0.099; none
-  // of the eleven Dem Bones rows, cheburashka or CesiumMan has an idle bone. CLI: --keep-idle-bones.
+  // Without re-seeding, a refined rig with idle bones (weights summing to less than one vertex's:
+  // the refinement can starve a bone whose neighbours fit its triangles better) restarts them,
+  // lightest first, on the worst-fitted patches, up to 4 rounds while one is idle (a restart can
+  // starve another bone), keeping the rounds that fit better (reseed_bones with
+  // ReseedOptions::idle_only); rigs without idle bones are untouched. Measured on 2026-12-18, on
+  // Fox (erms, then the skeleton against the true one): Survey 24 bones 0.065 -> 0.021, true edges
+  // 47% -> 62%, mean joint error 8.2% -> 5.6%; Walk 24 bones 0.239 -> 0.161, 93% -> 94%, 2.8% ->
+  // 1.8%; Survey 20 bones 0.080 -> 0.024; Run 24 bones unchanged (4 rounds, none kept, +0.16 s).
+  // None of the eleven Dem Bones rows, cheburashka or CesiumMan has an idle bone. CLI:
+  // --keep-idle-bones.
   bool restart_idle_bones = true;
   // With re-seeding, the refinement before the rounds stops once its relative gain per iteration
   // falls below this, instead of RefineOptions::min_relative_improvement (1e-3): the rounds and the
