@@ -150,13 +150,15 @@ TEST(SkeletonData, FoxSurveyRestartsItsIdleBones) {
   };
   std::printf("Fox Survey, 20 bones: %td idle bones, erms %.4f; restarted: %td idle, erms %.4f (%d of %d rounds kept)\n",
               idle(kept->rig), kept->metrics.erms, idle(restarted->rig), restarted->metrics.erms,
-              restarted->reseed ? restarted->reseed->rounds_kept : 0, restarted->reseed ? restarted->reseed->rounds_tried : 0);
+              restarted->idle_restarts ? restarted->idle_restarts->rounds_kept : 0,
+              restarted->idle_restarts ? restarted->idle_restarts->rounds_tried : 0);
   EXPECT_GT(idle(kept->rig), 0);
-  EXPECT_FALSE(kept->reseed);
+  EXPECT_FALSE(kept->idle_restarts);
   EXPECT_EQ(idle(restarted->rig), 0);
-  ASSERT_TRUE(restarted->reseed);
-  EXPECT_GE(restarted->reseed->rounds_tried, idle(kept->rig));
-  EXPECT_LE(restarted->reseed->rounds_tried, 4);
+  ASSERT_TRUE(restarted->idle_restarts);
+  EXPECT_GE(restarted->idle_restarts->rounds_tried, idle(kept->rig));
+  EXPECT_LE(restarted->idle_restarts->rounds_tried, 4);
+  EXPECT_FALSE(restarted->reseed);
   EXPECT_LT(restarted->metrics.erms, 0.5 * kept->metrics.erms);
 }
 

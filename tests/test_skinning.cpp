@@ -1460,6 +1460,38 @@ TEST(SkinningData, HorseGallopThoroughReachesOneErms) {
   EXPECT_LE(r->metrics.erms, 1.0);  // issue 4's target (Dem Bones' best: 1.35)
 }
 
+// CesiumMan's one re-seeding round starves another bone (measured: one with no weight left);
+// the idle-bone restart after it takes that bone back (erms 0.370 -> 0.359).
+TEST(SkinningData, ReseedingRoundsThatStarveABoneAreFollowedByItsRestart) {
+  OSSIFY_REQUIRE_DATA(path, "gltf-CesiumMan/CesiumMan.glb", false);
+  auto a = load_mesh_animation(path);
+  ASSERT_TRUE(a) << a.message();
+  EncodeOptions o;
+  o.bones = 19;
+  o.reseed_rounds = 1;
+  o.restart_idle_bones = false;
+  auto starved = encode(*a, o);
+  o.restart_idle_bones = true;
+  auto restarted = encode(*a, o);
+  ASSERT_TRUE(starved && restarted);
+  auto idle_count = [](const EncodeResult& r) {
+    SkinWeights skin;
+    skin.bones = r.rig.skin_bones;
+    skin.weights.assign(r.rig.skin_weights.begin(), r.rig.skin_weights.end());
+    return idle_bones(skin, r.rig.parents.size()).size();
+  };
+  std::printf("CesiumMan 19 bones, 1 re-seeding round: %zu idle bones, erms %.4f; restarted: %zu, erms %.4f\n", idle_count(*starved),
+              starved->metrics.erms, idle_count(*restarted), restarted->metrics.erms);
+  ASSERT_TRUE(starved->reseed && restarted->reseed);
+  EXPECT_EQ(starved->reseed->rounds_kept, 1);
+  EXPECT_GT(idle_count(*starved), 0u);
+  EXPECT_FALSE(starved->idle_restarts);
+  ASSERT_TRUE(restarted->idle_restarts);
+  EXPECT_GE(restarted->idle_restarts->rounds_kept, 1);
+  EXPECT_EQ(idle_count(*restarted), 0u);
+  EXPECT_LT(restarted->metrics.erms, starved->metrics.erms);
+}
+
 TEST(SkinningData, CesiumManIsWeldedAndFitsWell) {
   OSSIFY_REQUIRE_DATA(path, "gltf-CesiumMan/CesiumMan.glb", false);
   auto a = load_mesh_animation(path);

@@ -129,10 +129,10 @@ int run_encode(int argc, char** argv) {
         .field("refine_iterations", result->refine.iterations)
         .field("polish_iterations", result->polish.iterations)
         .field("root", size_t(0));
-    if (result->reseed && eo.reseed_rounds > 0)
+    if (result->reseed)
       j.field("reseed_rounds_tried", result->reseed->rounds_tried).field("reseed_rounds_kept", result->reseed->rounds_kept);
-    else if (result->reseed)
-      j.field("idle_restarts_tried", result->reseed->rounds_tried).field("idle_restarts_kept", result->reseed->rounds_kept);
+    if (result->idle_restarts)
+      j.field("idle_restarts_tried", result->idle_restarts->rounds_tried).field("idle_restarts_kept", result->idle_restarts->rounds_kept);
     if (result->joint_refit)
       j.field("erms_unattached", result->free_erms).field("attach_iterations", result->joint_refit->iterations);
     j.key("parents").begin_array();
@@ -144,6 +144,7 @@ int run_encode(int argc, char** argv) {
         .field("skinning", result->time.skinning)
         .field("refine", result->time.refine)
         .field("reseed", result->time.reseed)
+        .field("idle_restarts", result->time.idle_restarts)
         .field("skeleton", result->time.skeleton)
         .field("attach_joints", result->time.attach_joints)
         .field("polish", result->time.polish)
@@ -176,12 +177,12 @@ int run_encode(int argc, char** argv) {
     std::printf("  time: load %.3f s, clustering %.3f s, skinning %.3f s, refine %.3f s (%d iterations), skeleton %.4f s\n",
                 load_s, result->time.clustering, result->time.skinning, result->time.refine, result->refine.iterations,
                 result->time.skeleton);
-    if (result->reseed && eo.reseed_rounds > 0)
+    if (result->reseed)
       std::printf("  bone re-seeding in %.3f s: %d of %d rounds kept\n", result->time.reseed, result->reseed->rounds_kept,
                   result->reseed->rounds_tried);
-    else if (result->reseed)
-      std::printf("  idle bones restarted in %.3f s: %d of %d kept\n", result->time.reseed, result->reseed->rounds_kept,
-                  result->reseed->rounds_tried);
+    if (result->idle_restarts)
+      std::printf("  idle bones restarted in %.3f s: %d of %d rounds kept\n", result->time.idle_restarts,
+                  result->idle_restarts->rounds_kept, result->idle_restarts->rounds_tried);
     if (result->joint_refit)
       std::printf("  joints attached in %.3f s (%d iterations): erms %.4f before\n", result->time.attach_joints,
                   result->joint_refit->iterations, result->free_erms);

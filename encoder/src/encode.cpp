@@ -27,12 +27,16 @@ double erms_of(const MeshAnimation& a, double squared_error, double diag) {
   return diag > 0 && n > 0 ? 1000.0 * std::sqrt(squared_error) / (std::sqrt(n) * diag) : 0.0;
 }
 
+// Rounds of idle-bone restarts at most (EncodeOptions::restart_idle_bones): one restart can starve
+// another bone, which the next round restarts; Fox Survey at 24 bones kept 4 of 4.
+constexpr int kMaxIdleRestarts = 4;
+
 struct Fit {
   std::vector<uint32_t> labels;
   std::vector<RigidTransform> transforms;
   SkinWeights skin;
   RefineReport refine;
-  std::optional<ReseedReport> reseed;
+  std::optional<ReseedReport> reseed, idle_restarts;
   double paper_sq = 0;
   double final_sq = 0;  // Σ_k Σ_i ‖v − v′‖² after the refinement and the re-seeding
   bool partial = false;  // the refinement stopped at the search's tolerance: neither finished nor re-seeded
@@ -86,33 +90,45 @@ Status refine_and_reseed(const MeshAnimation& a, size_t J, const EncodeOptions& 
   f.final_sq = f.refine.squared_error.back();
   f.partial = f.refine.stopped_at_error;
   if (f.partial || o.refine_iterations <= 0) return {};
-  const size_t idle = o.restart_idle_bones && o.reseed_rounds <= 0 ? idle_bones(f.skin, J).size() : 0;
-  if (o.reseed_rounds <= 0 && idle == 0) return {};
-  t = std::chrono::steady_clock::now();
-  ReseedOptions rs;
-  rs.max_rounds = o.reseed_rounds > 0 ? o.reseed_rounds : 4;
-  rs.idle_only = o.reseed_rounds <= 0;
-  rs.refine = refine_options(o);
-  auto re = reseed_bones(a, f.labels, J, f.transforms, f.skin, rs, progress);
-  if (!re) return re.error();
-  f.reseed = std::move(*re);
-  time.reseed += seconds_since(t);
-  f.final_sq = f.reseed->squared_error.back();
-  // No round kept: the rig is the refinement stopped at reseed_after_gain. Finish it as the
-  // refinement alone would have, from where it stopped, unless it would have stopped there too.
-  const RefineOptions plain = refine_options(o);
-  const std::vector<double>& e = f.refine.squared_error;
-  const double last_gain = e.size() >= 2 && e[e.size() - 2] > 0 ? (e[e.size() - 2] - e.back()) / e[e.size() - 2] : 0.0;
-  if (f.reseed->rounds_kept == 0 && f.refine.resumable && f.refine.iterations < o.refine_iterations &&
-      !(last_gain < plain.min_relative_improvement)) {
+  if (o.reseed_rounds > 0) {
     t = std::chrono::steady_clock::now();
-    RefineOptions rest = plain;
-    rest.max_iterations = o.refine_iterations - f.refine.iterations;
-    auto more = refine_rig(a, f.labels, J, f.transforms, f.skin, rest, progress);
-    if (!more) return more.error();
-    append_refinement(f.refine, *more);
-    time.refine += seconds_since(t);
-    f.final_sq = f.refine.squared_error.back();
+    ReseedOptions rs;
+    rs.max_rounds = o.reseed_rounds;
+    rs.refine = refine_options(o);
+    auto re = reseed_bones(a, f.labels, J, f.transforms, f.skin, rs, progress);
+    if (!re) return re.error();
+    f.reseed = std::move(*re);
+    time.reseed += seconds_since(t);
+    f.final_sq = f.reseed->squared_error.back();
+    // No round kept: the rig is the refinement stopped at reseed_after_gain. Finish it as the
+    // refinement alone would have, from where it stopped, unless it would have stopped there too.
+    const RefineOptions plain = refine_options(o);
+    const std::vector<double>& e = f.refine.squared_error;
+    const double last_gain = e.size() >= 2 && e[e.size() - 2] > 0 ? (e[e.size() - 2] - e.back()) / e[e.size() - 2] : 0.0;
+    if (f.reseed->rounds_kept == 0 && f.refine.resumable && f.refine.iterations < o.refine_iterations &&
+        !(last_gain < plain.min_relative_improvement)) {
+      t = std::chrono::steady_clock::now();
+      RefineOptions rest = plain;
+      rest.max_iterations = o.refine_iterations - f.refine.iterations;
+      auto more = refine_rig(a, f.labels, J, f.transforms, f.skin, rest, progress);
+      if (!more) return more.error();
+      append_refinement(f.refine, *more);
+      time.refine += seconds_since(t);
+      f.final_sq = f.refine.squared_error.back();
+    }
+  }
+  // Last, whatever came before: a re-seeding round can starve a bone too.
+  if (o.restart_idle_bones && !idle_bones(f.skin, J).empty()) {
+    t = std::chrono::steady_clock::now();
+    ReseedOptions rs;
+    rs.max_rounds = kMaxIdleRestarts;
+    rs.idle_only = true;
+    rs.refine = refine_options(o);
+    auto re = reseed_bones(a, f.labels, J, f.transforms, f.skin, rs, progress);
+    if (!re) return re.error();
+    f.idle_restarts = std::move(*re);
+    time.idle_restarts += seconds_since(t);
+    f.final_sq = f.idle_restarts->squared_error.back();
   }
   return {};
 }
@@ -237,6 +253,7 @@ Result<EncodeResult> encode(const MeshAnimation& input, const EncodeOptions& o, 
   out.paper_erms = erms_of(a, fit.paper_sq, diag);
   out.refine = fit.refine;
   out.reseed = fit.reseed;
+  out.idle_restarts = fit.idle_restarts;
 
   // Skeleton, then the rig in topological order.
   t = std::chrono::steady_clock::now();
@@ -281,7 +298,7 @@ Result<EncodeResult> encode(const MeshAnimation& input, const EncodeOptions& o, 
     if (o.polish_iterations != EncodeOptions{}.polish_iterations)
       std::snprintf(extra + std::strlen(extra), sizeof extra - std::strlen(extra), " polish=%d", o.polish_iterations);
     if (!o.polish_growth) std::snprintf(extra + std::strlen(extra), sizeof extra - std::strlen(extra), " polish-keep-bones");
-    if (!o.restart_idle_bones && o.reseed_rounds <= 0)
+    if (!o.restart_idle_bones)
       std::snprintf(extra + std::strlen(extra), sizeof extra - std::strlen(extra), " keep-idle-bones");
     std::snprintf(settings, sizeof settings, "ossify encode bones=%zu max_influences=%d refine=%d locality=%s%s%s%s", J,
                   o.max_influences, o.refine_iterations, o.enforce_locality ? "on" : "off",

@@ -47,7 +47,7 @@ struct EncodeOptions {
   // mean joint error of 3.3% of the diagonal, against 11 of 13 and 2.6%, below issue 5's floors;
   // horse-gallop 30 bones with attached joints: a joint leaves its bones' box).
   int reseed_rounds = 0;
-  // Without re-seeding, a refined rig with idle bones (weights summing to less than one vertex's:
+  // After the refinement (and the re-seeding, if any), a rig with idle bones (weights summing to less than one vertex's:
   // the refinement can starve a bone whose neighbours fit its triangles better) restarts them,
   // lightest first, on the worst-fitted patches, up to 4 rounds while one is idle (a restart can
   // starve another bone), keeping the rounds that fit better (reseed_bones with
@@ -93,7 +93,8 @@ struct EncodeOptions {
 };
 
 struct EncodeTimings {
-  double clustering = 0, skinning = 0, refine = 0, reseed = 0, skeleton = 0, attach_joints = 0, polish = 0, total = 0;
+  double clustering = 0, skinning = 0, refine = 0, reseed = 0, idle_restarts = 0, skeleton = 0, attach_joints = 0, polish = 0,
+         total = 0;
 };
 
 struct EncodeResult {
@@ -104,6 +105,7 @@ struct EncodeResult {
   RefineReport refine;
   PolishReport polish;             // empty unless the polish ran
   std::optional<ReseedReport> reseed;  // with EncodeOptions::reseed_rounds
+  std::optional<ReseedReport> idle_restarts;  // when EncodeOptions::restart_idle_bones found idle bones
   std::optional<JointRefitReport> joint_refit;  // with EncodeOptions::attach_joints
   double free_erms = 0;            // with attach_joints: erms before the joints were attached
   int lloyd_moves = 0;
