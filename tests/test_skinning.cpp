@@ -1466,14 +1466,14 @@ TEST(SkinningData, ReseedingRoundsThatStarveABoneAreFollowedByItsRestart) {
   OSSIFY_REQUIRE_DATA(path, "gltf-CesiumMan/CesiumMan.glb", false);
   auto a = load_mesh_animation(path);
   ASSERT_TRUE(a) << a.message();
-  EncodeOptions o;
-  o.bones = 19;
-  o.reseed_rounds = 1;
-  o.restart_idle_bones = false;
-  auto starved = encode(*a, o);
-  o.restart_idle_bones = true;
-  auto restarted = encode(*a, o);
-  ASSERT_TRUE(starved && restarted);
+  std::optional<EncodeResult> starved, restarted;
+  for (bool restart : {false, true}) {
+    EncodeOptions o;
+    o.bones = 19, o.reseed_rounds = 1, o.restart_idle_bones = restart;
+    auto r = encode(*a, o);
+    ASSERT_TRUE(r) << r.message();
+    (restart ? restarted : starved) = std::move(*r);
+  }
   auto idle_count = [](const EncodeResult& r) {
     SkinWeights skin;
     skin.bones = r.rig.skin_bones;

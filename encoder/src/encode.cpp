@@ -68,6 +68,21 @@ void append_refinement(RefineReport& into, const RefineReport& resumed) {
   into.resumable = resumed.resumable;
 }
 
+// reseed_bones on `f` (`rounds` at most, only idle bones if `idle_only`) with the encoder's
+// refinement settings; adds its time to `seconds`.
+Result<ReseedReport> reseed_fit(const MeshAnimation& a, size_t J, const EncodeOptions& o, int rounds, bool idle_only, Fit& f,
+                                double& seconds, const ProgressFn& progress) {
+  const auto t = std::chrono::steady_clock::now();
+  ReseedOptions rs;
+  rs.max_rounds = rounds;
+  rs.idle_only = idle_only;
+  rs.refine = refine_options(o);
+  auto re = reseed_bones(a, f.labels, J, f.transforms, f.skin, rs, progress);
+  seconds += seconds_since(t);
+  if (re) f.final_sq = re->squared_error.back();
+  return re;
+}
+
 // The refinement of `f` from its current state (up to what is left of its iterations, stopping
 // at `stop_at_sq` when > 0: RefineOptions::stop_at_error), then the re-seeding unless the
 // refinement stopped there. A fit whose refinement stopped is `partial`; finish it by calling
@@ -91,15 +106,9 @@ Status refine_and_reseed(const MeshAnimation& a, size_t J, const EncodeOptions& 
   f.partial = f.refine.stopped_at_error;
   if (f.partial || o.refine_iterations <= 0) return {};
   if (o.reseed_rounds > 0) {
-    t = std::chrono::steady_clock::now();
-    ReseedOptions rs;
-    rs.max_rounds = o.reseed_rounds;
-    rs.refine = refine_options(o);
-    auto re = reseed_bones(a, f.labels, J, f.transforms, f.skin, rs, progress);
+    auto re = reseed_fit(a, J, o, o.reseed_rounds, false, f, time.reseed, progress);
     if (!re) return re.error();
     f.reseed = std::move(*re);
-    time.reseed += seconds_since(t);
-    f.final_sq = f.reseed->squared_error.back();
     // No round kept: the rig is the refinement stopped at reseed_after_gain. Finish it as the
     // refinement alone would have, from where it stopped, unless it would have stopped there too.
     const RefineOptions plain = refine_options(o);
@@ -119,16 +128,9 @@ Status refine_and_reseed(const MeshAnimation& a, size_t J, const EncodeOptions& 
   }
   // Last, whatever came before: a re-seeding round can starve a bone too.
   if (o.restart_idle_bones && !idle_bones(f.skin, J).empty()) {
-    t = std::chrono::steady_clock::now();
-    ReseedOptions rs;
-    rs.max_rounds = kMaxIdleRestarts;
-    rs.idle_only = true;
-    rs.refine = refine_options(o);
-    auto re = reseed_bones(a, f.labels, J, f.transforms, f.skin, rs, progress);
+    auto re = reseed_fit(a, J, o, kMaxIdleRestarts, true, f, time.idle_restarts, progress);
     if (!re) return re.error();
     f.idle_restarts = std::move(*re);
-    time.idle_restarts += seconds_since(t);
-    f.final_sq = f.idle_restarts->squared_error.back();
   }
   return {};
 }
