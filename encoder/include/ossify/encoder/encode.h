@@ -43,18 +43,20 @@ struct EncodeOptions {
   // the same time, since the refinement before it stops at reseed_after_gain; on the eleven Dem Bones
   // rows of docs/results.md the geometric mean of erms over Dem Bones' goes from 0.961 to 0.917, 9
   // rows at or below it against 7. Off by default for the skeleton: a restarted bone sits where the
-  // fit was worst, not where an animator puts one (CesiumMan at 19 bones: 10 of 13 true edges and a
-  // mean joint error of 3.3% of the diagonal, against 11 of 13 and 2.6%, below issue 5's floors;
+  // fit was worst, not where an animator puts one (CesiumMan at 19 bones: 10 of 14 true edges and a
+  // mean joint error of 3.1% of the diagonal since idle bones restart after the round (10 of 13
+  // and 3.3% before), against 9 of 11 and 2.7% without re-seeding, below issue 5's floors;
   // horse-gallop 30 bones with attached joints: a joint leaves its bones' box).
   int reseed_rounds = 0;
-  // After the refinement (and the re-seeding, if any), a rig with idle bones (weights summing to less than one vertex's:
-  // the refinement can starve a bone whose neighbours fit its triangles better) restarts them,
+  // After the refinement (and the re-seeding, if any), a rig with idle bones (weights summing to
+  // less than one vertex's: the refinement can starve a bone whose neighbours fit its triangles
+  // better) restarts them,
   // lightest first, on the worst-fitted patches, up to 4 rounds while one is idle (a restart can
   // starve another bone), keeping the rounds that fit better (reseed_bones with
   // ReseedOptions::idle_only); rigs without idle bones are untouched. Measured on 2026-12-18, on
   // Fox (erms, then the skeleton against the true one): Survey 24 bones 0.065 -> 0.021, true edges
   // 47% -> 62%, mean joint error 8.2% -> 5.6%; Walk 24 bones 0.239 -> 0.161, 93% -> 94%, 2.8% ->
-  // 1.8%; Survey 20 bones 0.080 -> 0.024; Run 24 bones unchanged (4 rounds, none kept, +0.16 s).
+  // 1.8%; Survey 20 bones 0.080 -> 0.024; Run 24 bones unchanged (4 rounds, none kept, +0.2 s).
   // None of the eleven Dem Bones rows, cheburashka or CesiumMan has an idle bone. CLI:
   // --keep-idle-bones.
   bool restart_idle_bones = true;
