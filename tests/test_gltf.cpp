@@ -9,7 +9,9 @@
 #include <glm/gtc/type_ptr.hpp>
 
 #include "ossify/formats/gltf_bake.h"
+#include "ossify/formats/gltf_export.h"
 #include "ossify/formats/load_animation.h"
+#include "rig_fixture.h"
 #include "test_support.h"
 
 using namespace ossify;
@@ -247,4 +249,25 @@ TEST(Gltf, RejectsBrokenFilesNamingThem) {
   r = bake_gltf(dir / "missing.glb");
   ASSERT_FALSE(r);
   EXPECT_NE(r.message().find("missing.glb"), std::string::npos);
+}
+
+// Finite inputs can still bake to positions a float cannot hold: a joint scaled by 1e300 puts every
+// skinned vertex at infinity. The fuzzer found this (fuzz_input_readers); the encoder would have
+// fitted bones to infinities. The file is rejected, naming it and the frame.
+TEST(Gltf, RejectsPosesThatOverflowAFloat) {
+  auto bytes = export_gltf(test::chain_rig(6, 3, 4), false);
+  ASSERT_TRUE(bytes) << bytes.message();
+  std::string json(bytes->begin(), bytes->end());
+  const std::string joint = "\"bone_0\"";  // the first joint node's name
+  const size_t at = json.find(joint);
+  ASSERT_NE(at, std::string::npos) << json.substr(0, 400);
+  ScratchDir dir;
+  write_text(dir / "fine.gltf", json);
+  ASSERT_TRUE(bake_gltf(dir / "fine.gltf"));
+  json.insert(at + joint.size(), ",\"scale\":[1e300,1e300,1e300]");
+  write_text(dir / "huge.gltf", json);
+  auto r = bake_gltf(dir / "huge.gltf");
+  ASSERT_FALSE(r);
+  EXPECT_NE(r.message().find("huge.gltf"), std::string::npos) << r.message();
+  EXPECT_NE(r.message().find("NaN or Inf in frame 0"), std::string::npos) << r.message();
 }

@@ -5,6 +5,8 @@
 #include <algorithm>
 #include <charconv>
 #include <cmath>
+#include <cstdint>
+#include <cstdio>
 #include <filesystem>
 #include <limits>
 
@@ -396,8 +398,11 @@ Result<MeshAnimation> bake_gltf(const std::string& path, const GltfBakeOptions& 
     return world;
   };
 
-  // Evaluates every vertex for one pose; `animated` false gives the rest (bind) pose.
-  auto evaluate = [&](const std::vector<NodePose>& pose, bool animated, float* out) {
+  // Evaluates every vertex for one pose; `animated` false gives the rest (bind) pose. Returns the
+  // first vertex whose position is not a finite float (finite inputs can still overflow: a scale
+  // of 1e30 on a node, say), or SIZE_MAX.
+  auto evaluate = [&](const std::vector<NodePose>& pose, bool animated, float* out) -> size_t {
+    size_t first_bad = SIZE_MAX;
     std::vector<Mat4> world = world_matrices(pose);
     std::vector<std::vector<Mat4>> joint_mats(skins.size());
     for (size_t s = 0; s < skins.size(); ++s)
@@ -423,9 +428,18 @@ Result<MeshAnimation> bake_gltf(const std::string& path, const GltfBakeOptions& 
         } else {
           r = detail::transform_point(world[size_t(part.node)], p);
         }
-        for (int c = 0; c < 3; ++c) out[3 * (part.first_vertex + v) + size_t(c)] = float(r[size_t(c)]);
+        for (int c = 0; c < 3; ++c) {
+          const float x = float(r[size_t(c)]);
+          out[3 * (part.first_vertex + v) + size_t(c)] = x;
+          if (!std::isfinite(x)) first_bad = std::min(first_bad, part.first_vertex + v);
+        }
       }
     }
+    return first_bad;
+  };
+  auto not_finite = [&](size_t vertex, const std::string& pose) {
+    return Error{path + ": vertex " + std::to_string(vertex) + " is NaN or Inf in " + pose +
+                 " (its transforms overflow a float)"};
   };
 
   const double duration = t_end - t_begin;
@@ -434,7 +448,7 @@ Result<MeshAnimation> bake_gltf(const std::string& path, const GltfBakeOptions& 
   if (frame_count > 1000000) return Error{path + ": clip is too long to bake at this fps"};
   anim.rest.resize(total_vertices * 3);
   anim.frames.resize(frame_count * total_vertices * 3);
-  evaluate(rest_pose, false, anim.rest.data());
+  if (size_t bad = evaluate(rest_pose, false, anim.rest.data()); bad != SIZE_MAX) return not_finite(bad, "the rest pose");
   std::vector<NodePose> pose;
   for (size_t k = 0; k < frame_count; ++k) {
     double t = std::min(t_end, t_begin + double(k) / options.fps);
@@ -453,7 +467,12 @@ Result<MeshAnimation> bake_gltf(const std::string& path, const GltfBakeOptions& 
         case Channel::kWeights: p.weights.assign(out, out + ch.width); break;
       }
     }
-    evaluate(pose, true, anim.frames.data() + k * total_vertices * 3);
+    if (size_t bad = evaluate(pose, true, anim.frames.data() + k * total_vertices * 3); bad != SIZE_MAX)
+    {
+      char when[64];
+      std::snprintf(when, sizeof when, "frame %zu (t = %g s)", k, t);
+      return not_finite(bad, when);
+    }
   }
   anim.fps = options.fps;
   anim.rest_is_separate = true;

@@ -5,4 +5,10 @@ target_link_options(fuzz_rig_loader PRIVATE -fsanitize=fuzzer,address,undefined)
 target_link_libraries(fuzz_rig_loader PRIVATE ossify_rig)
 
 add_executable(make_seed_corpus make_seed_corpus.cpp)
-target_link_libraries(make_seed_corpus PRIVATE ossify_rig)
+target_link_libraries(make_seed_corpus PRIVATE ossify_io)
+
+# libFuzzer target for the mesh-animation readers (OBJ, PC2, MDD, glTF), through ossify_io.
+add_executable(fuzz_input_readers fuzz_input_readers.cpp)
+target_compile_options(fuzz_input_readers PRIVATE -fsanitize=fuzzer,address,undefined)
+target_link_options(fuzz_input_readers PRIVATE -fsanitize=fuzzer,address,undefined)
+target_link_libraries(fuzz_input_readers PRIVATE ossify_io)

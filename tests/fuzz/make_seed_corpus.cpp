@@ -1,5 +1,8 @@
-// Writes the fuzzer's seed corpus: test rigs in every mode, and the frozen v1 file.
+// Writes the fuzzers' seed corpora. `make_seed_corpus DIR`: the rig loader's (test rigs in every
+// mode, and the frozen v1-v3 files). `make_seed_corpus --inputs DIR`: the input readers' (a small
+// animated strip as OBJ, PC2, MDD, .glb and .gltf, each behind fuzz_input_readers' selector byte).
 #include <cstdio>
+#include <filesystem>
 #include <string>
 #include <tuple>
 
@@ -8,11 +11,69 @@
 #include "../golden_rig_v3.h"
 #include "../rig_fixture.h"
 #include "ossify/formats/atomic_file.h"
+#include "ossify/formats/gltf_export.h"
+#include "ossify/formats/obj_mesh.h"
+#include "ossify/formats/point_cache.h"
 #include "ossify/formats/rig_file.h"
+#include "ossify/formats/rig_reconstruction.h"
+
+namespace {
+
+// The readers' seeds: each file behind its selector byte (and a point cache behind its rest OBJ).
+int write_input_seeds(const std::string& dir) {
+  using namespace ossify;
+  const Rig rig = test::chain_rig(6, 3, 4);
+  MeshAnimation a;
+  a.rest = rig.rest_positions;
+  a.triangles = rig.triangles;
+  a.frames.resize(rig.frame_count() * rig.rest_positions.size());
+  for (size_t k = 0; k < rig.frame_count(); ++k)
+    reconstruct_frame(rig, k, std::span<float>(a.frames).subspan(k * a.rest.size(), a.rest.size()));
+  const std::string rest_obj = format_obj(a.rest, a.triangles);
+  int n = 0;
+  auto put = [&](uint8_t selector, const std::string& prefix, std::span<const uint8_t> file) {
+    std::vector<uint8_t> bytes{selector};
+    bytes.insert(bytes.end(), prefix.begin(), prefix.end());
+    bytes.insert(bytes.end(), file.begin(), file.end());
+    if (!write_file_atomic(dir + "/input" + std::to_string(n++), bytes)) std::exit(1);
+  };
+  auto text = [](const std::string& s) { return std::span<const uint8_t>(reinterpret_cast<const uint8_t*>(s.data()), s.size()); };
+  // OBJ: as written, and with what other exporters emit (comments, texture and normal indices,
+  // negative indices, a quad, a w coordinate).
+  put(0, "", text(rest_obj));
+  put(0x80, "", text(rest_obj));
+  put(0, "", text("# quad\nv 0 0 0 1\nv 1 0 0\nv 1 1 0\nv 0 1 0\nvt 0 0\nvn 0 0 1\ng strip\nf 1/1/1 2/1/1 3/1/1 4/1/1\nf -4 -2 -1\n"));
+  const std::string rest_prefix{char(rest_obj.size() & 0xff), char(rest_obj.size() >> 8)};
+  const std::string scratch = dir + "/.seed-cache";
+  for (int format : {1, 2}) {
+    const Status w = format == 1 ? write_pc2(a, scratch) : write_mdd(a, scratch);
+    auto bytes = w ? read_file(scratch) : Result<std::string>{Error{w.message()}};
+    std::filesystem::remove(scratch);
+    if (!bytes) {
+      std::fprintf(stderr, "%s\n", bytes.message().c_str());
+      std::exit(1);
+    }
+    put(uint8_t(format), rest_prefix + rest_obj, text(*bytes));
+  }
+  for (bool binary : {true, false}) {
+    auto bytes = export_gltf(rig, binary);
+    if (!bytes) {
+      std::fprintf(stderr, "%s\n", bytes.message().c_str());
+      std::exit(1);
+    }
+    put(binary ? 3 : 4, "", *bytes);
+    put(binary ? 0x83 : 0x84, "", *bytes);
+  }
+  std::printf("%d seeds in %s\n", n, dir.c_str());
+  return 0;
+}
+
+}  // namespace
 
 int main(int argc, char** argv) {
+  if (argc == 3 && std::string(argv[1]) == "--inputs") return write_input_seeds(argv[2]);
   if (argc != 2) {
-    std::fprintf(stderr, "usage: make_seed_corpus DIR\n");
+    std::fprintf(stderr, "usage: make_seed_corpus [--inputs] DIR\n");
     return 2;
   }
   const std::string dir = argv[1];
