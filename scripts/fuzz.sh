@@ -1,16 +1,16 @@
 #!/usr/bin/env bash
-# Fuzzes the parsers with libFuzzer, each for a bounded time (default 60 s), and prints the
-# execution counts: the .oss loader (fuzz_rig_loader) and the mesh-animation readers, OBJ, PC2,
-# MDD and glTF (fuzz_input_readers). Usage: scripts/fuzz.sh [SECONDS] [TARGET...]. Builds with
-# clang into build/fuzz; the libraries and the targets are compiled with
-# -fsanitize=fuzzer-no-link,address,undefined so that coverage reaches the decoders, the
-# meshoptimizer calls and tinygltf.
+# Fuzzes with libFuzzer, each target for a bounded time (default 60 s), and prints the execution
+# counts: the .oss loader (fuzz_rig_loader), the mesh-animation readers, OBJ, PC2, MDD and glTF
+# (fuzz_input_readers), and the whole encoder on small decoded animations (fuzz_encoder).
+# Usage: scripts/fuzz.sh [SECONDS] [TARGET...]. Builds with clang into build/fuzz; the libraries
+# and the targets are compiled with -fsanitize=fuzzer-no-link,address,undefined so that coverage
+# reaches the decoders, the meshoptimizer calls, tinygltf and the encoder's stages.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 seconds="${1:-60}"
 shift || true
 targets=("$@")
-[ ${#targets[@]} -gt 0 ] || targets=(fuzz_rig_loader fuzz_input_readers)
+[ ${#targets[@]} -gt 0 ] || targets=(fuzz_rig_loader fuzz_input_readers fuzz_encoder)
 dir="$root/build/fuzz"
 "$root/scripts/setup.sh"
 cmake -S "$root" -B "$dir" -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_C_COMPILER=clang -DCMAKE_CXX_COMPILER=clang++ \
@@ -22,6 +22,7 @@ for target in "${targets[@]}"; do
   case "$target" in
     fuzz_rig_loader) "$dir/tests/fuzz/make_seed_corpus" "$corpus" >&2 ;;
     fuzz_input_readers) "$dir/tests/fuzz/make_seed_corpus" --inputs "$corpus" >&2 ;;
+    fuzz_encoder) "$dir/tests/fuzz/make_seed_corpus" --encoder "$corpus" >&2 ;;
     *) echo "ossify fuzz: unknown target $target" >&2; exit 2 ;;
   esac
   log="$dir/$target.log"

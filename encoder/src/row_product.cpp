@@ -70,7 +70,9 @@ __attribute__((target("avx2,fma"))) void row_product_avx2(const double* P, size_
 // GCC 12's AVX-512 headers trip -Wmaybe-uninitialized on their own _mm512_undefined_*() (GCC bug
 // 105593).
 #pragma GCC diagnostic push
+#if !defined(__clang__)  // clang has no such warning (and warns about the unknown name)
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#endif
 __attribute__((target("avx512f,avx2,fma"))) void row_product_avx512(const double* P, size_t rows, size_t depth,
                                                                      const double* Q, size_t cols, double* H) {
   size_t r = 0;

@@ -116,7 +116,9 @@ bool has_avx512() {
 // GCC 12's own AVX-512 headers start conversions from _mm512_undefined_*(), which its
 // -Wmaybe-uninitialized flags (GCC bug 105593); nothing here reads an undefined lane.
 #pragma GCC diagnostic push
+#if !defined(__clang__)  // clang has no such warning (and warns about the unknown name)
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#endif
 // Four vertices (k .. k+3 of the block): blend each one's four matrices with broadcast weights,
 // multiply by (x x x x y y y y z z z z 1 1 1 1), then sum the four vertices' columns at once by a
 // 4x4 transpose of 128-bit lanes: lanes 4v..4v+3 of the result are vertex v's (x, y, z, ·).

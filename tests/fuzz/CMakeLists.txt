@@ -12,3 +12,9 @@ add_executable(fuzz_input_readers fuzz_input_readers.cpp)
 target_compile_options(fuzz_input_readers PRIVATE -fsanitize=fuzzer,address,undefined)
 target_link_options(fuzz_input_readers PRIVATE -fsanitize=fuzzer,address,undefined)
 target_link_libraries(fuzz_input_readers PRIVATE ossify_io)
+
+# libFuzzer target for the encoder on small decoded animations.
+add_executable(fuzz_encoder fuzz_encoder.cpp)
+target_compile_options(fuzz_encoder PRIVATE -fsanitize=fuzzer,address,undefined)
+target_link_options(fuzz_encoder PRIVATE -fsanitize=fuzzer,address,undefined)
+target_link_libraries(fuzz_encoder PRIVATE ossify_encoder)

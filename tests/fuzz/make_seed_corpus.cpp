@@ -1,6 +1,8 @@
 // Writes the fuzzers' seed corpora. `make_seed_corpus DIR`: the rig loader's (test rigs in every
 // mode, and the frozen v1-v3 files). `make_seed_corpus --inputs DIR`: the input readers' (a small
 // animated strip as OBJ, PC2, MDD, .glb and .gltf, each behind fuzz_input_readers' selector byte).
+// `make_seed_corpus --encoder DIR`: the encoder's (pseudo-random animations at the largest sizes
+// fuzz_encoder decodes, under several settings).
 #include <cstdio>
 #include <filesystem>
 #include <string>
@@ -68,12 +70,28 @@ int write_input_seeds(const std::string& dir) {
   return 0;
 }
 
+// fuzz_encoder's seeds: its header bytes (sizes, shape, settings), then deterministic noise.
+int write_encoder_seeds(const std::string& dir) {
+  const uint8_t headers[][6] = {{29, 39, 5, 0x83, 0x40, 0x00}, {29, 39, 5, 0x82, 0x21, 0x01},
+                                {12, 20, 3, 0x01, 0x18, 0x14}, {29, 39, 5, 0x84, 0x76, 0x49}};
+  uint32_t state = 12345;
+  int n = 0;
+  for (const auto& header : headers) {
+    std::vector<uint8_t> bytes(header, header + 6);
+    for (int b = 0; b < 600; ++b) bytes.push_back(uint8_t((state = state * 1664525u + 1013904223u) >> 24));
+    if (!ossify::write_file_atomic(dir + "/encoder" + std::to_string(n++), bytes)) std::exit(1);
+  }
+  std::printf("%d seeds in %s\n", n, dir.c_str());
+  return 0;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
   if (argc == 3 && std::string(argv[1]) == "--inputs") return write_input_seeds(argv[2]);
+  if (argc == 3 && std::string(argv[1]) == "--encoder") return write_encoder_seeds(argv[2]);
   if (argc != 2) {
-    std::fprintf(stderr, "usage: make_seed_corpus [--inputs] DIR\n");
+    std::fprintf(stderr, "usage: make_seed_corpus [--inputs | --encoder] DIR\n");
     return 2;
   }
   const std::string dir = argv[1];
