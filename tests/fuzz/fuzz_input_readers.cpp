@@ -1,8 +1,9 @@
 // libFuzzer target for the mesh-animation readers: OBJ, PC2, MDD, .glb and .gltf. The first byte
-// picks the reader (and whether to weld); the rest is the file, written to a scratch folder so that
-// the readers run exactly as the CLI calls them (extension dispatch included). A point cache holds
-// no triangles, so its input carries the rest OBJ first: a little-endian u16 length, then that many
-// bytes of OBJ text, then the cache. Every reader must return a consistent MeshAnimation or an
+// picks the reader (low six bits), whether to weld (0x80) and, for OBJ, a sequence of two frames
+// (0x40); the rest is the file, written to a scratch folder so that the readers run exactly as the
+// CLI calls them (extension dispatch included). A point cache holds no triangles, so its input
+// carries the rest OBJ first, and a two-frame sequence its first frame: a little-endian u16
+// length, then that many bytes of OBJ text, then the cache or the second frame. Every reader must return a consistent MeshAnimation or an
 // Error; anything else (a crash, a sanitizer report, an inconsistent animation) aborts.
 #include <unistd.h>
 
@@ -53,23 +54,31 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   const uint8_t selector = data[0];
   ++data, --size;
   static const char* const kExtensions[] = {".obj", ".pc2", ".mdd", ".glb", ".gltf"};
-  const size_t format = (selector & 0x7f) % 5;
+  const size_t format = (selector & 0x3f) % 5;
   ossify::LoadOptions options;
   options.weld = (selector & 0x80) != 0;
   const std::string& dir = scratch_dir();
+  // The first of two files: a point cache's rest OBJ, or a sequence's first frame.
+  auto split_off = [&](const std::string& path) {
+    if (size < 2) return false;
+    const size_t first_size = std::min<size_t>(size - 2, size_t(data[0]) | size_t(data[1]) << 8);
+    if (!put(path, data + 2, first_size)) return false;
+    data += 2 + first_size, size -= 2 + first_size;
+    return true;
+  };
   std::string input;
   if (format == 0) {
-    // A folder holding one frame: the OBJ reader, then the sequence's checks.
+    // A folder of one or two frames: the OBJ reader, then the sequence's checks.
     input = dir + "/sequence";
+    std::filesystem::remove_all(input);
     std::filesystem::create_directories(input);
-    if (!put(input + "/frame-1.obj", data, size)) return 0;
+    const bool two = (selector & 0x40) != 0;
+    if (two && !split_off(input + "/frame-1.obj")) return 0;
+    if (!put(input + (two ? "/frame-2.obj" : "/frame-1.obj"), data, size)) return 0;
   } else {
     if (format == 1 || format == 2) {
-      if (size < 2) return 0;
-      const size_t rest_size = std::min<size_t>(size - 2, size_t(data[0]) | size_t(data[1]) << 8);
       options.rest_obj = dir + "/rest.obj";
-      if (!put(options.rest_obj, data + 2, rest_size)) return 0;
-      data += 2 + rest_size, size -= 2 + rest_size;
+      if (!split_off(options.rest_obj)) return 0;
     }
     input = dir + "/input" + kExtensions[format];
     if (!put(input, data, size)) return 0;

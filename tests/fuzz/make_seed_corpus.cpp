@@ -46,6 +46,10 @@ int write_input_seeds(const std::string& dir) {
   put(0x80, "", text(rest_obj));
   put(0, "", text("# quad\nv 0 0 0 1\nv 1 0 0\nv 1 1 0\nv 0 1 0\nvt 0 0\nvn 0 0 1\ng strip\nf 1/1/1 2/1/1 3/1/1 4/1/1\nf -4 -2 -1\n"));
   const std::string rest_prefix{char(rest_obj.size() & 0xff), char(rest_obj.size() >> 8)};
+  // A two-frame sequence: the rest, then the last frame.
+  const size_t last = (rig.frame_count() - 1) * a.rest.size();
+  put(0x40, rest_prefix + rest_obj,
+      text(format_obj(std::span<const float>(a.frames).subspan(last, a.rest.size()), a.triangles)));
   const std::string scratch = dir + "/.seed-cache";
   for (int format : {1, 2}) {
     const Status w = format == 1 ? write_pc2(a, scratch) : write_mdd(a, scratch);
