@@ -399,8 +399,8 @@ Result<MeshAnimation> bake_gltf(const std::string& path, const GltfBakeOptions& 
   };
 
   // Evaluates every vertex for one pose; `animated` false gives the rest (bind) pose. Returns the
-  // first vertex whose position is not a finite float (finite inputs can still overflow: a scale
-  // of 1e30 on a node, say), or SIZE_MAX.
+  // first vertex whose position is not a finite float (finite inputs can still overflow: a joint
+  // scaled by 1e300, say), or SIZE_MAX.
   auto evaluate = [&](const std::vector<NodePose>& pose, bool animated, float* out) -> size_t {
     size_t first_bad = SIZE_MAX;
     std::vector<Mat4> world = world_matrices(pose);
@@ -467,8 +467,7 @@ Result<MeshAnimation> bake_gltf(const std::string& path, const GltfBakeOptions& 
         case Channel::kWeights: p.weights.assign(out, out + ch.width); break;
       }
     }
-    if (size_t bad = evaluate(pose, true, anim.frames.data() + k * total_vertices * 3); bad != SIZE_MAX)
-    {
+    if (size_t bad = evaluate(pose, true, anim.frames.data() + k * total_vertices * 3); bad != SIZE_MAX) {
       char when[64];
       std::snprintf(when, sizeof when, "frame %zu (t = %g s)", k, t);
       return not_finite(bad, when);

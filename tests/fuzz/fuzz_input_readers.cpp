@@ -3,10 +3,12 @@
 // (0x40); the rest is the file, written to a scratch folder so that the readers run exactly as the
 // CLI calls them (extension dispatch included). A point cache holds no triangles, so its input
 // carries the rest OBJ first, and a two-frame sequence its first frame: a little-endian u16
-// length, then that many bytes of OBJ text, then the cache or the second frame. Every reader must return a consistent MeshAnimation or an
-// Error; anything else (a crash, a sanitizer report, an inconsistent animation) aborts.
+// length, then that many bytes of OBJ text, then the cache or the second frame. Every reader must
+// return a consistent MeshAnimation or an Error; anything else (a crash, a sanitizer report, an
+// inconsistent animation) aborts.
 #include <unistd.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
