@@ -11,6 +11,7 @@
 #include <cstring>
 #include <map>
 #include <memory>
+#include <tuple>
 
 #if defined(__x86_64__)
 #include <immintrin.h>
@@ -34,10 +35,13 @@ struct Workload {
   std::vector<uint16_t> bones, unorm;
 };
 
-// V vertices with 4 influences each on J bones, deterministic.
-const Workload& workload(size_t V, size_t J = 64) {
-  static std::map<std::pair<size_t, size_t>, std::unique_ptr<Workload>> cache;
-  auto& w = cache[{V, J}];
+// V vertices with 4 influences each on J bones, deterministic. Each vertex's four bones are
+// neighbours (base .. base + 3). The base is random per vertex unless `coherent`: then it follows
+// the vertex order (vertex i near bone i / 40), as in a mesh ordered for the vertex cache, where a
+// run of 64 vertices uses a few bones (horse-gallop encoded at 128 bones: 9 on average, 32 at most).
+const Workload& workload(size_t V, size_t J = 64, bool coherent = false) {
+  static std::map<std::tuple<size_t, size_t, bool>, std::unique_ptr<Workload>> cache;
+  auto& w = cache[{V, J, coherent}];
   if (w) return *w;
   w = std::make_unique<Workload>();
   uint32_t s = 12345;
@@ -53,7 +57,7 @@ const Workload& workload(size_t V, size_t J = 64) {
   w->rest.resize(3 * V), w->out.resize(3 * V), w->weights.resize(4 * V), w->bones.resize(4 * V), w->unorm.resize(4 * V);
   for (size_t i = 0; i < V; ++i) {
     for (int c = 0; c < 3; ++c) w->rest[3 * i + size_t(c)] = u();
-    const uint16_t base = uint16_t(next() % (J - 3));  // neighbouring bones, as real skins have
+    const uint16_t base = uint16_t(coherent ? (i / 40 + next() % 2) % (J - 3) : next() % (J - 3));
     float sum = 0;
     for (int k = 0; k < 4; ++k) w->bones[4 * i + size_t(k)] = uint16_t(base + k), w->weights[4 * i + size_t(k)] = u() + 0.05f, sum += w->weights[4 * i + size_t(k)];
     for (int k = 0; k < 4; ++k) w->weights[4 * i + size_t(k)] /= sum;
@@ -175,17 +179,18 @@ BENCHMARK(BM_StreamCopyNonTemporal)->ArgsProduct({{10000, 100000, 1000000}, {1, 
 // once and runs the non-temporal copy once, so both see the same machine. On this VM separate
 // benchmarks drift by up to 2x between runs, which makes a ratio of two of them meaningless.
 // Reports the fast path's time, and as counters both rates and `of_roofline` (skin rate / copy
-// rate). range(0): vertices, range(1): threads, range(2): bones.
-void BM_SkinFastAgainstRoofline(benchmark::State& state) {
+// rate). With `partitioned`, the job gets partition_skin's runs.
+void skin_against_roofline(benchmark::State& state, const Workload& w, int threads, bool partitioned) {
   if (!__builtin_cpu_supports("avx2")) {
     state.SkipWithError("no AVX2");
     return;
   }
-  const size_t V = size_t(state.range(0));
-  const Workload& w = workload(V, size_t(state.range(2)));
+  const size_t V = w.rest.size() / 3;
   std::vector<float> out(3 * V), copy(3 * V), scratch(runtime::fast_skinning_scratch_floats(w.palette.size()));
-  runtime::WorkerPool pool(int(state.range(1)));
+  runtime::WorkerPool pool(threads);
   runtime::FastSkinningJob job{w.palette, w.rest, w.bones, w.unorm, out, scratch, &pool};
+  const runtime::SkinPartition partition = runtime::partition_skin(w.bones, w.unorm, w.palette.size());
+  if (partitioned) job.partition = &partition;
   double skin_s = 0, copy_s = 0;
   using Clock = std::chrono::steady_clock;
   for (auto _ : state) {
@@ -204,11 +209,59 @@ void BM_SkinFastAgainstRoofline(benchmark::State& state) {
   state.counters["skin_Mps"] = n / skin_s / 1e6;
   state.counters["roofline_Mps"] = n / copy_s / 1e6;
   state.counters["of_roofline"] = copy_s / skin_s;
-  state.SetLabel(runtime::FastSkinningJob::KernelName(job.isa, w.palette.size()));
+  if (partitioned) state.counters["run_vertices"] = runtime::mean_run_vertices(partition);
+  state.SetLabel(runtime::FastSkinningJob::KernelName(job.isa, w.palette.size(), job.UsesPartition()));
 }
+
+// range(0): vertices, range(1): threads, range(2): bones, range(3): the layout (below).
+void BM_SkinFastAgainstRoofline(benchmark::State& state) {
+  const bool coherent = state.range(3) != 0, partitioned = state.range(3) == 1;
+  skin_against_roofline(state, workload(size_t(state.range(0)), size_t(state.range(2)), coherent), int(state.range(1)),
+                        partitioned);
+}
+// range(3): 0 random bones per vertex; 1 coherent bones, skinned with a partition
+// (partition_skin); 2 the same coherent bones without one.
 BENCHMARK(BM_SkinFastAgainstRoofline)
-    ->ArgNames({"V", "threads", "bones"})
-    ->ArgsProduct({{1000000}, {1, 2}, {30, 64, 128}})
+    ->ArgNames({"V", "threads", "bones", "coherent"})
+    ->ArgsProduct({{1000000}, {1, 2}, {30, 64, 128}, {0}})
+    ->ArgsProduct({{1000000}, {1, 2}, {64, 128, 256}, {1, 2}})
+    ->Unit(benchmark::kMicrosecond)
+    ->UseManualTime();
+
+// A real skin at 1M vertices: the skin and rest positions of the rig in OSSIFY_BENCH_SKIN_RIG (an
+// .oss file; for example horse-gallop encoded at 128 bones) repeated until a million vertices,
+// posed at its first frame. range(0): threads, range(1): 1 with partition_skin's runs, 0 without.
+void BM_SkinRigAgainstRoofline(benchmark::State& state) {
+  const char* path = std::getenv("OSSIFY_BENCH_SKIN_RIG");
+  if (!path) {
+    state.SkipWithError("set OSSIFY_BENCH_SKIN_RIG to an .oss file (ossify encode INPUT --bones 128 -o X.oss)");
+    return;
+  }
+  static std::unique_ptr<Workload> w;
+  if (!w) {
+    auto rig = read_rig_file(path);
+    if (!rig) {
+      state.SkipWithError(rig.message().c_str());
+      return;
+    }
+    w = std::make_unique<Workload>();
+    w->palette.resize(rig->bone_count());
+    runtime::Player(*rig).sample(0, runtime::PlaybackMode::kClamp, w->palette);
+    const size_t V = rig->vertex_count(), copies = (1000000 + V - 1) / V;
+    std::vector<uint16_t> unorm(4 * V);
+    runtime::weights_to_unorm16(rig->skin_weights, unorm);
+    for (size_t c = 0; c < copies; ++c) {
+      w->rest.insert(w->rest.end(), rig->rest_positions.begin(), rig->rest_positions.end());
+      w->bones.insert(w->bones.end(), rig->skin_bones.begin(), rig->skin_bones.end());
+      w->unorm.insert(w->unorm.end(), unorm.begin(), unorm.end());
+    }
+  }
+  skin_against_roofline(state, *w, int(state.range(0)), state.range(1) != 0);
+  state.counters["bones"] = double(w->palette.size());
+}
+BENCHMARK(BM_SkinRigAgainstRoofline)
+    ->ArgNames({"threads", "partitioned"})
+    ->ArgsProduct({{1, 2}, {0, 1}})
     ->Unit(benchmark::kMicrosecond)
     ->UseManualTime();
 #endif

@@ -4,6 +4,7 @@ add_library(ossify_runtime STATIC
   src/player.cpp
   src/skinning_job.cpp
   src/fast_skinning_job.cpp
+  src/skin_partition.cpp
   src/worker_pool.cpp
   src/gpu_context.cpp
   src/gpu_skinner.cpp

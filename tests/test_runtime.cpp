@@ -267,6 +267,109 @@ TEST(FastSkinning, MatchesTheReferenceOnOneAndTwoThreads) {
   }
 }
 
+// A skin whose bones follow the vertex order, as a mesh ordered for the vertex cache has them:
+// vertex i's bones lie near bone i / stride (mod J). Zero-weight influences name far-away bones.
+void make_coherent(RandomSkin& s, size_t J, size_t stride) {
+  const size_t V = s.rest.size() / 3;
+  for (size_t i = 0; i < V; ++i)
+    for (size_t k = 0; k < 4; ++k) {
+      const size_t n = 4 * i + k;
+      s.bones[n] = s.unorm[n] == 0 ? uint16_t((i * 7919 + k) % J) : uint16_t((i / stride + 3 * k) % J);
+    }
+}
+
+TEST(FastSkinning, PartitionedRunsMatchTheReference) {
+  // Coherent skins (runs of hundreds of vertices, with one sixteen-vertex chunk of 64 bones where
+  // the palette and mesh allow: a run of its own, on the global indices), a skin whose every chunk
+  // uses 64 bones, and random bones (those two give runs too short to use: ignored).
+  for (size_t J : {3u, 33u, 64u, 65u, 128u, 129u, 300u}) {
+    for (size_t V : {1u, 15u, 16u, 17u, 100u, 1500u, 5000u, 20001u}) {
+      for (int kind = 0; kind < 3; ++kind) {
+        RandomSkin s = random_skin(V, J, uint32_t(V + 7 * J + 1000 * size_t(kind)));
+        if (kind == 0) make_coherent(s, J, 40);
+        // One chunk of 16 vertices that needs 64 bones: a run of its own on the global indices.
+        const bool wide_chunk = kind == 0 && J >= 64 && V >= 1500;
+        if (wide_chunk)
+          for (size_t n = 4 * 512; n < 4 * 528; ++n) s.bones[n] = uint16_t(n % 64), s.unorm[n] = n % 4 == 3 ? 16383 : 16384;
+        if (kind == 1)
+          for (size_t n = 0; n < 4 * V; ++n) s.bones[n] = uint16_t(n % J), s.unorm[n] = n % 4 == 3 ? 16383 : 16384;
+        if (kind == 1 || wide_chunk)
+          for (size_t n = 0; n < 4 * V; ++n) s.weights[n] = float(s.unorm[n]) / 65535.0f;
+        const runtime::SkinPartition p = runtime::partition_skin(s.bones, s.unorm, J);
+        ASSERT_EQ(p.vertex_count, V);
+        // The runs cover the vertices in order, in whole chunks of 16, each with at most 32 bones
+        // that hold every weighted influence.
+        size_t next = 0;
+        for (const runtime::SkinRun& run : p.runs) {
+          ASSERT_EQ(run.first_vertex, next);
+          ASSERT_LE(run.bone_count, 32u);
+          ASSERT_LE(run.vertex_count, runtime::kMaxSkinRunVertices);
+          next += run.vertex_count;
+          if (next < V) {
+            ASSERT_EQ(run.vertex_count % 16, 0u);
+          }
+          for (size_t i = run.first_vertex; i < next; ++i)
+            for (size_t k = 0; k < 4; ++k) {
+              const size_t n = 4 * i + k;
+              const uint16_t j = uint16_t(std::min<size_t>(s.bones[n], J - 1));
+              if (run.bone_count == 0) {
+                ASSERT_EQ(p.local_bones[n], s.bones[n]);
+              } else {
+                ASSERT_LT(p.local_bones[n], run.bone_count);
+                if (s.unorm[n] != 0) {
+                  ASSERT_EQ(run.bones[p.local_bones[n]], j) << "vertex " << i;
+                }
+              }
+            }
+        }
+        ASSERT_EQ(next, V);
+        std::vector<float> ref(3 * V), fast(3 * V, -1), scratch(runtime::fast_skinning_scratch_floats(J));
+        ASSERT_TRUE((runtime::SkinningJob{s.palette, s.rest, s.bones, s.weights, ref}.Run()));
+        for (int threads : {1, 2}) {
+          runtime::WorkerPool pool(threads);
+          runtime::FastSkinningJob job{s.palette, s.rest, s.bones, s.unorm, fast, scratch, &pool};
+          job.partition = &p;
+          const bool uses = job.UsesPartition();
+          if (runtime::FastSkinningJob::Supports(runtime::SkinningIsa::kAvx512)) {
+            // Coherent runs average 40-1024 vertices; random bones give runs of a chunk or two.
+            EXPECT_EQ(uses, J > 32 && V >= 64 && kind == 0) << J << " bones, " << V << " vertices, kind " << kind;
+          }
+          std::fill(fast.begin(), fast.end(), -1.0f);
+          ASSERT_TRUE(job.Run());
+          for (size_t n = 0; n < 3 * V; ++n)
+            ASSERT_NEAR(fast[n], ref[n], 1e-6 * std::max(1.0f, std::fabs(ref[n])))
+                << "coordinate " << n << " of " << V << " vertices, " << J << " bones, kind " << kind << ", "
+                << runtime::FastSkinningJob::KernelName(job.isa, J, uses);
+        }
+        size_t wide = 0;
+        for (const runtime::SkinRun& run : p.runs) wide += run.bone_count == 0;
+        // Every chunk of kind 1 uses min(J, 4 x its vertices) bones; random bones may or may not.
+        if (kind != 2) {
+          EXPECT_EQ(wide > 0, wide_chunk || (kind == 1 && J > 32 && V >= 9)) << J << " bones, " << V << " vertices, kind " << kind;
+        }
+      }
+    }
+  }
+}
+
+TEST(FastSkinning, PartitionForAnotherMeshIsRejected) {
+  RandomSkin s = random_skin(100, 70, 3);
+  make_coherent(s, 70, 40);
+  std::vector<float> out(300), scratch(runtime::fast_skinning_scratch_floats(70));
+  const runtime::SkinPartition p = runtime::partition_skin(s.bones, s.unorm, 70);
+  runtime::FastSkinningJob job{s.palette, s.rest, s.bones, s.unorm, out, scratch};
+  job.partition = &p;
+  EXPECT_TRUE(job.Validate());
+  const runtime::SkinPartition fewer_bones = runtime::partition_skin(s.bones, s.unorm, 69);
+  job.partition = &fewer_bones;
+  EXPECT_FALSE(job.Run());
+  const runtime::SkinPartition fewer_vertices =
+      runtime::partition_skin(std::span(s.bones).first(80), std::span(s.unorm).first(80), 70);
+  job.partition = &fewer_vertices;
+  EXPECT_FALSE(job.Run());
+  EXPECT_TRUE(runtime::partition_skin(s.bones, std::span(s.unorm).first(8), 70).runs.empty());
+}
+
 TEST(FastSkinning, RejectsBadSpansAndNeverReadsOutsideThePalette) {
   RandomSkin s = random_skin(16, 3, 1);
   std::vector<float> out(3 * 16), scratch(runtime::fast_skinning_scratch_floats(3));

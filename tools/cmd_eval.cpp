@@ -84,7 +84,14 @@ int run_eval(int argc, char** argv) {
   const int cpu_threads = threads > 0 ? threads : int(std::max(1u, std::thread::hardware_concurrency()));
   runtime::WorkerPool pool(gpu ? 1 : cpu_threads);
   std::vector<float> scratch(runtime::fast_skinning_scratch_floats(J));
-  if (!gpu) backend = std::string("cpu: ") + runtime::FastSkinningJob::Isa() + ", " + std::to_string(pool.threads()) + " threads";
+  // Built once: with more than 32 bones the job then skins each run of vertices from a 32-bone table.
+  const runtime::SkinPartition partition = gpu ? runtime::SkinPartition{} : runtime::partition_skin(rig->skin_bones, unorm, J);
+  if (!gpu) {
+    runtime::FastSkinningJob probe{palette, rig->rest_positions, rig->skin_bones, unorm, out, scratch, &pool};
+    probe.partition = &partition;
+    backend = std::string("cpu: ") + runtime::FastSkinningJob::KernelName(probe.isa, J, probe.UsesPartition()) + ", " +
+              std::to_string(pool.threads()) + " threads";
+  }
 
   ErrorAccumulator acc(V, bounding_box_diagonal(rig->rest_positions));
   double skin_s = 0;
@@ -95,6 +102,7 @@ int run_eval(int argc, char** argv) {
       if (Status st = skinner->skin(palette, out); !st) return fail("eval", st.message());
     } else {
       runtime::FastSkinningJob job{palette, rig->rest_positions, rig->skin_bones, unorm, out, scratch, &pool};
+      job.partition = &partition;
       if (!job.Run()) return fail("eval", rig_path + ": the skin does not fit the skinning job");
     }
     skin_s += std::chrono::duration<double>(std::chrono::steady_clock::now() - ts).count();

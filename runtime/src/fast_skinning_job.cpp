@@ -385,18 +385,21 @@ __attribute__((target("avx512f,avx512bw,avx512dq,avx512vl,fma"), always_inline))
 }
 
 // Runs `Block` (kBlock vertices at a time) over [begin, end), prefetching the inputs 128
-// vertices ahead; the last 1 to kBlock − 1 vertices go through the same block, padded with zero
-// weights.
+// vertices ahead (up to prefetch_end, when later); the last 1 to kBlock − 1 vertices go through
+// the same block, padded with zero weights.
 using TableBlock = void (*)(const float*, __m512i, const float*, const uint16_t*, const uint16_t*, float*);
 template <size_t kBlock, TableBlock Block>
-__attribute__((target("avx512f,avx512bw,avx512dq,avx512vl,fma"))) void skin_in_blocks(
+__attribute__((target("avx512f,avx512bw,avx512dq,avx512vl,fma"))) void skin_table_blocks(
     const float* tables, uint32_t max_bone, const float* pos, const uint16_t* bones, const uint16_t* weights, float* out,
-    size_t begin, size_t end) {
+    size_t begin, size_t end, size_t prefetch_end) {
   constexpr size_t kPrefetchAhead = 128;  // vertices
   const __m512i last = _mm512_set1_epi16(int16_t(uint16_t(max_bone)));
+  // Prefetching may run past `end` up to `prefetch_end` (a partition's run ends where the next
+  // one starts).
+  prefetch_end = std::max(prefetch_end, end);
   size_t i = begin;
   for (; end - i >= kBlock; i += kBlock) {
-    if (end - i >= kPrefetchAhead + kBlock) {
+    if (prefetch_end - i >= kPrefetchAhead + kBlock) {
       const char* p = reinterpret_cast<const char*>(pos + 3 * (i + kPrefetchAhead));
       const char* b = reinterpret_cast<const char*>(bones + 4 * (i + kPrefetchAhead));
       const char* w = reinterpret_cast<const char*>(weights + 4 * (i + kPrefetchAhead));
@@ -414,6 +417,36 @@ __attribute__((target("avx512f,avx512bw,avx512dq,avx512vl,fma"))) void skin_in_b
   std::copy(weights + 4 * i, weights + 4 * end, w);
   Block(tables, last, p, b, w, o);
   std::copy(o, o + 3 * n, out + 3 * i);
+}
+// skin_table_blocks prefetching up to `end`: the kernel signature Run() picks from.
+template <size_t kBlock, TableBlock Block>
+__attribute__((target("avx512f,avx512bw,avx512dq,avx512vl,fma"))) void skin_in_blocks(
+    const float* tables, uint32_t max_bone, const float* pos, const uint16_t* bones, const uint16_t* weights, float* out,
+    size_t begin, size_t end) {
+  skin_table_blocks<kBlock, Block>(tables, max_bone, pos, bones, weights, out, begin, end, end);
+}
+
+// A partition's runs [run_begin, run_end): each run's 32-entry tables from the palette (its bones
+// only, scaled like build_tables), then the 16-vertex table loop on its local indices; a run that
+// needs more than 32 bones goes through the per-vertex-matrix loop on `packed`.
+__attribute__((target("avx512f,avx512bw,avx512dq,avx512vl,avx2,fma"))) void skin_runs(
+    std::span<const Matrix3x4> palette, const float* packed, uint32_t max_bone, const SkinPartition& partition,
+    const float* pos, const uint16_t* weights, float* out, size_t run_begin, size_t run_end) {
+  alignas(64) float tables[12 * 32] = {};  // lanes past a run's bones are never indexed
+  const uint16_t* local = partition.local_bones.data();
+  for (size_t r = run_begin; r < run_end; ++r) {
+    const SkinRun& run = partition.runs[r];
+    const size_t b = run.first_vertex, e = b + run.vertex_count;
+    if (run.bone_count == 0) {
+      skin_avx512(packed, max_bone, pos, local, weights, out, b, e);
+      continue;
+    }
+    for (uint32_t l = 0; l < run.bone_count; ++l) {
+      const float* m = palette[run.bones[l]].m;
+      for (size_t n = 0; n < 12; ++n) tables[32 * n + l] = m[n] * (1.0f / 65535.0f);
+    }
+    skin_table_blocks<16, skin16_tables>(tables, run.bone_count - 1, pos, local, weights, out, b, e, partition.vertex_count);
+  }
 }
 #pragma GCC diagnostic pop
 #endif
@@ -460,13 +493,21 @@ const char* FastSkinningJob::Isa() { return IsaName(SkinningIsa::kBest); }
 
 bool FastSkinningJob::Validate() const {
   const size_t V = rest_positions.size() / 3;
+  if (partition && (partition->vertex_count != V || partition->palette_size != palette.size() ||
+                    partition->local_bones.size() != 4 * V))
+    return false;
   return !palette.empty() && rest_positions.size() == 3 * V && out_positions.size() == 3 * V && bones.size() == 4 * V &&
          weights.size() == 4 * V && scratch.size() >= fast_skinning_scratch_floats(palette.size()) && Supports(isa);
 }
 
-const char* FastSkinningJob::KernelName(SkinningIsa isa, size_t bone_count) {
+bool FastSkinningJob::UsesPartition() const {
+  return partition && Resolve(isa) == SkinningIsa::kAvx512 && palette.size() > 32 && mean_run_vertices(*partition) >= 64;
+}
+
+const char* FastSkinningJob::KernelName(SkinningIsa isa, size_t bone_count, bool partitioned) {
   switch (Resolve(isa)) {
     case SkinningIsa::kAvx512:
+      if (partitioned && bone_count > 32) return "avx512, 32-bone tables per run";
       return bone_count <= 32 ? "avx512, 32-bone tables" : bone_count <= kMaxTableBones ? "avx512, 64-bone word tables" : "avx512, matrix per vertex";
     case SkinningIsa::kAvx2Fma:
       return "avx2+fma";
@@ -479,6 +520,19 @@ bool FastSkinningJob::Run() const {
   if (!Validate()) return false;
   const size_t V = rest_positions.size() / 3, J = palette.size();
   const uint32_t max_bone = uint32_t(J - 1);
+#ifdef OSSIFY_X86
+  if (UsesPartition()) {
+    const float* matrices = repack_palette(palette, scratch);  // for runs of more than 32 bones
+    auto runs = [&](size_t b, size_t e) {
+      skin_runs(palette, matrices, max_bone, *partition, rest_positions.data(), weights.data(), out_positions.data(), b, e);
+    };
+    if (pool && pool->threads() > 1 && V >= 4096)
+      pool->run(partition->runs.size(), runs);
+    else
+      runs(0, partition->runs.size());
+    return true;
+  }
+#endif
   auto kernel = skin_scalar;
   const float* packed = nullptr;
 #ifdef OSSIFY_X86

@@ -1,9 +1,10 @@
 // The CPU fast path for linear-blend skinning. Same maths as SkinningJob, with the layout a
 // streaming pass wants: 12-byte positions in, 8-byte bone indices, 8-byte unorm16 weights, 12-byte
 // positions out (40 bytes per vertex, the roofline in docs/DESIGN.md §8). With AVX-512 and at
-// most 64 bones, 16 or 32 vertices at a time look every matrix entry up in registers; otherwise
-// each vertex blends its four bones' matrices with the widest vector unit the CPU has (AVX-512,
-// else AVX2/FMA, checked once at run time), else with the scalar loop. A plain struct of
+// most 64 bones, 16 or 32 vertices at a time look every matrix entry up in registers; with more
+// bones and a SkinPartition, each run of vertices does so from a table of its own 32 bones;
+// otherwise each vertex blends its four bones' matrices with the widest vector unit the CPU has
+// (AVX-512, else AVX2/FMA, checked once at run time), else with the scalar loop. A plain struct of
 // caller-owned spans; Run() allocates nothing.
 // Index letters: i vertex, j bone.
 #pragma once
@@ -13,6 +14,7 @@
 #include <span>
 
 #include "ossify/formats/skin_unorm16.h"
+#include "ossify/runtime/skin_partition.h"
 #include "ossify/runtime/skinning_job.h"
 #include "ossify/runtime/worker_pool.h"
 
@@ -36,9 +38,13 @@ struct FastSkinningJob {
   std::span<float> scratch;               // >= fast_skinning_scratch_floats(J) floats
   WorkerPool* pool = nullptr;             // optional: split the vertices over its threads
   SkinningIsa isa = SkinningIsa::kBest;
+  // Optional, from partition_skin(bones, weights, J): with AVX-512 and more than 32 bones, each
+  // run of vertices is skinned with the 32-entry table loop on its own bones. Ignored where its
+  // runs average under 64 vertices (mean_run_vertices), below 33 bones, and on other loops.
+  const SkinPartition* partition = nullptr;
 
-  // True when the palette is non-empty, every span has the size its comment states, and this
-  // CPU supports `isa`.
+  // True when the palette is non-empty, every span has the size its comment states, this CPU
+  // supports `isa`, and a partition, if any, was built for these V vertices and J bones.
   bool Validate() const;
 
   // Skins every vertex; returns Validate(). The result matches SkinningJob on the same weights
@@ -55,8 +61,10 @@ struct FastSkinningJob {
   static const char* IsaName(SkinningIsa isa);
   // Which loop Run() takes for `isa` and a palette of `bone_count` bones, in words: on AVX-512,
   // up to 64 bones look each matrix entry up for 16 or 32 vertices at once; beyond, each vertex
-  // loads its bones' matrices.
-  static const char* KernelName(SkinningIsa isa, size_t bone_count);
+  // loads its bones' matrices. With `partitioned` (a partition Run() uses), the runs' tables.
+  static const char* KernelName(SkinningIsa isa, size_t bone_count, bool partitioned = false);
+  // Whether Run() would use `partition` for this job's palette and ISA.
+  bool UsesPartition() const;
 };
 
 // The unorm16 weights this job reads (shared with the GPU path and the glTF export).
