@@ -40,7 +40,9 @@ struct FastSkinningJob {
   SkinningIsa isa = SkinningIsa::kBest;
   // Optional, from partition_skin(bones, weights, J): with AVX-512 and more than 32 bones, each
   // run of vertices is skinned with the 32-entry table loop on its own bones. Ignored where its
-  // runs average under 64 vertices (mean_run_vertices), below 33 bones, and on other loops.
+  // runs average under 64 vertices (mean_run_vertices), below 33 bones, and on other loops. It
+  // must come from these `bones` and `weights`: Validate() checks its sizes only, and a stale one
+  // (other indices, same sizes) skins wrongly, though it never reads outside the palette.
   const SkinPartition* partition = nullptr;
 
   // True when the palette is non-empty, every span has the size its comment states, this CPU
