@@ -2,6 +2,7 @@
 // bake), and the Maya and Blender scripts carry exactly the rig's joints, weights and keys.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <nlohmann/json.hpp>
 
@@ -10,6 +11,8 @@
 #include "ossify/formats/gltf_export.h"
 #include "ossify/formats/rig_reconstruction.h"
 #include "ossify/formats/skin_unorm16.h"
+#include "ossify/formats/utf8_text.h"
+#include "ossify/formats/atomic_file.h"
 #include "rig_fixture.h"
 #include "test_support.h"
 
@@ -118,6 +121,62 @@ TEST(DccScripts, MayaAndBlenderScriptsCarryTheJointsWeightsAndKeys) {
   EXPECT_NE(maya.find("cmds.setKeyframe"), std::string::npos);
   EXPECT_NE(blender.find("keyframe_insert"), std::string::npos);
   EXPECT_NE(blender.find("\"ARMATURE\""), std::string::npos);
+}
+
+TEST(Utf8Text, ReplacesWhatIsNotUtf8ByteByByte) {
+  const std::string r = "\xEF\xBF\xBD";  // U+FFFD
+  EXPECT_EQ(valid_utf8("plain"), "plain");
+  EXPECT_EQ(valid_utf8("\xC3\xA9\xE2\x82\xAC\xF0\x9F\xA6\xB4"), "\xC3\xA9\xE2\x82\xAC\xF0\x9F\xA6\xB4");  // é € 🦴
+  EXPECT_EQ(valid_utf8(r), r);
+  EXPECT_EQ(valid_utf8("a\xFF" "b"), "a" + r + "b");
+  EXPECT_EQ(valid_utf8("\xC0\xAF"), r + r);                // overlong '/'
+  EXPECT_EQ(valid_utf8("\xED\xA0\x80"), r + r + r);        // a surrogate
+  EXPECT_EQ(valid_utf8("\xF4\x90\x80\x80"), r + r + r + r);  // past U+10FFFF
+  EXPECT_EQ(valid_utf8("x\xE2\x82"), "x" + r + r);         // truncated
+  EXPECT_EQ(valid_utf8("\x80" "a"), r + "a");              // a stray continuation byte
+  size_t at = 0;
+  EXPECT_EQ(next_code_point("\xF0\x9F\xA6\xB4", at), 0x1F9B4u);
+  EXPECT_EQ(at, 4u);
+}
+
+// A rig file's names are arbitrary bytes. The scripts embed them in a raw triple-quoted Python
+// string: a name holding three single quotes used to end it, and the rest of the name ran as
+// Python in the artist's Maya or Blender. Names that are not UTF-8 made the scripts unreadable to
+// Python and made the glTF export throw through its API (ossify export aborted).
+TEST(DccScripts, NamesCannotBreakOutOfTheScriptsOrTheGltf) {
+  test::ScratchDir dir;
+  Rig rig = test::chain_rig(6, 4, 4);
+  const std::string injection = "x'''); __import__('os').system('echo INJECTED'); r'''";
+  rig.bone_names = {injection, "bad\xFF\xFE utf8", "\xC3\xA9\xF0\x9F\xA6\xB4", "quote\" back\\slash\nnewline"};
+  rig.source_name = "src'''name";
+  const std::vector<std::string> expected = {injection, "bad\xEF\xBF\xBD\xEF\xBF\xBD utf8", rig.bone_names[2], rig.bone_names[3]};
+  ASSERT_TRUE(write_maya_script(dir / "rig_maya.py", rig));
+  ASSERT_TRUE(write_blender_script(dir / "rig_blender.py", rig));
+  for (const char* name : {"rig_maya.py", "rig_blender.py"}) {
+    const std::string script = test::read_text(dir / name);
+    const size_t a = script.find("json.loads(r'''"), b = script.find("''')\n# --- ossify data end ---");
+    ASSERT_NE(a, std::string::npos);
+    ASSERT_NE(b, std::string::npos);
+    const std::string data = script.substr(a + 15, b - a - 15);
+    EXPECT_EQ(data.find("'''"), std::string::npos) << name << ": the data ends early";
+    EXPECT_TRUE(std::all_of(data.begin(), data.end(), [](char c) { return static_cast<unsigned char>(c) < 0x80; }))
+        << name << ": the data is not ASCII";
+    const auto d = script_data(script);
+    ASSERT_FALSE(d.is_null());
+    EXPECT_EQ(d["name"].get<std::string>(), rig.source_name);
+    EXPECT_EQ(d["joints"]["names"].get<std::vector<std::string>>(), expected) << name;
+    const std::string cmd = "python3 -m py_compile '" + std::string(dir / name) + "'";
+    EXPECT_EQ(std::system(cmd.c_str()), 0) << cmd;
+  }
+  for (bool binary : {true, false}) {
+    auto bytes = export_gltf(rig, binary);
+    ASSERT_TRUE(bytes) << bytes.message();
+    const std::string path = dir / (binary ? "rig.glb" : "rig.gltf");
+    ASSERT_TRUE(write_file_atomic(path, *bytes));
+    auto baked = bake_gltf(path);
+    ASSERT_TRUE(baked) << baked.message();
+    EXPECT_EQ(baked->reference.joint_names, expected);
+  }
 }
 
 }  // namespace

@@ -7,6 +7,8 @@
 #include <string_view>
 #include <vector>
 
+#include "ossify/formats/utf8_text.h"
+
 namespace ossify::cli {
 
 class JsonWriter {
@@ -53,9 +55,10 @@ class JsonWriter {
     if (after_key_) { after_key_ = false; return; }
     comma();
   }
+  // JSON is UTF-8: bytes that are not (a rig's names, a path) come out as U+FFFD.
   void string_literal(std::string_view s) {
     out_ += '"';
-    for (unsigned char c : s) {
+    for (unsigned char c : valid_utf8(s)) {
       switch (c) {
         case '"': out_ += "\\\""; break;
         case '\\': out_ += "\\\\"; break;

@@ -1,12 +1,14 @@
 #include "ossify/formats/dcc_scripts.h"
 
 #include <cmath>
+#include <cstdint>
 #include <cstdio>
 #include <vector>
 
 #include "ossify/formats/atomic_file.h"
 #include "ossify/formats/rig_file.h"
 #include "ossify/formats/rig_pose.h"
+#include "ossify/formats/utf8_text.h"
 
 namespace ossify {
 namespace {
@@ -27,15 +29,30 @@ void array(std::string& s, const std::vector<T>& v) {
   s += ']';
 }
 
+// A JSON string of `v` in printable ASCII only: every other code point, and the single quote, as
+// \uXXXX (a surrogate pair past U+FFFF), bytes that are not UTF-8 as U+FFFD. The JSON sits in a
+// raw triple-quoted Python string, which a name holding three single quotes would otherwise end:
+// a rig file's names are arbitrary bytes, and the rest of such a name would run as Python in Maya
+// or Blender.
 void string_literal(std::string& s, const std::string& v) {
+  auto escape = [&](uint32_t unit) {
+    char b[16];
+    std::snprintf(b, sizeof b, "\\u%04x", unsigned(unit));
+    s += b;
+  };
   s += '"';
-  for (char c : v) {
-    if (c == '"' || c == '\\') s += '\\', s += c;
-    else if (static_cast<unsigned char>(c) < 0x20) {
-      char b[8];
-      std::snprintf(b, sizeof b, "\\u%04x", c);
-      s += b;
-    } else s += c;
+  for (size_t at = 0; at < v.size();) {
+    const uint32_t cp = next_code_point(v, at);
+    if (cp == '"' || cp == '\\') {
+      s += '\\', s += char(cp);
+    } else if (cp >= 0x20 && cp < 0x7F && cp != '\'') {
+      s += char(cp);
+    } else if (cp > 0xFFFF) {
+      escape(0xD800 + ((cp - 0x10000) >> 10));
+      escape(0xDC00 + ((cp - 0x10000) & 0x3FF));
+    } else {
+      escape(cp);
+    }
   }
   s += '"';
 }
@@ -44,8 +61,8 @@ constexpr const char* kBegin = "# --- ossify data begin ---\n";
 constexpr const char* kEnd = "# --- ossify data end ---\n";
 
 std::string data_block(const Rig& rig) {
-  // Raw triple-quoted: the JSON holds no backslash-quote sequences that could end it early,
-  // because names are escaped to \uXXXX for control characters and \" only.
+  // Raw triple-quoted: the JSON holds no single quote that could end it early (string_literal
+  // escapes it), and a raw string keeps the JSON's backslash escapes for json.loads.
   return std::string(kBegin) + "DATA = json.loads(r'''" + rig_json(rig) + "''')\n" + kEnd;
 }
 

@@ -5,12 +5,14 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <exception>
 #include <sstream>
 
 #include "ossify/formats/atomic_file.h"
 #include "ossify/formats/rig_file.h"
 #include "ossify/formats/rig_pose.h"
 #include "ossify/formats/skin_unorm16.h"
+#include "ossify/formats/utf8_text.h"
 
 namespace ossify {
 namespace {
@@ -117,7 +119,8 @@ Result<std::vector<uint8_t>> export_gltf(const Rig& rig, bool binary) {
   prim.indices = idx;
   prim.mode = TINYGLTF_MODE_TRIANGLES;
   tinygltf::Mesh mesh;
-  mesh.name = rig.source_name.empty() ? "ossify" : rig.source_name;
+  // Names are bytes in a rig file; glTF's JSON needs UTF-8 (its writer throws on anything else).
+  mesh.name = rig.source_name.empty() ? "ossify" : valid_utf8(rig.source_name);
   mesh.primitives.push_back(prim);
   m.meshes.push_back(mesh);
 
@@ -132,7 +135,7 @@ Result<std::vector<uint8_t>> export_gltf(const Rig& rig, bool binary) {
   scene.nodes.push_back(0);
   for (size_t j = 0; j < J; ++j) {
     tinygltf::Node n;
-    n.name = rig.bone_names.empty() || rig.bone_names[j].empty() ? "bone_" + std::to_string(j) : rig.bone_names[j];
+    n.name = rig.bone_names.empty() || rig.bone_names[j].empty() ? "bone_" + std::to_string(j) : valid_utf8(rig.bone_names[j]);
     const int p = rig.parents[j];
     for (int c = 0; c < 3; ++c)
       n.translation.push_back(double(rig.joints[3 * j + size_t(c)]) - (p >= 0 ? double(rig.joints[3 * size_t(p) + size_t(c)]) : 0.0));
@@ -208,7 +211,12 @@ Result<std::vector<uint8_t>> export_gltf(const Rig& rig, bool binary) {
 
   std::ostringstream os;
   tinygltf::TinyGLTF writer;
-  if (!writer.WriteGltfSceneToStream(&m, os, !binary, binary)) return Error{"tinygltf could not serialise the model"};
+  // tinygltf's JSON library reports some failures by throwing; none may cross this API.
+  try {
+    if (!writer.WriteGltfSceneToStream(&m, os, !binary, binary)) return Error{"tinygltf could not serialise the model"};
+  } catch (const std::exception& e) {
+    return Error{std::string("tinygltf could not serialise the model: ") + e.what()};
+  }
   const std::string s = os.str();
   return std::vector<uint8_t>(s.begin(), s.end());
 }
