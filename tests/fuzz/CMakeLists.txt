@@ -2,7 +2,7 @@
 add_executable(fuzz_rig_loader fuzz_rig_loader.cpp)
 target_compile_options(fuzz_rig_loader PRIVATE -fsanitize=fuzzer,address,undefined)
 target_link_options(fuzz_rig_loader PRIVATE -fsanitize=fuzzer,address,undefined)
-target_link_libraries(fuzz_rig_loader PRIVATE ossify_rig)
+target_link_libraries(fuzz_rig_loader PRIVATE ossify_io)
 
 add_executable(make_seed_corpus make_seed_corpus.cpp)
 target_link_libraries(make_seed_corpus PRIVATE ossify_io)
