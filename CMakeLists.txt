@@ -21,7 +21,8 @@ include(cmake/OssifyWarnings.cmake)
 
 if(OSSIFY_BUILD_FUZZ)
   # Coverage instrumentation for everything; the fuzz target itself links the libFuzzer driver.
-  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-omit-frame-pointer)
+  # Undefined behaviour aborts, so that the fuzzer reports it instead of printing and going on.
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
   add_link_options(-fsanitize=address,undefined)
 endif()
 if(OSSIFY_SANITIZE)

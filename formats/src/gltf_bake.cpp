@@ -444,8 +444,10 @@ Result<MeshAnimation> bake_gltf(const std::string& path, const GltfBakeOptions& 
 
   const double duration = t_end - t_begin;
   // Key times are float32: a clip of N frames at this fps may end a few ulps short of (N-1)/fps.
-  const size_t frame_count = size_t(std::floor(duration * options.fps + 1e-3)) + 1;
-  if (frame_count > 1000000) return Error{path + ": clip is too long to bake at this fps"};
+  // Checked as a double: a clip of 1e33 s would overflow the conversion to a count.
+  const double frames = std::floor(duration * options.fps + 1e-3) + 1;
+  if (!(frames <= 1000000)) return Error{path + ": clip is too long to bake at this fps"};
+  const size_t frame_count = frames >= 1 ? size_t(frames) : 1;
   anim.rest.resize(total_vertices * 3);
   anim.frames.resize(frame_count * total_vertices * 3);
   if (size_t bad = evaluate(rest_pose, false, anim.rest.data()); bad != SIZE_MAX) return not_finite(bad, "the rest pose");
