@@ -19,7 +19,7 @@ SkinPartition partition_skin(std::span<const uint16_t> bones, std::span<const ui
   p.palette_size = bone_count;
   p.local_bones.assign(4 * V, 0);
   auto bone_of = [&](size_t n) { return std::min<size_t>(bones[n], bone_count - 1); };
-  // The bones a chunk of vertices uses, as a set over the palette.
+  // The current run's bones, as a set over the palette.
   std::vector<bool> in_run(bone_count, false);
   SkinRun run;
   auto close_run = [&] {
