@@ -1,7 +1,8 @@
 // Runtime speed: skinned vertices per second for the CPU reference, the CPU fast path on 1 and 2
 // threads, and GL compute (llvmpipe here, the real GPU elsewhere), beside a STREAM-like copy of
-// the same 40 bytes per vertex (the memory roofline); the palette for 30 bones; and loading
-// horse-gallop and skinning its first frame (OSSIFY_BENCH_RIG names the .oss file).
+// the same 40 bytes per vertex (the memory roofline), with and without skin partitions, and on a
+// real rig's skin (OSSIFY_BENCH_SKIN_RIG names its .oss file); the palette for 30 bones; and
+// loading horse-gallop and skinning its first frame (OSSIFY_BENCH_RIG names the .oss file).
 #include <benchmark/benchmark.h>
 
 #include <chrono>
