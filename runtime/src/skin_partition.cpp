@@ -30,24 +30,21 @@ SkinPartition partition_skin(std::span<const uint16_t> bones, std::span<const ui
   };
   for (size_t c = 0; c < V; c += kChunk) {
     const size_t end = std::min(V, c + kChunk);
-    // The chunk's new bones, in first-use order.
+    // The chunk's bones that the current run lacks, in first-use order.
     uint16_t fresh[4 * kChunk];
     size_t fresh_count = 0;
-    for (size_t n = 4 * c; n < 4 * end; ++n) {
-      if (weights[n] == 0) continue;
-      const uint16_t j = uint16_t(bone_of(n));
-      if (in_run[j] || std::find(fresh, fresh + fresh_count, j) != fresh + fresh_count) continue;
-      fresh[fresh_count++] = j;
-    }
-    if (run.bone_count + fresh_count > kRunBones || run.vertex_count + (end - c) > kMaxSkinRunVertices) {
-      close_run();
-      // Recount against the empty run (every bone of the chunk is fresh now).
+    auto collect_fresh = [&] {
       fresh_count = 0;
       for (size_t n = 4 * c; n < 4 * end; ++n) {
         if (weights[n] == 0) continue;
         const uint16_t j = uint16_t(bone_of(n));
-        if (std::find(fresh, fresh + fresh_count, j) == fresh + fresh_count) fresh[fresh_count++] = j;
+        if (!in_run[j] && std::find(fresh, fresh + fresh_count, j) == fresh + fresh_count) fresh[fresh_count++] = j;
       }
+    };
+    collect_fresh();
+    if (run.bone_count + fresh_count > kRunBones || run.vertex_count + (end - c) > kMaxSkinRunVertices) {
+      close_run();
+      collect_fresh();  // against the empty run: every bone of the chunk
     }
     if (fresh_count > kRunBones) {
       // Too many bones for one table even alone: a run of its own, on the global indices.
