@@ -273,32 +273,26 @@ TEST(Gltf, RejectsPosesThatOverflowAFloat) {
   EXPECT_NE(r.message().find("NaN or Inf in frame 0"), std::string::npos) << r.message();
 }
 
-// One triangle whose node moves over key times 0 and `end` s, as glTF JSON with its buffer inline.
-std::string moving_triangle_gltf(float end) {
+// One triangle whose node moves over key times 0 and `end` s: `stem`.gltf in `dir`, its buffer in
+// `stem`.bin beside it. Returns the .gltf path.
+std::string write_moving_triangle(const ScratchDir& dir, const std::string& stem, float end) {
   const std::vector<float> data = {0, 0, 0, 1, 0, 0, 0, 1, 0,  // positions
                                    0, end,                     // key times
                                    0, 0, 0, 1, 0, 0};          // translations
-  const std::string raw(reinterpret_cast<const char*>(data.data()), data.size() * 4);
-  const char* digits = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
-  std::string b64;
-  for (size_t n = 0; n < raw.size(); n += 3) {
-    const uint32_t v = uint32_t(uint8_t(raw[n])) << 16 | (n + 1 < raw.size() ? uint32_t(uint8_t(raw[n + 1])) << 8 : 0) |
-                       (n + 2 < raw.size() ? uint32_t(uint8_t(raw[n + 2])) : 0);
-    b64 += digits[v >> 18], b64 += digits[(v >> 12) & 63];
-    b64 += n + 1 < raw.size() ? digits[(v >> 6) & 63] : '=';
-    b64 += n + 2 < raw.size() ? digits[v & 63] : '=';
-  }
+  EXPECT_TRUE(write_file_atomic(dir / (stem + ".bin"),
+                                std::span(reinterpret_cast<const uint8_t*>(data.data()), data.size() * sizeof(float))));
   char max_time[32];
   std::snprintf(max_time, sizeof max_time, "%.9g", double(end));
-  return R"({"asset":{"version":"2.0"},"scene":0,"scenes":[{"nodes":[0]}],"nodes":[{"mesh":0}],
+  write_text(dir / (stem + ".gltf"), R"({"asset":{"version":"2.0"},"scene":0,"scenes":[{"nodes":[0]}],"nodes":[{"mesh":0}],
     "meshes":[{"primitives":[{"attributes":{"POSITION":0}}]}],
-    "buffers":[{"byteLength":68,"uri":"data:application/octet-stream;base64,)" + b64 + R"("}],
+    "buffers":[{"byteLength":68,"uri":")" + stem + R"(.bin"}],
     "bufferViews":[{"buffer":0,"byteOffset":0,"byteLength":36},{"buffer":0,"byteOffset":36,"byteLength":8},
                    {"buffer":0,"byteOffset":44,"byteLength":24}],
     "accessors":[{"bufferView":0,"componentType":5126,"count":3,"type":"VEC3","min":[0,0,0],"max":[1,1,0]},
                  {"bufferView":1,"componentType":5126,"count":2,"type":"SCALAR","min":[0],"max":[)" + std::string(max_time) + R"(]},
                  {"bufferView":2,"componentType":5126,"count":2,"type":"VEC3"}],
-    "animations":[{"samplers":[{"input":1,"output":2}],"channels":[{"sampler":0,"target":{"node":0,"path":"translation"}}]}]})";
+    "animations":[{"samplers":[{"input":1,"output":2}],"channels":[{"sampler":0,"target":{"node":0,"path":"translation"}}]}]})");
+  return dir / (stem + ".gltf");
 }
 
 // A clip's frame count is checked before it becomes an integer: a fuzzed clip of 9e33 s overflowed
@@ -306,12 +300,10 @@ std::string moving_triangle_gltf(float end) {
 // 1,000,000-frame check ran.
 TEST(Gltf, RejectsClipsTooLongToBakeBeforeCountingTheirFrames) {
   ScratchDir dir;
-  write_text(dir / "long.gltf", moving_triangle_gltf(1e30f));
-  auto r = bake_gltf(dir / "long.gltf");
+  auto r = bake_gltf(write_moving_triangle(dir, "long", 1e30f));
   ASSERT_FALSE(r);
   EXPECT_NE(r.message().find("long.gltf: clip is too long to bake"), std::string::npos) << r.message();
-  write_text(dir / "short.gltf", moving_triangle_gltf(1.0f));
-  auto ok = bake_gltf(dir / "short.gltf");
+  auto ok = bake_gltf(write_moving_triangle(dir, "short", 1.0f));
   ASSERT_TRUE(ok) << ok.message();
   EXPECT_EQ(ok->frame_count(), 31u);  // 0 .. 1 s at 30 fps
 }
