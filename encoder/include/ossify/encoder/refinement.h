@@ -25,10 +25,13 @@ struct RefineOptions {
   int support_steps = 0;
   // The thorough schedule: with locality enforced, first settle the bones without it (phase 1
   // below); in both phases a failed weight step falls back to one that keeps every vertex's
-  // bones, and only the relative gain ends a phase. It fits better (horse-gallop 30 bones: erms
-  // 0.947 against 1.049, in about 1.5x the refinement time), but its spread weights store less well within
-  // the 2% quantization budget (59.1:1 against 60.6:1), and on CesiumMan its weights give a
-  // worse tree (67% of the true edges against 82%), so it is off by default.
+  // bones, and only the relative gain ends a phase. It fits better (measured 2026-12-18:
+  // horse-gallop 30 bones erms 0.893 against 1.007, CesiumMan 0.221 against 0.395, and the eleven
+  // Dem Bones rows of docs/results.md 9 at or below Dem Bones against 8), and the skeletons hold
+  // (CesiumMan 87% of the true edges against 82%), but it takes about twice the refinement
+  // (horse-gallop 30 bones: encode() 1.47 s against 0.98 s, over issue 4's 1 s), its spread
+  // weights store less well within the 2% quantization budget (61.7:1 against 64.6:1), and Fox
+  // Survey and Walk fit worse (erms 0.032 and 0.218 against 0.021 and 0.161), so it is off by default.
   bool thorough = false;
   double min_relative_improvement = 1e-3;
   // > 0: stop once Σ_k Σ_i ‖v − v′‖² is at or below this, after a full weight step that lowered
