@@ -2,6 +2,7 @@
 // the file, and no partial output is ever left behind.
 #include <cmath>
 #include <cstdlib>
+#include <sstream>
 
 #include "ossify/formats/obj_mesh.h"
 #include "ossify/formats/point_cache.h"
@@ -41,6 +42,38 @@ TEST(Cli, UsageErrorsExitTwo) {
   EXPECT_EQ(r.exit_code, 2);
   EXPECT_NE(r.err.find("--reseed"), std::string::npos);
   EXPECT_EQ(run_cli("--help").exit_code, 0);
+}
+
+// Every command answers --help (and -h, and `ossify help CMD`) on stdout with exit 0, whatever
+// else is on the line, and every option its help lists is one its parser takes.
+TEST(Cli, EveryCommandHasHelpListingOptionsItAccepts) {
+  for (const std::string command : {"info", "convert", "encode", "eval", "export", "render"}) {
+    SCOPED_TRACE(command);
+    auto help = run_cli(command + " --help");
+    EXPECT_EQ(help.exit_code, 0);
+    EXPECT_EQ(help.err, "");
+    EXPECT_EQ(help.out.rfind("usage: ossify " + command + " ", 0), 0u) << help.out;
+    EXPECT_EQ(run_cli(command + " -h").out, help.out);
+    EXPECT_EQ(run_cli("help " + command).out, help.out);
+    // Help wins over a missing input and other options: nothing is loaded.
+    auto mixed = run_cli(command + " /nonexistent/input --json --help");
+    EXPECT_EQ(mixed.exit_code, 0);
+    EXPECT_EQ(mixed.out, help.out);
+    size_t listed = 0;
+    std::istringstream lines(help.out);
+    for (std::string line; std::getline(lines, line);) {
+      if (line.rfind("  -", 0) != 0) continue;
+      std::istringstream words(line);
+      std::string name;
+      words >> name;
+      // Without its value an option is a usage error too, but never an unknown one.
+      auto r = run_cli(command + " " + name);
+      EXPECT_EQ(r.err.find("unknown option"), std::string::npos) << name << ": " << r.err;
+      ++listed;
+    }
+    EXPECT_GE(listed, 3u);
+  }
+  EXPECT_NE(run_cli("--help").out.find("'ossify COMMAND --help'"), std::string::npos);
 }
 
 // --reseed N reports its rounds, and the rig it writes is a valid one.

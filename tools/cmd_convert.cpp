@@ -11,9 +11,7 @@ namespace ossify::cli {
 
 
 int run_convert(int argc, char** argv) {
-  std::set<std::string> values = kInputOptions;
-  values.insert("-o");
-  auto args = parse_or_report("convert", argc, argv, values, {"--weld"});
+  auto args = parse_or_report("convert", argc, argv);
   if (!args) return 2;
   if (args->positional().size() != 1 || !args->has("-o")) {
     std::fprintf(stderr, "ossify convert: expected INPUT and -o (X.pc2 | X.mdd | DIR/)\n");

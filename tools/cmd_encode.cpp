@@ -12,11 +12,7 @@
 namespace ossify::cli {
 
 int run_encode(int argc, char** argv) {
-  std::set<std::string> values = kInputOptions;
-  values.insert({"--bones", "--tolerance", "--max-influences", "--refine", "--threads", "--stop-after", "-o",
-                 "--position-tolerance", "--rotation-bits", "--translation-tolerance", "--weight-bits", "--quant-budget",
-                 "--joint-regularization", "--reseed", "--support-steps", "--polish"});
-  auto args = parse_or_report("encode", argc, argv, values, {"--weld", "--no-locality", "--lossless", "--thorough", "--attach-joints", "--polish-keep-bones", "--keep-idle-bones"});
+  auto args = parse_or_report("encode", argc, argv);
   if (!args) return 2;
   if (args->positional().size() != 1) {
     std::fprintf(stderr, "ossify encode: expected one INPUT\n");

@@ -19,9 +19,7 @@
 namespace ossify::cli {
 
 int run_eval(int argc, char** argv) {
-  std::set<std::string> values = kInputOptions;
-  values.insert({"--egl-platform", "--threads"});
-  auto args = parse_or_report("eval", argc, argv, values, {"--gpu", "--cpu", "--weld"});
+  auto args = parse_or_report("eval", argc, argv);
   if (!args) return 2;
   if (args->positional().size() != 2) {
     std::fprintf(stderr, "ossify eval: expected OUT.oss INPUT\n");

@@ -27,8 +27,8 @@ MeshAnimation reconstruction(const Rig& rig) {
 }  // namespace
 
 int run_export(int argc, char** argv) {
-  const std::set<std::string> targets = {"--gltf", "--maya", "--blender", "--obj", "--pc2"};
-  auto args = parse_or_report("export", argc, argv, targets, {});
+  const std::vector<std::string> targets = {"--gltf", "--maya", "--blender", "--obj", "--pc2"};
+  auto args = parse_or_report("export", argc, argv);
   if (!args) return 2;
   bool any = false;
   for (auto& t : targets) any |= args->has(t);

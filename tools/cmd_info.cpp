@@ -86,8 +86,7 @@ int info_rig(const std::string& path, bool json) {
 }  // namespace
 
 int run_info(int argc, char** argv) {
-  std::set<std::string> values = kInputOptions;
-  auto args = parse_or_report("info", argc, argv, values, {"--weld"});
+  auto args = parse_or_report("info", argc, argv);
   if (!args) return 2;
   if (args->positional().size() != 1) {
     std::fprintf(stderr, "ossify info: expected one INPUT\n");

@@ -47,9 +47,7 @@ void append_bytes(void* context, void* data, int size) {
 }  // namespace
 
 int run_render(int argc, char** argv) {
-  std::set<std::string> values = kInputOptions;
-  values.insert({"--frame", "-o", "--size", "--color-by", "--input", "--egl-platform"});
-  auto args = parse_or_report("render", argc, argv, values, {"--side-by-side", "--no-skeleton", "--weld"});
+  auto args = parse_or_report("render", argc, argv);
   if (!args) return 2;
   if (args->positional().size() != 1 || !args->has("-o") || !args->has("--frame")) {
     std::fprintf(stderr, "ossify render: expected OUT.oss --frame K -o X.png\n");

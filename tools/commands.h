@@ -6,6 +6,7 @@
 #include <string>
 
 #include "cli_args.h"
+#include "cli_options.h"
 #include "ossify/formats/load_animation.h"
 
 namespace ossify::cli {
@@ -17,14 +18,11 @@ int run_eval(int argc, char** argv);
 int run_export(int argc, char** argv);
 int run_render(int argc, char** argv);
 
-// Options shared by every command that reads a mesh animation.
-inline const std::set<std::string> kInputOptions = {"--rest", "--fps", "--clip"};
-
-// Parses the command's arguments; on a usage error prints it and returns nullopt (exit 2).
-inline std::optional<Args> parse_or_report(const char* command, int argc, char** argv, std::set<std::string> values,
-                                           std::set<std::string> switches) {
-  switches.insert("--json");
-  switches.insert("--quiet");
+// Parses the command's arguments against its options in cli_options.h; on a usage error prints it
+// and returns nullopt (exit 2).
+inline std::optional<Args> parse_or_report(const char* command, int argc, char** argv) {
+  std::set<std::string> values, switches;
+  if (const CommandSpec* spec = find_command(command)) option_sets(*spec, values, switches);
   std::string error;
   auto a = Args::parse(argc, argv, 2, values, switches, error);
   if (!a) std::fprintf(stderr, "ossify %s: %s\n", command, error.c_str());

@@ -6,34 +6,22 @@
 #include <string>
 
 #include "cli_args.h"
+#include "cli_options.h"
 #include "commands.h"
 
-namespace {
-
-const char* kUsage =
-    "usage: ossify COMMAND [options]\n"
-    "  info    INPUT [--rest REST.obj] [--fps F] [--clip NAME|INDEX] [--weld] [--json]\n"
-    "  convert INPUT [--rest REST.obj] [--fps F] [--clip ...] [--weld] -o (X.pc2 | X.mdd | DIR/) [--json]\n"
-    "  encode  INPUT [--rest REST.obj] [--bones N | --tolerance E] [--max-influences 1..4] [--refine ITERS]\n"
-    "          [--threads N] [--fps F] [--clip ...] [--weld] [--no-locality] [--thorough] [--reseed N] [--support-steps N] [--polish N] [--polish-keep-bones] [--keep-idle-bones] [--joint-regularization R]\n"
-    "          [--attach-joints] [--stop-after clustering]\n"
-    "          [-o OUT.oss [--lossless | --position-tolerance T --rotation-bits B --translation-tolerance T\n"
-    "          --weight-bits B]] [--json]\n"
-    "  eval    OUT.oss INPUT [--rest REST.obj] [--fps F] [--clip ...] [--gpu | --cpu] [--egl-platform auto|device|surfaceless]\n"
-    "          [--threads N] [--json]\n"
-    "  export  OUT.oss [--gltf X.glb|X.gltf] [--maya X.py] [--blender X.py] [--obj DIR/] [--pc2 X.pc2] [--json]\n"
-    "  render  OUT.oss --frame K -o X.png [--size WxH] [--color-by bone|error] [--input INPUT [--side-by-side]]\n"
-    "          [--no-skeleton] [--egl-platform auto|device|surfaceless] [--json]\n"
-    "INPUT: a folder of .obj frames, a .pc2 or .mdd (with --rest), a .gltf/.glb, or an .oss rig (info).\n";
-
-}  // namespace
-
 int main(int argc, char** argv) {
+  using ossify::cli::general_usage;
   if (argc < 2 || !std::strcmp(argv[1], "--help") || !std::strcmp(argv[1], "-h") || !std::strcmp(argv[1], "help")) {
-    std::fputs(kUsage, argc < 2 ? stderr : stdout);
+    // `ossify help encode` is `ossify encode --help`.
+    const ossify::cli::CommandSpec* spec = argc >= 3 && !std::strcmp(argv[1], "help") ? ossify::cli::find_command(argv[2]) : nullptr;
+    std::fputs(spec ? ossify::cli::command_help(*spec).c_str() : general_usage().c_str(), argc < 2 ? stderr : stdout);
     return argc < 2 ? 2 : 0;
   }
   std::string command = argv[1];
+  if (const ossify::cli::CommandSpec* spec = ossify::cli::find_command(command); spec && ossify::cli::asks_for_help(argc, argv, 2)) {
+    std::fputs(ossify::cli::command_help(*spec).c_str(), stdout);
+    return 0;
+  }
   try {
     if (command == "info") return ossify::cli::run_info(argc, argv);
     if (command == "convert") return ossify::cli::run_convert(argc, argv);
@@ -48,6 +36,6 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "ossify %s: out of memory\n", command.c_str());
     return 1;
   }
-  std::fprintf(stderr, "ossify: unknown command '%s'\n%s", command.c_str(), kUsage);
+  std::fprintf(stderr, "ossify: unknown command '%s'\n%s", command.c_str(), general_usage().c_str());
   return 2;
 }
