@@ -448,6 +448,31 @@ TEST(Skinning, ReseedingCanBeCancelled) {
   EXPECT_EQ(reseed_calls, 3);
 }
 
+// A bone count whose pair tables would not fit is an error that says how many bones would, before
+// any work (horse-gallop at 16,843 bones was killed by the system after 24 GB: 38.6 GB needed);
+// one that fits encodes. jointed_tube(4, 8) has 480 triangles.
+TEST(Skinning, BoneCountsWhosePairTablesDoNotFitAreRefused) {
+  MeshAnimation a = test::jointed_tube(4, 8);
+  a.name = "tube";
+  EncodeOptions o;
+  o.bones = 100;
+  o.memory_limit_bytes = 1'000'000;  // 100 bones need 100² x 136 = 1.36 MB
+  int calls = 0;
+  auto r = encode(a, o, [&](std::string_view, double) { return ++calls, true; });
+  ASSERT_FALSE(r);
+  EXPECT_EQ(calls, 0) << "refused before the clustering";
+  EXPECT_EQ(r.message().rfind("tube: 100 bones need about 1 MB for", 0), 0u) << r.message();
+  EXPECT_NE(r.message().find("more than the 1 MB available"), std::string::npos) << r.message();
+  EXPECT_NE(r.message().find("at most 85 bones fit"), std::string::npos) << r.message();  // ⌊√(1e6 / 136)⌋
+  o.bones = 85;
+  auto fits = encode(a, o);
+  ASSERT_TRUE(fits) << fits.message();
+  EXPECT_EQ(fits->rig.parents.size(), 85u);
+  // Without a limit of its own the encoder takes the memory available now, which these do not approach.
+  o.memory_limit_bytes = 0;
+  EXPECT_TRUE(encode(a, o));
+}
+
 TEST(Skinning, DeterministicAtAnyThreadCount) {
   MeshAnimation a = test::jointed_tube(4, 8);
   EncodeOptions o;

@@ -73,7 +73,12 @@ int run_encode(int argc, char** argv) {
   if (!anim) return fail("encode", anim.message());
   auto result = encoder::encode(*anim, eo, progress);
   bar.finish();
-  if (!result) return fail("encode", input + ": " + result.message());
+  if (!result) {
+    // The encoder names the animation; the path says the same, once.
+    std::string message = result.message();
+    if (message.rfind(anim->name + ": ", 0) == 0) message.erase(0, anim->name.size() + 2);
+    return fail("encode", input + ": " + message);
+  }
   const Rig& rig = result->rig;
   // The figures a user gets are those of the stored file: encode, reload, measure.
   ErrorMetrics m = result->metrics;

@@ -1,9 +1,13 @@
 #include "ossify/encoder/encode.h"
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
+#include <string>
+
+#include <unistd.h>
 
 #include "ossify/formats/rig_pose.h"
 #include "ossify/formats/rig_reconstruction.h"
@@ -13,6 +17,21 @@
 namespace ossify::encoder {
 
 namespace {
+
+// What the system can still give this process: MemAvailable from /proc/meminfo (free memory plus
+// the caches it can drop), else the physical memory; 0 when neither is known.
+size_t available_memory_bytes() {
+  if (std::FILE* f = std::fopen("/proc/meminfo", "r")) {
+    char line[256];
+    unsigned long long kb = 0;
+    bool found = false;
+    while (!found && std::fgets(line, sizeof line, f)) found = std::sscanf(line, "MemAvailable: %llu kB", &kb) == 1;
+    std::fclose(f);
+    if (found) return size_t(kb) * 1024;
+  }
+  const long pages = sysconf(_SC_PHYS_PAGES), page = sysconf(_SC_PAGESIZE);
+  return pages > 0 && page > 0 ? size_t(pages) * size_t(page) : 0;
+}
 
 double seconds_since(std::chrono::steady_clock::time_point t) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
@@ -178,6 +197,25 @@ Result<EncodeResult> encode(const MeshAnimation& input, const EncodeOptions& o, 
   ClusteringOptions co = o.clustering;
   co.threads = o.threads;
   co.target_clusters = search ? 1 : std::min<int>(o.bones, int(T));
+  if (!o.stop_after_clustering) {
+    const size_t J = size_t(search ? max_bones : co.target_clusters);
+    const double need = double(kPairTableBytesPerBonePair) * double(J) * double(J);
+    const size_t limit = o.memory_limit_bytes > 0 ? o.memory_limit_bytes : available_memory_bytes();
+    if (limit > 0 && need > double(limit)) {
+      auto amount = [](double bytes) {
+        char b[32];
+        if (bytes >= 1e9)
+          std::snprintf(b, sizeof b, "%.1f GB", bytes / 1e9);
+        else
+          std::snprintf(b, sizeof b, "%.0f MB", std::max(1.0, bytes / 1e6));
+        return std::string(b);
+      };
+      return Error{input.name + ": " + std::to_string(J) + " bones need about " + amount(need) +
+                   " for the encoder's tables over pairs of bones (they grow with the square of the bone count), more than the " +
+                   amount(double(limit)) + " available; at most " +
+                   std::to_string(size_t(std::sqrt(double(limit) / double(kPairTableBytesPerBonePair)))) + " bones fit"};
+    }
+  }
   if (search) co.lloyd_sweeps = 0;
   auto t = std::chrono::steady_clock::now();
   auto clusters = cluster_faces(a, co, progress);

@@ -19,6 +19,12 @@ namespace ossify::encoder {
 inline constexpr double kDefaultTolerance = 1.5;
 inline constexpr int kMaxSearchBones = 64;
 
+// Peak bytes per (ordered) pair of bones of the refinement's transform step (a 4x4 double moment
+// and a flag per pair) and, before it, the weight solve (13 doubles per pair), with some margin:
+// measured 605 MB of peak resident memory for horse-gallop at 2,000 bones, 129 bytes per pair
+// above the rest.
+inline constexpr size_t kPairTableBytesPerBonePair = 136;
+
 struct EncodeOptions {
   int bones = 0;              // > 0: exactly this many bones (capped at the triangle count)
   double tolerance = -1;      // > 0: smallest bone count whose rig meets this erms
@@ -90,6 +96,11 @@ struct EncodeOptions {
   bool polish_growth = true;
   bool stop_after_clustering = false;  // rig has bones and one rigid bone per triangle's vertices
   int threads = 0;
+  // The skinning and refinement keep dense tables over pairs of bones (kPairTableBytesPerBonePair
+  // bytes per pair at their peak): a bone count whose tables need more than this is refused before
+  // any work, instead of being killed by the system. 0: the memory available when encode() starts
+  // (MemAvailable in /proc/meminfo, else the physical memory).
+  size_t memory_limit_bytes = 0;
   ClusteringOptions clustering;  // target_clusters and threads are set from the fields above
   SkeletonOptions skeleton;
 };
