@@ -169,6 +169,11 @@ Result<Fit> fit_bones(const MeshAnimation& a, std::vector<uint32_t> labels, size
 
 }  // namespace
 
+double encoder_table_bytes(size_t V, size_t J) {
+  const double j = double(J), jp = double((J + 7) / 8 * 8);  // the weight solve pads the bones
+  return std::max(136.0 * j * j, 105.0 * j * j + 8.0 * double(V) * jp);
+}
+
 Result<EncodeResult> encode(const MeshAnimation& input, const EncodeOptions& o, const ProgressFn& progress) {
   const auto start = std::chrono::steady_clock::now();
   if (input.triangle_count() == 0) return Error{input.name + ": no triangles to encode"};
@@ -198,8 +203,8 @@ Result<EncodeResult> encode(const MeshAnimation& input, const EncodeOptions& o, 
   co.threads = o.threads;
   co.target_clusters = search ? 1 : std::min<int>(o.bones, int(T));
   if (!o.stop_after_clustering) {
-    const size_t J = size_t(search ? max_bones : co.target_clusters);
-    const double need = double(kPairTableBytesPerBonePair) * double(J) * double(J);
+    const size_t J = size_t(search ? max_bones : co.target_clusters), V = a.vertex_count();
+    const double need = encoder_table_bytes(V, J);
     const size_t limit = o.memory_limit_bytes > 0 ? o.memory_limit_bytes : available_memory_bytes();
     if (limit > 0 && need > double(limit)) {
       auto amount = [](double bytes) {
@@ -210,13 +215,20 @@ Result<EncodeResult> encode(const MeshAnimation& input, const EncodeOptions& o, 
           std::snprintf(b, sizeof b, "%.0f MB", std::max(1.0, bytes / 1e6));
         return std::string(b);
       };
+      size_t fit = 0;  // the largest bone count that fits (the tables grow with J)
+      for (size_t lo = 1, hi = J; lo <= hi;) {
+        const size_t mid = lo + (hi - lo) / 2;
+        if (encoder_table_bytes(V, mid) <= double(limit))
+          fit = mid, lo = mid + 1;
+        else
+          hi = mid - 1;
+      }
       return Error{input.name + ": " + std::to_string(J) + " bones need about " + amount(need) +
-                   " for the encoder's tables over pairs of bones (they grow with the square of the bone count), more than the " +
-                   amount(double(limit)) + " available; at most " +
-                   std::to_string(size_t(std::sqrt(double(limit) / double(kPairTableBytesPerBonePair)))) + " bones fit"};
+                   " for the encoder's tables over pairs of bones and over vertices and bones (they grow with the square of "
+                   "the bone count), more than the " + amount(double(limit)) + " available; " +
+                   (fit > 0 ? "at most " + std::to_string(fit) + " bones fit" : "not even one bone fits")};
     }
   }
-  if (search) co.lloyd_sweeps = 0;
   auto t = std::chrono::steady_clock::now();
   auto clusters = cluster_faces(a, co, progress);
   if (!clusters) return clusters.error();

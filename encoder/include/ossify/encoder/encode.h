@@ -19,11 +19,12 @@ namespace ossify::encoder {
 inline constexpr double kDefaultTolerance = 1.5;
 inline constexpr int kMaxSearchBones = 64;
 
-// Peak bytes per (ordered) pair of bones of the refinement's transform step (a 4x4 double moment
-// and a flag per pair) and, before it, the weight solve (13 doubles per pair), with some margin:
-// measured 605 MB of peak resident memory for horse-gallop at 2,000 bones, 129 bytes per pair
-// above the rest.
-inline constexpr size_t kPairTableBytesPerBonePair = 136;
+// Peak bytes of the dense tables the skinning and the refinement keep for V vertices and J bones:
+// the transform step's 4x4 double moment and flag per ordered pair of bones (129 bytes per pair),
+// and the weight solve's 13 doubles per pair (105 bytes with its flags) beside every vertex's
+// products with every bone (8 bytes each), with some margin. Measured: 605 MB of peak resident
+// memory for horse-gallop at 2,000 bones, 129 bytes per pair above the rest.
+double encoder_table_bytes(size_t vertex_count, size_t bone_count);
 
 struct EncodeOptions {
   int bones = 0;              // > 0: exactly this many bones (capped at the triangle count)
@@ -96,8 +97,7 @@ struct EncodeOptions {
   bool polish_growth = true;
   bool stop_after_clustering = false;  // rig has bones and one rigid bone per triangle's vertices
   int threads = 0;
-  // The skinning and refinement keep dense tables over pairs of bones (kPairTableBytesPerBonePair
-  // bytes per pair at their peak): a bone count whose tables need more than this is refused before
+  // A bone count whose dense tables (encoder_table_bytes) need more than this is refused before
   // any work, instead of being killed by the system. 0: the memory available when encode() starts
   // (MemAvailable in /proc/meminfo, else the physical memory).
   size_t memory_limit_bytes = 0;
