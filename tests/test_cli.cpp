@@ -1,5 +1,6 @@
 // The CLI contract (docs/DESIGN.md §3): --json prints one object, exit codes 0 / 1 / 2, errors name
 // the file, and no partial output is ever left behind.
+#include <algorithm>
 #include <cmath>
 #include <cstdlib>
 #include <sstream>
@@ -56,9 +57,16 @@ TEST(Cli, EveryCommandHasHelpListingOptionsItAccepts) {
     EXPECT_EQ(run_cli(command + " -h").out, help.out);
     EXPECT_EQ(run_cli("help " + command).out, help.out);
     // Help wins over a missing input and other options: nothing is loaded.
-    auto mixed = run_cli(command + " /nonexistent/input --json --help");
+    auto mixed = run_cli(command + " /nonexistent/input --bogus --help");
     EXPECT_EQ(mixed.exit_code, 0);
     EXPECT_EQ(mixed.out, help.out);
+    // With --json, the option table as one object (the contract of --json).
+    auto json = run_cli(command + " --help --json");
+    EXPECT_EQ(json.exit_code, 0);
+    EXPECT_EQ(json.out.rfind("{\"command\":\"" + command + "\",\"usage\":\"ossify " + command + " ", 0), 0u) << json.out;
+    EXPECT_EQ(json.out.back(), '\n');
+    EXPECT_EQ(std::count(json.out.begin(), json.out.end(), '\n'), 1);
+    EXPECT_NE(json.out.find("{\"name\":\"--json\",\"value\":null,"), std::string::npos) << json.out;
     size_t listed = 0;
     std::istringstream lines(help.out);
     for (std::string line; std::getline(lines, line);) {

@@ -7,6 +7,8 @@
 #include <string_view>
 #include <vector>
 
+#include "json_writer.h"
+
 namespace ossify::cli {
 
 struct OptionSpec {
@@ -129,6 +131,24 @@ inline std::string command_help(const CommandSpec& c) {
     out += "  " + l + std::string(width - l.size() + 2, ' ') + o.help + "\n";
   }
   return out;
+}
+
+// `ossify COMMAND --help --json`: {"command", "usage", "summary", "options": [{"name", "value"
+// (null for a switch), "help"}]}.
+inline std::string command_help_json(const CommandSpec& c) {
+  JsonWriter j;
+  j.begin_object().field("command", c.name).field("usage", std::string("ossify ") + c.name + " " + c.operands + " [options]");
+  j.field("summary", c.summary).key("options").begin_array();
+  for (const OptionSpec& o : c.options) {
+    j.begin_object().field("name", o.name).key("value");
+    if (o.value)
+      j.value(o.value);
+    else
+      j.null();
+    j.field("help", o.help).end_object();
+  }
+  j.end_array().end_object();
+  return j.str();
 }
 
 // `ossify --help`: every command's synopsis, and where its options are.

@@ -28,6 +28,7 @@ class JsonWriter {
   JsonWriter& value(std::string_view s) { value_prefix(); string_literal(s); return *this; }
   JsonWriter& value(const char* s) { return value(std::string_view(s)); }
   JsonWriter& value(bool b) { value_prefix(); out_ += b ? "true" : "false"; return *this; }
+  JsonWriter& null() { value_prefix(); out_ += "null"; return *this; }
   JsonWriter& value(double d) {
     value_prefix();
     if (!std::isfinite(d)) { out_ += "null"; return *this; }
