@@ -35,6 +35,15 @@ Status write_file_atomic(const std::string& path, std::span<const uint8_t> bytes
     }
     done += static_cast<size_t>(n);
   }
+  // On disk before the rename: otherwise a power cut soon after can leave the new name on an empty
+  // file (ext4 and XFS may commit the rename before the data). fsync fails with EINVAL on files
+  // that cannot be synced (pipes, some special file systems); nothing more can be done there.
+  if (::fsync(fd) != 0 && errno != EINVAL && errno != EROFS) {
+    std::string why = errno_text();
+    ::close(fd);
+    ::unlink(temp.c_str());
+    return Error{path + ": write failed: " + why};
+  }
   if (::close(fd) != 0) {
     std::string why = errno_text();
     ::unlink(temp.c_str());

@@ -9,8 +9,8 @@
 
 namespace ossify {
 
-// Writes `bytes` to a temporary file beside `path`, flushes it, then renames it over `path`.
-// On any failure the temporary is removed and `path` is left as it was.
+// Writes `bytes` to a temporary file beside `path`, syncs it to disk (fsync), then renames it over
+// `path`. On any failure the temporary is removed and `path` is left as it was.
 Status write_file_atomic(const std::string& path, std::span<const uint8_t> bytes);
 Status write_file_atomic(const std::string& path, std::string_view text);
 
