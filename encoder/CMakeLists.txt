@@ -11,6 +11,7 @@ add_library(ossify_encoder STATIC
   src/bone_reseeding.cpp
   src/skeleton.cpp
   src/skeleton_evaluation.cpp
+  src/available_memory.cpp
   src/encode.cpp
   src/parallel.cpp)
 # merged_rigid_errors' AVX2 lanes reproduce the scalar rigid_error bit for bit only if neither

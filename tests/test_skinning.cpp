@@ -1,6 +1,7 @@
 #include <Eigen/Geometry>
 #include <algorithm>
 #include <cstring>
+#include <filesystem>
 #include <functional>
 #include <numeric>
 #include <optional>
@@ -14,6 +15,7 @@
 #include "ossify/encoder/skin_weights.h"
 #include "ossify/formats/load_animation.h"
 #include "ossify/formats/rig_pose.h"
+#include "../encoder/src/available_memory.h"
 #include "../encoder/src/frame_bone_sums.h"
 #include "../encoder/src/row_product.h"
 #include "../encoder/src/small_ldlt.h"
@@ -471,6 +473,37 @@ TEST(Skinning, BoneCountsWhosePairTablesDoNotFitAreRefused) {
   // Without a limit of its own the encoder takes the memory available now, which these do not approach.
   o.memory_limit_bytes = 0;
   EXPECT_TRUE(encode(a, o));
+}
+
+// The memory the check allows: MemAvailable, lowered to the headroom of every control group the
+// process is in and their ancestors (v1 and v2), "max" and v1's "no limit" left out.
+TEST(AvailableMemory, IsTheLeastOfMemAvailableAndEveryGroupsHeadroom) {
+  using encoder::detail::available_memory_bytes;
+  test::ScratchDir dir;
+  const std::string root = dir.path.string();
+  auto put = [&](const std::string& rel, const std::string& text) {
+    std::filesystem::create_directories(std::filesystem::path(root + rel).parent_path());
+    test::write_text(root + rel, text);
+  };
+  const std::string meminfo = "MemTotal: 8000000 kB\nMemFree: 100 kB\nMemAvailable: 4000000 kB\n";
+  EXPECT_EQ(available_memory_bytes(meminfo, "", root), 4000000ull * 1024);
+  EXPECT_EQ(available_memory_bytes("", "", root), 0u) << "nothing known";
+  // v2: the group's own limit, then a tighter one on its parent.
+  put("/ci/job/memory.max", "3000000000\n");
+  put("/ci/job/memory.current", "1000000000\n");
+  EXPECT_EQ(available_memory_bytes(meminfo, "0::/ci/job\n", root), 2000000000u);
+  put("/ci/memory.max", "1500000000\n");
+  put("/ci/memory.current", "1200000000\n");
+  EXPECT_EQ(available_memory_bytes(meminfo, "0::/ci/job\n", root), 300000000u);
+  put("/ci/memory.max", "max\n");
+  EXPECT_EQ(available_memory_bytes(meminfo, "0::/ci/job\n", root), 2000000000u);
+  // v1: the memory controller's line only, and its "no limit" (about 2^63) ignored.
+  put("/memory/box/memory.limit_in_bytes", "9223372036854771712\n");
+  put("/memory/box/memory.usage_in_bytes", "5\n");
+  EXPECT_EQ(available_memory_bytes(meminfo, "4:memory:/box\n3:cpuset:/ci/job\n", root), 4000000ull * 1024);
+  put("/memory/box/memory.limit_in_bytes", "1000\n");
+  put("/memory/box/memory.usage_in_bytes", "4000\n");
+  EXPECT_EQ(available_memory_bytes(meminfo, "4:memory:/box\n", root), 1u) << "over its limit: full, yet known";
 }
 
 TEST(Skinning, DeterministicAtAnyThreadCount) {

@@ -7,31 +7,16 @@
 #include <cstring>
 #include <string>
 
-#include <unistd.h>
 
 #include "ossify/formats/rig_pose.h"
 #include "ossify/formats/rig_reconstruction.h"
 #include "ossify/formats/weld.h"
+#include "available_memory.h"
 #include "transform_math.h"
 
 namespace ossify::encoder {
 
 namespace {
-
-// What the system can still give this process: MemAvailable from /proc/meminfo (free memory plus
-// the caches it can drop), else the physical memory; 0 when neither is known.
-size_t available_memory_bytes() {
-  if (std::FILE* f = std::fopen("/proc/meminfo", "r")) {
-    char line[256];
-    unsigned long long kb = 0;
-    bool found = false;
-    while (!found && std::fgets(line, sizeof line, f)) found = std::sscanf(line, "MemAvailable: %llu kB", &kb) == 1;
-    std::fclose(f);
-    if (found) return size_t(kb) * 1024;
-  }
-  const long pages = sysconf(_SC_PHYS_PAGES), page = sysconf(_SC_PAGESIZE);
-  return pages > 0 && page > 0 ? size_t(pages) * size_t(page) : 0;
-}
 
 double seconds_since(std::chrono::steady_clock::time_point t) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
@@ -205,7 +190,7 @@ Result<EncodeResult> encode(const MeshAnimation& input, const EncodeOptions& o, 
   if (!o.stop_after_clustering) {
     const size_t J = size_t(search ? max_bones : co.target_clusters), V = a.vertex_count();
     const double need = encoder_table_bytes(V, J);
-    const size_t limit = o.memory_limit_bytes > 0 ? o.memory_limit_bytes : available_memory_bytes();
+    const size_t limit = o.memory_limit_bytes > 0 ? o.memory_limit_bytes : detail::available_memory_bytes();
     if (limit > 0 && need > double(limit)) {
       auto amount = [](double bytes) {
         char b[32];

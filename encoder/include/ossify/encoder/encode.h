@@ -99,7 +99,8 @@ struct EncodeOptions {
   int threads = 0;
   // A bone count whose dense tables (encoder_table_bytes) need more than this is refused before
   // any work, instead of being killed by the system. 0: the memory available when encode() starts
-  // (MemAvailable in /proc/meminfo, else the physical memory).
+  // (MemAvailable in /proc/meminfo, lowered to the headroom of the process's control groups: a
+  // container's or CI job's limit; else the physical memory).
   size_t memory_limit_bytes = 0;
   ClusteringOptions clustering;  // target_clusters and threads are set from the fields above
   SkeletonOptions skeleton;
