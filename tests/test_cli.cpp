@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdlib>
+#include <filesystem>
 #include <sstream>
 
 #include "ossify/formats/obj_mesh.h"
@@ -82,6 +83,31 @@ TEST(Cli, EveryCommandHasHelpListingOptionsItAccepts) {
     EXPECT_GE(listed, 3u);
   }
   EXPECT_NE(run_cli("--help").out.find("'ossify COMMAND --help'"), std::string::npos);
+}
+
+// A tolerance the bone-count search cannot reach is said on stderr and in the JSON; the rig is
+// still written. Three corners of two triangles move three ways, which no two rigid bones blend
+// exactly.
+TEST(Cli, EncodeSaysWhenTheToleranceIsOutOfReach) {
+  ScratchDir dir;
+  std::filesystem::create_directories(dir.path / "bend");
+  for (int k = 1; k <= 4; ++k)
+    write_text(dir / ("bend/f" + std::to_string(k) + ".obj"), "v 0 0 0\nv 1 0 " + std::to_string(k) + "\nv 0 1 " +
+                                                                  std::to_string(k * k) + "\nv 1 1 -" + std::to_string(k) +
+                                                                  "\nf 1 2 3\nf 2 4 3\n");
+  auto r = run_cli("encode " + q(dir / "bend") + " --tolerance 1e-9 -o " + q(dir / "t.oss") + " --json");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_NE(r.out.find("\"tolerance\":1e-09,\"tolerance_met\":false"), std::string::npos) << r.out;
+  EXPECT_NE(r.err.find("at 2 bones, the most the search tries, is above the tolerance 1e-09 (one bone per triangle)"),
+            std::string::npos)
+      << r.err;
+  write_tiny_sequence(dir, "seq");
+  EXPECT_TRUE(std::filesystem::exists(dir / "t.oss"));
+  auto easy = run_cli("encode " + q(dir / "seq") + " --tolerance 1000 --json");
+  ASSERT_EQ(easy.exit_code, 0) << easy.err;
+  EXPECT_NE(easy.out.find("\"tolerance_met\":true"), std::string::npos) << easy.out;
+  EXPECT_EQ(easy.err.find("above the tolerance"), std::string::npos) << easy.err;
+  EXPECT_EQ(run_cli("encode " + q(dir / "seq") + " --bones 1 --json").out.find("tolerance"), std::string::npos);
 }
 
 // --reseed N reports its rounds, and the rig it writes is a valid one.

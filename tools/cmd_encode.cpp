@@ -80,6 +80,15 @@ int run_encode(int argc, char** argv) {
     return fail("encode", input + ": " + message);
   }
   const Rig& rig = result->rig;
+  // Without --bones the search looks for the fewest bones meeting the tolerance; say so when even
+  // the most it tries does not (the rig is still the closest it found).
+  const bool searched = !args->has("--bones") && !eo.stop_after_clustering;
+  const double tolerance = eo.tolerance > 0 ? eo.tolerance : encoder::kDefaultTolerance;
+  const bool tolerance_met = !searched || result->metrics.erms <= tolerance;
+  if (!tolerance_met)
+    std::fprintf(stderr, "ossify encode: %s: erms %.4f at %zu bones, the most the search tries, is above the tolerance %g%s\n",
+                 input.c_str(), result->metrics.erms, rig.bone_count(), tolerance,
+                 rig.bone_count() < rig.triangle_count() ? "; --bones N allows more" : " (one bone per triangle)");
   // The figures a user gets are those of the stored file: encode, reload, measure.
   ErrorMetrics m = result->metrics;
   SizeMetrics size;
@@ -161,6 +170,7 @@ int run_encode(int argc, char** argv) {
           .field("frame_by_frame_bytes", baseline.frame_by_frame_bytes)
           .field("delta_bytes", baseline.delta_bytes)
           .end_object();
+    if (searched) j.field("tolerance", tolerance).field("tolerance_met", tolerance_met);
     if (!result->tolerance_search.empty()) {
       j.key("tolerance_search").begin_array();
       for (auto [n, e] : result->tolerance_search) j.begin_object().field("bones", n).field("erms", e).end_object();
