@@ -7,7 +7,6 @@
 #include <cstring>
 #include <string>
 
-
 #include "ossify/formats/rig_pose.h"
 #include "ossify/formats/rig_reconstruction.h"
 #include "ossify/formats/weld.h"
@@ -187,6 +186,7 @@ Result<EncodeResult> encode(const MeshAnimation& input, const EncodeOptions& o, 
   ClusteringOptions co = o.clustering;
   co.threads = o.threads;
   co.target_clusters = search ? 1 : std::min<int>(o.bones, int(T));
+  if (search) co.lloyd_sweeps = 0;
   if (!o.stop_after_clustering) {
     const size_t J = size_t(search ? max_bones : co.target_clusters), V = a.vertex_count();
     const double need = encoder_table_bytes(V, J);
