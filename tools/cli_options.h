@@ -2,6 +2,7 @@
 // usage error) and `ossify COMMAND --help` prints them, so the two cannot drift apart.
 #pragma once
 
+#include <algorithm>
 #include <set>
 #include <string>
 #include <string_view>
