@@ -504,6 +504,8 @@ TEST(AvailableMemory, IsTheLeastOfMemAvailableAndEveryGroupsHeadroom) {
   put("/memory/box/memory.limit_in_bytes", "1000\n");
   put("/memory/box/memory.usage_in_bytes", "4000\n");
   EXPECT_EQ(available_memory_bytes(meminfo, "4:memory:/box\n", root), 1u) << "over its limit: full, yet known";
+  std::filesystem::remove(root + "/memory/box/memory.usage_in_bytes");
+  EXPECT_EQ(available_memory_bytes(meminfo, "4:memory:/box\n", root), 1000u) << "no usage to read: the limit";
 }
 
 TEST(Skinning, DeterministicAtAnyThreadCount) {

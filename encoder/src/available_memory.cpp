@@ -70,7 +70,9 @@ size_t available_memory_bytes(const std::string& meminfo, const std::string& sel
       const auto limit = read_number(dir + (v2 ? "memory.max" : "memory.limit_in_bytes"));
       const auto used = read_number(dir + (v2 ? "memory.current" : "memory.usage_in_bytes"));
       // v1 writes "no limit" as a huge number near 2^63: no machine has that much.
-      if (limit && *limit < (1ULL << 60)) lower(used && *used < *limit ? *limit - *used : 1);  // 1: full, yet known
+      if (!limit || *limit >= (1ULL << 60)) continue;
+      // Without the usage, the limit itself; over it, 1 byte: full, yet known.
+      lower(!used ? *limit : *used < *limit ? *limit - *used : 1);
     }
   }
   return known ? size_t(best) : 0;
