@@ -114,11 +114,16 @@ inline const CommandSpec* find_command(std::string_view name) {
   return nullptr;
 }
 
+// Whether `name` is one of argv[first..].
+inline bool has_argument(int argc, char** argv, int first, std::string_view name) {
+  for (int n = first; n < argc; ++n)
+    if (name == argv[n]) return true;
+  return false;
+}
+
 // Whether argv[first..] asks for help (-h or --help anywhere: it wins over every other argument).
 inline bool asks_for_help(int argc, char** argv, int first) {
-  for (int n = first; n < argc; ++n)
-    if (std::string_view(argv[n]) == "--help" || std::string_view(argv[n]) == "-h") return true;
-  return false;
+  return has_argument(argc, argv, first, "--help") || has_argument(argc, argv, first, "-h");
 }
 
 // `ossify COMMAND --help`: the synopsis, the summary, then one line per option.

@@ -82,8 +82,8 @@ int run_encode(int argc, char** argv) {
   const Rig& rig = result->rig;
   // Without --bones the search looks for the fewest bones meeting the tolerance; say so when even
   // the most it tries does not (the rig is still the closest it found).
-  const bool searched = !args->has("--bones") && !eo.stop_after_clustering;
-  const double tolerance = eo.tolerance > 0 ? eo.tolerance : encoder::kDefaultTolerance;
+  const bool searched = result->tolerance > 0;
+  const double tolerance = result->tolerance;
   const bool tolerance_met = !searched || result->metrics.erms <= tolerance;
   if (!tolerance_met)
     std::fprintf(stderr, "ossify encode: %s: erms %.4f at %zu bones, the most the search tries, is above the tolerance %g%s\n",

@@ -20,8 +20,7 @@ int main(int argc, char** argv) {
   std::string command = argv[1];
   if (const ossify::cli::CommandSpec* spec = ossify::cli::find_command(command); spec && ossify::cli::asks_for_help(argc, argv, 2)) {
     // With --json the contract holds: one object on stdout, the option table for tools.
-    bool json = false;
-    for (int n = 2; n < argc; ++n) json |= !std::strcmp(argv[n], "--json");
+    const bool json = ossify::cli::has_argument(argc, argv, 2, "--json");
     std::fputs(json ? (ossify::cli::command_help_json(*spec) + "\n").c_str() : ossify::cli::command_help(*spec).c_str(), stdout);
     return 0;
   }

@@ -247,6 +247,7 @@ Result<EncodeResult> encode(const MeshAnimation& input, const EncodeOptions& o, 
       out.time.clustering += seconds_since(tt);
       return fit_bones(a, labels, size_t(n), tr, o, out.time, progress, stop_at_sq);
     };
+    out.tolerance = tolerance;
     int lo = 1, hi = max_bones;
     std::optional<Fit> best;
     int best_n = 0;

@@ -127,6 +127,7 @@ struct EncodeResult {
   // (bones, erms) tried by the bone-count search, in order. A count that met the tolerance before
   // its refinement ended shows the erms it stopped at; the chosen count shows its finished fit's.
   std::vector<std::pair<int, double>> tolerance_search;
+  double tolerance = 0;  // the erms the bone-count search looked for; 0 when the count was given
 };
 
 // Encodes `animation`. Deterministic for a given input and options, at any thread count.
