@@ -1087,6 +1087,34 @@ TEST(SkinningData, HorseGallopReseededReachesOneErms) {
   EXPECT_LE(r->metrics.erms, 1.0);
 }
 
+// The closest-fit settings (the thorough schedule and 4 re-seeding rounds) on the three Dem Bones
+// rows that the defaults leave above Dem Bones' error (1 thread, regularisers off; issue 4's
+// anchors). Measured on 2026-12-18: horse-gallop 10 bones 3.713 against 4.15 (defaults 4.330),
+// horse-collapse 10 3.200 against 3.57 (3.714), cat-poses 15 2.794 against 3.39 (3.471); every
+// one of the eleven rows lands at 0.80-0.92 of Dem Bones' (docs/encoder.md).
+TEST(SkinningData, ClosestFitSettingsBeatDemBonesWhereTheDefaultsDoNot) {
+  struct Row {
+    const char* dataset;
+    int bones;
+    double dem_bones_erms;
+  };
+  for (const Row& row : {Row{"horse-gallop", 10, 4.15}, Row{"horse-collapse", 10, 3.57}, Row{"cat-poses", 15, 3.39}}) {
+    OSSIFY_REQUIRE_DATA(dir, row.dataset, true);
+    auto a = load_mesh_animation(dir);
+    ASSERT_TRUE(a) << a.message();
+    EncodeOptions o;
+    o.bones = row.bones;
+    o.thorough_refine = true;
+    o.reseed_rounds = 4;
+    auto r = encode(*a, o);
+    ASSERT_TRUE(r) << r.message();
+    expect_valid_skin(r->rig);
+    std::printf("%s %d bones, --thorough --reseed 4 (%d of %d rounds kept): erms %.4f, Dem Bones %.2f\n", row.dataset, row.bones,
+                r->reseed->rounds_kept, r->reseed->rounds_tried, r->metrics.erms, row.dem_bones_erms);
+    EXPECT_LE(r->metrics.erms, row.dem_bones_erms) << row.dataset << " at " << row.bones << " bones";
+  }
+}
+
 // The refinement ahead of the re-seeding stops early (reseed_after_gain). When no round is kept,
 // it must still end where the refinement alone ends: horse-gallop at 10 bones rejects its round
 // (measured: the restart refines to 56.2 against 54.3 for the rig it would replace), and before
