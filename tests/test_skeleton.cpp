@@ -100,18 +100,19 @@ TEST(SkeletonData, CesiumManRecoversTheTrueTree) {
   double stage = 0;
   const SkeletonComparison c = encode_and_compare(*a, truth, 19, "CesiumMan", &stage);
   EXPECT_GE(c.edge_recovery, 0.8);      // issue 5's floors
-  EXPECT_LE(c.mean_joint_error, 0.03);  // measured 2.65%
+  EXPECT_LE(c.mean_joint_error, 0.03);  // measured 2.51% (2.66% before the pivot-weighted tree)
   // Against each child's own joint only (the foot bone that took in the toes measured at the
-  // toes), measured 3.91%: a guard, not a target.
+  // toes), measured 3.45% (3.92%): a guard, not a target.
   EXPECT_LE(c.strict_mean_joint_error, 0.042);
   EXPECT_LT(stage, 0.5);
 }
 
 TEST(SkeletonData, FoxEveryClip) {
   OSSIFY_REQUIRE_DATA(path, "gltf-Fox/Fox.glb", false);
-  // Clips exercise different joints. Measured on 2026-12-18: Survey 62% (10 of 16 edges) / 5.6%
+  // Clips exercise different joints. Measured on 2026-12-18: Survey 62% (10 of 16 edges) / 4.7%
   // (the fox mostly stands, so many of its bones barely move and their joints are ill-determined),
-  // Walk 94% / 1.8%, Run 94% / 1.4%; these bounds guard that. Before idle bones were restarted
+  // Walk 94% / 1.4%, Run 94% / 1.3% (5.6%, 1.8% and 1.4% before the pivot-weighted tree); these
+  // bounds guard that. Before idle bones were restarted
   // (EncodeOptions::restart_idle_bones: 7 of Survey's 24 bones and 2 of Walk's carried less than
   // a vertex's weight), Survey was 47% (7 of 15) / 8.2% at erms 0.065 (now 0.021) and Walk 93% /
   // 2.8% at 0.239 (now 0.161). Survey measured 60% / 6.4% while the locality rounds stopped at 8
@@ -255,10 +256,11 @@ TEST(SkeletonData, CheburashkaElevenBoneTree) {
   const auto truth = read_cheburashka_truth(dir, a->vertex_count());
   ASSERT_EQ(truth.bone_count, 11u);
   const SkeletonComparison c = encode_and_compare(*a, truth, 11, "cheburashka");
-  // Measured 4 of 7 contracted edges and 5.6% (6.4% against each child's own joint): the
-  // clustering finds 8 of the 11 true bones (issue 3), so the whole tree is not reached.
-  EXPECT_GE(c.edge_recovery, 0.55);
-  EXPECT_LE(c.mean_joint_error, 0.06);
+  // Measured 5 of 7 contracted edges and 4.9% (5.5% against each child's own joint) since the
+  // tree weighs shared skin by the pivot mismatch (4 of 7, 5.6% and 6.4% before): the clustering
+  // finds 8 of the 11 true bones (issue 3), so the whole tree is not reached.
+  EXPECT_GE(c.edge_recovery, 0.7);
+  EXPECT_LE(c.mean_joint_error, 0.055);
 }
 
 }  // namespace

@@ -889,6 +889,74 @@ TEST(Skeleton, StarOfFourLimbsIsRecovered) {
   }
 }
 
+// A torso (bone 0), a head (1) that turns about the neck, and an arm (2) that turns about the
+// shoulder, both relative to the torso. The arm shares more skin with the head (6 blended vertices,
+// α sum 3) than with the torso (1 vertex, 0.5), as CesiumMan's arms do with its neck bone, so a
+// tree over shared weight alone hangs the arm from the head. The arm's motion against the torso
+// is a turn about one point and against the head is not, so it must hang from the torso.
+TEST(Skeleton, ParentIsTheBoneItTurnsAbout) {
+  struct Vertex {
+    float x, y;
+    uint16_t a, b;  // two bones with half the weight each, or a == b for one bone
+  };
+  const std::vector<Vertex> verts = {
+      {-0.5f, -0.5f, 0, 0}, {0.5f, -0.5f, 0, 0}, {0.5f, 0.5f, 0, 0}, {-0.5f, 0.5f, 0, 0},    // torso
+      {-0.2f, 1.0f, 0, 1}, {0.0f, 1.0f, 0, 1}, {0.2f, 1.0f, 0, 1},                          // neck
+      {-0.5f, 1.5f, 1, 1}, {0.5f, 1.5f, 1, 1}, {0.5f, 2.5f, 1, 1}, {-0.5f, 2.5f, 1, 1},      // head
+      {0.9f, 1.2f, 1, 2}, {1.0f, 1.3f, 1, 2}, {1.1f, 1.4f, 1, 2}, {0.9f, 1.4f, 1, 2},       // arm and head
+      {1.0f, 1.5f, 1, 2}, {1.1f, 1.2f, 1, 2},                                               //
+      {0.8f, 0.8f, 0, 2},                                                                   // arm and torso
+      {1.5f, 0.5f, 2, 2}, {2.5f, 0.5f, 2, 2}, {2.5f, 1.5f, 2, 2}, {1.5f, 1.5f, 2, 2}};     // arm
+  const size_t V = verts.size(), J = 3, F = 8;
+  MeshAnimation a;
+  SkinWeights skin;
+  skin.bones.assign(4 * V, 0);
+  skin.weights.assign(4 * V, 0.0);
+  for (size_t i = 0; i < V; ++i) {
+    a.rest.insert(a.rest.end(), {verts[i].x, verts[i].y, 0.0f});
+    skin.bones[4 * i] = verts[i].a, skin.bones[4 * i + 1] = verts[i].b;
+    skin.weights[4 * i] = verts[i].a == verts[i].b ? 1.0 : 0.5;
+    skin.weights[4 * i + 1] = verts[i].a == verts[i].b ? 0.0 : 0.5;
+  }
+  a.triangles = {0, 1, 2, 0, 2, 3, 7, 8, 9, 7, 9, 10, 18, 19, 20, 18, 20, 21};
+  // Frame k: the torso still, the head turned by θ_k about the x axis through the neck (0, 1, 0),
+  // the arm by φ_k about the z axis through the shoulder (0.8, 0.8, 0).
+  std::vector<RigidTransform> tr(F * J);
+  auto about = [](const Eigen::Quaterniond& q, const Eigen::Vector3d& pivot) {
+    RigidTransform t;
+    t.quat = {q.w(), q.x(), q.y(), q.z()};
+    const Eigen::Vector3d shift = pivot - q * pivot;
+    t.translation = {shift.x(), shift.y(), shift.z()};
+    return t;
+  };
+  for (size_t k = 0; k < F; ++k) {
+    const double theta = 0.6 * std::sin(0.9 * double(k)), phi = 0.8 * std::sin(1.7 * double(k) + 0.5);
+    tr[k * J + 1] = about(Eigen::Quaterniond(Eigen::AngleAxisd(theta, Eigen::Vector3d::UnitX())), {0, 1, 0});
+    tr[k * J + 2] = about(Eigen::Quaterniond(Eigen::AngleAxisd(phi, Eigen::Vector3d::UnitZ())), {0.8, 0.8, 0});
+  }
+  a.frames.assign(F * V * 3, 0.0f);
+  for (size_t k = 0; k < F; ++k)
+    for (size_t i = 0; i < V; ++i)
+      for (int s = 0; s < 2; ++s) {
+        const RigidTransform& t = tr[k * J + skin.bones[4 * i + size_t(s)]];
+        const Eigen::Quaterniond q(t.quat[0], t.quat[1], t.quat[2], t.quat[3]);
+        const Eigen::Vector3d y = q * Eigen::Vector3d(a.rest[3 * i], a.rest[3 * i + 1], 0.0) +
+                                  Eigen::Vector3d(t.translation[0], t.translation[1], t.translation[2]);
+        for (int c = 0; c < 3; ++c) a.frames[(k * V + i) * 3 + size_t(c)] += float(skin.weights[4 * i + size_t(s)] * y(c));
+      }
+  const double diag = bounding_box_diagonal(a.rest);
+  EXPECT_LT(pivot_mismatch(tr, J, 0, 2, {0.8, 0.8, 0}, 0.03), 1e-9 * diag);
+  EXPECT_GT(pivot_mismatch(tr, J, 1, 2, {1.0, 1.3, 0}, 0.03), 0.01 * diag);
+  const Skeleton s = build_skeleton(a, skin, J, tr);
+  std::set<std::pair<int, int>> edges;
+  for (size_t j = 0; j < J; ++j)
+    if (s.parents[j] >= 0) edges.insert({std::min(int(j), s.parents[j]), std::max(int(j), s.parents[j])});
+  EXPECT_EQ(edges, (std::set<std::pair<int, int>>{{0, 1}, {0, 2}})) << "the arm hangs from the head";
+  // The arm's joint is the shoulder it turns about.
+  const double* q = &s.joints[3 * 2];
+  EXPECT_LT(std::hypot(q[0] - 0.8, q[1] - 0.8, q[2]), 1e-6 * diag);
+}
+
 TEST(RigPose, LocalToGlobalReproducesGlobalTransforms) {
   std::mt19937 rng(9);
   std::uniform_real_distribution<double> u(-1, 1);

@@ -2,6 +2,7 @@
 
 #include <Eigen/Dense>
 #include <algorithm>
+#include <cmath>
 #include <numeric>
 
 #include "transform_math.h"
@@ -45,6 +46,73 @@ std::array<double, 3> solve_joint(const std::vector<RigidTransform>& tr, size_t 
   return {q(0), q(1), q(2)};
 }
 
+double pivot_mismatch(const std::vector<RigidTransform>& tr, size_t J, uint32_t a, uint32_t b, const std::array<double, 3>& prior,
+                      double reg) {
+  const size_t F = J > 0 ? tr.size() / J : 0;
+  if (F == 0) return 0;
+  const std::array<double, 3> q = solve_joint(tr, J, a, b, prior, reg);
+  double sum = 0;
+  for (size_t k = 0; k < F; ++k) {
+    double Ra[9], Rb[9];
+    detail::rotation_matrix(tr[k * J + a], Ra);
+    detail::rotation_matrix(tr[k * J + b], Rb);
+    for (int r = 0; r < 3; ++r) {
+      double d = tr[k * J + a].translation[size_t(r)] - tr[k * J + b].translation[size_t(r)];
+      for (int c = 0; c < 3; ++c) d += (Ra[3 * r + c] - Rb[3 * r + c]) * q[size_t(c)];
+      sum += d * d;
+    }
+  }
+  return std::sqrt(sum / double(F));
+}
+
+namespace {
+
+// A pivot mismatch below this fraction of the rest diagonal counts as this much: bones that barely
+// move against each other match at any point, and the shared weight then decides among them.
+// With the floor at 1e-3, measured on 2026-12-18 (default rigs; true edges, joint error against
+// the plain weights): CesiumMan 9 of 11, 2.51% against 2.66%; Fox Survey 10 of 16, 4.65% against
+// 5.59%; Walk 15 of 16, 1.40% against 1.83%; Run 15 of 16, 1.34% against 1.35%; cheburashka 5 of
+// 7 against 4, 4.87% against 5.55%.
+constexpr double kPivotMismatchFloor = 1e-3;
+
+// Per pair of bones that share a vertex (key min·J + max, sorted): Σ_i min(w_ia, w_ib) and that
+// weighting of the rest positions, the prior ĉ of the pair's joint.
+struct PairPrior {
+  uint64_t key;
+  double weight;
+  double sum[3];
+};
+std::vector<PairPrior> shared_vertex_priors(const MeshAnimation& a, const SkinWeights& skin, size_t J) {
+  std::vector<PairPrior> all;
+  const size_t V = a.vertex_count();
+  for (size_t i = 0; i < V; ++i)
+    for (int x = 0; x < 4; ++x)
+      for (int y = x + 1; y < 4; ++y) {
+        const double wx = skin.weights[4 * i + size_t(x)], wy = skin.weights[4 * i + size_t(y)];
+        const uint32_t bx = skin.bones[4 * i + size_t(x)], by = skin.bones[4 * i + size_t(y)];
+        if (!(wx > 0) || !(wy > 0) || bx == by) continue;
+        const double w = std::min(wx, wy);
+        PairPrior p{uint64_t(std::min(bx, by)) * J + std::max(bx, by), w, {}};
+        for (int c = 0; c < 3; ++c) p.sum[c] = w * a.rest[3 * i + size_t(c)];
+        all.push_back(p);
+      }
+  // A stable sort, so that each pair sums its vertices in index order.
+  std::stable_sort(all.begin(), all.end(), [](const PairPrior& p, const PairPrior& q) { return p.key < q.key; });
+  std::vector<PairPrior> out;
+  for (const PairPrior& p : all) {
+    if (out.empty() || out.back().key != p.key) {
+      out.push_back(p);
+      continue;
+    }
+    out.back().weight += p.weight;
+    for (int c = 0; c < 3; ++c) out.back().sum[c] += p.sum[c];
+  }
+  return out;
+}
+
+
+}  // namespace
+
 Skeleton build_skeleton(const MeshAnimation& a, const SkinWeights& skin, size_t J, const std::vector<RigidTransform>& tr,
                         const SkeletonOptions& o) {
   const size_t V = a.vertex_count();
@@ -77,12 +145,30 @@ Skeleton build_skeleton(const MeshAnimation& a, const SkinWeights& skin, size_t 
       edge[size_t(std::min(m, j)) * J + std::max(m, j)] += w;
     }
   }
+  // Beyond the paper: a shared edge's weight is divided by how far its two bones' motions are from
+  // turning about one point (pivot_mismatch at the joint they would get), so that of the bones a
+  // part shares skin with, it hangs from the one it articulates against. On CesiumMan the arms
+  // share more skin with the neck and head bone than with the torso, but turn about the shoulders
+  // relative to the torso (tests/test_skinning.cpp, Skeleton.ParentIsTheBoneItTurnsAbout).
+  const std::vector<PairPrior> priors = shared_vertex_priors(a, skin, J);
+  const double diag = bounding_box_diagonal(a.rest);
+  auto prior_of = [&](uint32_t x, uint32_t y) {
+    const uint64_t key = uint64_t(std::min(x, y)) * J + std::max(x, y);
+    auto it = std::lower_bound(priors.begin(), priors.end(), key, [](const PairPrior& p, uint64_t k) { return p.key < k; });
+    std::array<double, 3> c{};
+    if (it != priors.end() && it->key == key && it->weight > 0)
+      for (int d = 0; d < 3; ++d) c[size_t(d)] = it->sum[d] / it->weight;
+    else
+      for (int d = 0; d < 3; ++d) c[size_t(d)] = 0.5 * (centroid[x][size_t(d)] + centroid[y][size_t(d)]);
+    return c;
+  };
   struct E { double w; uint32_t x, y; bool shared; };
   std::vector<E> edges;
   for (uint32_t x = 0; x < J; ++x)
     for (uint32_t y = x + 1; y < J; ++y) {
       if (edge[x * J + y] > 0) {
-        edges.push_back({edge[x * J + y], x, y, true});
+        const double m = diag > 0 ? pivot_mismatch(tr, J, x, y, prior_of(x, y), o.joint_regularization) / diag : 0.0;
+        edges.push_back({edge[x * J + y] / (m * m + kPivotMismatchFloor * kPivotMismatchFloor), x, y, true});
       } else {
         // Bones that share no vertex: a fallback edge, ranked below every shared one, preferring
         // the nearest centroids.
