@@ -163,6 +163,28 @@ TEST(SkeletonData, FoxSurveyRestartsItsIdleBones) {
   EXPECT_LT(restarted->metrics.erms, 0.5 * kept->metrics.erms);
 }
 
+// --reseed on a rig with idle bones: the idle restarts run first, from the finished refinement,
+// and the rounds start from their rig. Taken from the refinement's early stop, the one round went to
+// an idle bone and the clip ended worse than with no re-seeding (erms 0.040 against 0.021, joint
+// error 8.5% against 4.7%); now it ends closer (measured 0.0179) with the same tree (10 of 16).
+TEST(SkeletonData, FoxSurveyReseededAfterItsIdleRestartsFitsNoWorse) {
+  OSSIFY_REQUIRE_DATA(path, "gltf-Fox/Fox.glb", false);
+  auto [plain, reseeded] = encode_fox_clip_twice(path, "0", 24, [](encoder::EncodeOptions& o) { o.reseed_rounds = 1; });
+  ASSERT_TRUE(plain && reseeded);
+  ASSERT_TRUE(plain->idle_restarts && reseeded->idle_restarts && reseeded->reseed);
+  std::printf("Fox Survey, 24 bones: erms %.4f; with one re-seeding round after %d idle restarts: erms %.4f (%d of %d kept)\n",
+              plain->metrics.erms, reseeded->idle_restarts->rounds_kept, reseeded->metrics.erms, reseeded->reseed->rounds_kept,
+              reseeded->reseed->rounds_tried);
+  EXPECT_LE(reseeded->metrics.erms, plain->metrics.erms);
+  // The rounds started from the restarted rig.
+  EXPECT_EQ(reseeded->reseed->squared_error.front(), reseeded->idle_restarts->squared_error.back());
+  auto a = load_fox_clip(path, "0");
+  ASSERT_TRUE(a) << a.message();
+  const SkeletonComparison c = compare_skeletons(reseeded->rig, encoder::true_skeleton_from_reference(a->reference));
+  EXPECT_GE(c.edge_recovery, 0.55);  // FoxEveryClip's floors for this clip
+  EXPECT_LE(c.mean_joint_error, 0.07);
+}
+
 // --attach-joints on the Fox's walk, where attaching by refitted rotations alone twisted bones
 // about joints they do not turn on (erms 3.1) and the joint moves, unbounded, flew joints off by
 // hundreds of diagonals. The attached joints depend on the refined rig to its last bits (changing

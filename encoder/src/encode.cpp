@@ -108,34 +108,57 @@ Status refine_and_reseed(const MeshAnimation& a, size_t J, const EncodeOptions& 
   f.final_sq = f.refine.squared_error.back();
   f.partial = f.refine.stopped_at_error;
   if (f.partial || o.refine_iterations <= 0) return {};
-  if (o.reseed_rounds > 0) {
-    auto re = reseed_fit(a, J, o, o.reseed_rounds, false, f, time.reseed, progress);
-    if (!re) return re.error();
-    f.reseed = std::move(*re);
-    // No round kept: the rig is the refinement stopped at reseed_after_gain. Finish it as the
-    // refinement alone would have, from where it stopped, unless it would have stopped there too.
+  // The refinement stopped at reseed_after_gain: finish it as the refinement alone would have, from
+  // where it stopped, unless it would have stopped there too.
+  auto finish_refinement = [&]() -> Status {
     const RefineOptions plain = refine_options(o);
     const std::vector<double>& e = f.refine.squared_error;
     const double last_gain = e.size() >= 2 && e[e.size() - 2] > 0 ? (e[e.size() - 2] - e.back()) / e[e.size() - 2] : 0.0;
-    if (f.reseed->rounds_kept == 0 && f.refine.resumable && f.refine.iterations < o.refine_iterations &&
-        !(last_gain < plain.min_relative_improvement)) {
-      t = std::chrono::steady_clock::now();
-      RefineOptions rest = plain;
-      rest.max_iterations = o.refine_iterations - f.refine.iterations;
-      auto more = refine_rig(a, f.labels, J, f.transforms, f.skin, rest, progress);
-      if (!more) return more.error();
-      append_refinement(f.refine, *more);
-      time.refine += seconds_since(t);
-      f.final_sq = f.refine.squared_error.back();
-    }
-  }
-  // Last, whatever came before: a re-seeding round can starve a bone too.
-  if (o.restart_idle_bones && !idle_bones(f.skin, J).empty()) {
+    if (!f.refine.resumable || f.refine.iterations >= o.refine_iterations || last_gain < plain.min_relative_improvement) return {};
+    t = std::chrono::steady_clock::now();
+    RefineOptions rest = plain;
+    rest.max_iterations = o.refine_iterations - f.refine.iterations;
+    auto more = refine_rig(a, f.labels, J, f.transforms, f.skin, rest, progress);
+    if (!more) return more.error();
+    append_refinement(f.refine, *more);
+    time.refine += seconds_since(t);
+    f.final_sq = f.refine.squared_error.back();
+    return {};
+  };
+  auto restart_idle = [&]() -> Status {
+    if (!o.restart_idle_bones || idle_bones(f.skin, J).empty()) return {};
     auto re = reseed_fit(a, J, o, kMaxIdleRestarts, true, f, time.idle_restarts, progress);
     if (!re) return re.error();
-    f.idle_restarts = std::move(*re);
+    if (!f.idle_restarts) {
+      f.idle_restarts = std::move(*re);
+      return {};
+    }
+    ReseedReport& into = *f.idle_restarts;  // a second pass, after the re-seeding rounds
+    into.rounds_tried += re->rounds_tried, into.rounds_kept += re->rounds_kept;
+    into.squared_error.insert(into.squared_error.end(), re->squared_error.begin() + 1, re->squared_error.end());
+    into.restarted.insert(into.restarted.end(), re->restarted.begin(), re->restarted.end());
+    return {};
+  };
+  if (o.reseed_rounds > 0 && o.restart_idle_bones && !idle_bones(f.skin, J).empty()) {
+    // Idle bones first get the restarts the defaults give them, from the finished refinement; the
+    // rounds then start from that rig and are judged against it. Rounds taken from the early stop
+    // spent themselves on the idle bones and ended worse than the defaults (Fox Survey 24 bones,
+    // one round: erms 0.040 against 0.021, its joint error 8.5% against 4.7%).
+    if (Status st = finish_refinement(); !st) return st;
+    if (Status st = restart_idle(); !st) return st;
+    auto re = reseed_fit(a, J, o, o.reseed_rounds, false, f, time.reseed, progress);
+    if (!re) return re.error();
+    f.reseed = std::move(*re);
+  } else if (o.reseed_rounds > 0) {
+    auto re = reseed_fit(a, J, o, o.reseed_rounds, false, f, time.reseed, progress);
+    if (!re) return re.error();
+    f.reseed = std::move(*re);
+    // No round kept: the rig is the refinement stopped at reseed_after_gain.
+    if (f.reseed->rounds_kept == 0)
+      if (Status st = finish_refinement(); !st) return st;
   }
-  return {};
+  // Last, whatever came before: a re-seeding round can starve a bone too.
+  return restart_idle();
 }
 
 Result<Fit> fit_bones(const MeshAnimation& a, std::vector<uint32_t> labels, size_t J, std::vector<RigidTransform> transforms,

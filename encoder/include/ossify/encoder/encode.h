@@ -44,8 +44,9 @@ struct EncodeOptions {
   bool thorough_refine = false;  // RefineOptions::thorough
   // After refining, this many rounds of reseed_bones (each a restart of the most redundant bone on
   // the worst-fitted patch, then a short refinement, kept only when it fits better; then a full
-  // refinement). With the bone-count search, every candidate count is re-seeded and judged by its
-  // re-seeded error. None runs with refine_iterations = 0. One round, measured on 2026-12-18
+  // refinement). A rig with idle bones gets its idle restarts (restart_idle_bones) first, from the
+  // finished refinement, and the rounds start from that. With the bone-count search, every
+  // candidate count is re-seeded and judged by its re-seeded error. None runs with refine_iterations = 0. One round, measured on 2026-12-18
   // (docs/encoder.md, before the growing polish): horse-gallop 30 bones erms 1.040 -> 0.910 in about
   // the same time, since the refinement before it stops at reseed_after_gain; on the eleven Dem Bones
   // rows of docs/results.md the geometric mean of erms over Dem Bones' goes from 0.961 to 0.917, 9
@@ -69,8 +70,9 @@ struct EncodeOptions {
   bool restart_idle_bones = true;
   // With re-seeding, the refinement before the rounds stops once its relative gain per iteration
   // falls below this, instead of RefineOptions::min_relative_improvement (1e-3): the rounds and the
-  // full refinement after them carry the fit on; when no round is kept, the refinement goes on
-  // from where it stopped, to where it would have ended. Not with thorough_refine or
+  // full refinement after them carry the fit on; when no round is kept, or when the rig has idle
+  // bones to restart first, the refinement goes on from where it stopped, to where it would have
+  // ended. Not with thorough_refine or
   // support_steps, whose loops cannot be resumed exactly. horse-gallop 30 bones with one round: 11 + 10 + 8
   // iterations and erms 0.910 at 2e-3, against 28 + 10 + 16 and 0.833 at 1e-3, which takes 0.4 s more;
   // the eleven rows 0.917 at 2e-3, 0.915 at 1e-3.
