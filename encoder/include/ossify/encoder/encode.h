@@ -51,10 +51,10 @@ struct EncodeOptions {
   // the same time, since the refinement before it stops at reseed_after_gain; on the eleven Dem Bones
   // rows of docs/results.md the geometric mean of erms over Dem Bones' goes from 0.961 to 0.917, 9
   // rows at or below it against 7. Off by default for the skeleton: a restarted bone sits where the
-  // fit was worst, not where an animator puts one (CesiumMan at 19 bones: 10 of 14 true edges and a
-  // mean joint error of 3.1% of the diagonal since idle bones restart after the round (10 of 13
-  // and 3.3% before), against 9 of 11 and 2.7% without re-seeding, below issue 5's floors;
-  // horse-gallop 30 bones with attached joints: a joint leaves its bones' box).
+  // fit was worst, not where an animator puts one (CesiumMan at 19 bones: 12 of 14 true edges and a
+  // mean joint error of 3.02% of the diagonal with the pivot-weighted tree, 10 of 14 and 3.1%
+  // before it, against 9 of 11 and 2.5% without re-seeding; issue 5's floor is 3%;
+  // horse-gallop 30 bones with attached joints: a joint leaves the mesh's box).
   int reseed_rounds = 0;
   // After the refinement (and the re-seeding, if any), a rig with idle bones (weights summing to
   // less than one vertex's: the refinement can starve a bone whose neighbours fit its triangles
