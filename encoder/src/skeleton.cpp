@@ -67,12 +67,12 @@ double pivot_mismatch(const std::vector<RigidTransform>& tr, size_t J, uint32_t 
 
 namespace {
 
-// A pivot mismatch below this fraction of the rest diagonal counts as this much: bones that barely
-// move against each other match at any point, and the shared weight then decides among them.
-// With the floor at 1e-3, measured on 2026-12-18 (default rigs; true edges, joint error against
-// the plain weights): CesiumMan 9 of 11, 2.51% against 2.66%; Fox Survey 10 of 16, 4.65% against
-// 5.59%; Walk 15 of 16, 1.40% against 1.83%; Run 15 of 16, 1.34% against 1.35%; cheburashka 5 of
-// 7 against 4, 4.87% against 5.55%.
+// ε, the floor under the pivot mismatch m (a fraction of the rest diagonal) in a shared edge's
+// weight α / (m² + ε²): bones that barely move against each other match at any point, and their
+// shared skin then decides. Measured on 2026-12-18 with 1e-3 (default rigs; true edges and joint
+// error, against the tree from shared skin alone): CesiumMan 9 of 11, 2.51% against 2.66%; Fox
+// Survey 10 of 16, 4.65% against 5.59%; Walk 15 of 16, 1.40% against 1.83%; Run 15 of 16, 1.34%
+// against 1.35%; cheburashka 5 of 7 against 4, 4.87% against 5.55%.
 constexpr double kPivotMismatchFloor = 1e-3;
 
 // Per pair of bones that share a vertex (key min·J + max, sorted): Σ_i min(w_ia, w_ib) and that
@@ -109,7 +109,6 @@ std::vector<PairPrior> shared_vertex_priors(const MeshAnimation& a, const SkinWe
   }
   return out;
 }
-
 
 }  // namespace
 
@@ -152,14 +151,15 @@ Skeleton build_skeleton(const MeshAnimation& a, const SkinWeights& skin, size_t 
   // relative to the torso (tests/test_skinning.cpp, Skeleton.ParentIsTheBoneItTurnsAbout).
   const std::vector<PairPrior> priors = shared_vertex_priors(a, skin, J);
   const double diag = bounding_box_diagonal(a.rest);
-  auto prior_of = [&](uint32_t x, uint32_t y) {
+  auto shared_prior = [&](uint32_t x, uint32_t y) -> const PairPrior* {
     const uint64_t key = uint64_t(std::min(x, y)) * J + std::max(x, y);
     auto it = std::lower_bound(priors.begin(), priors.end(), key, [](const PairPrior& p, uint64_t k) { return p.key < k; });
+    return it != priors.end() && it->key == key && it->weight > 0 ? &*it : nullptr;
+  };
+  auto prior_of = [&](uint32_t x, uint32_t y) {
     std::array<double, 3> c{};
-    if (it != priors.end() && it->key == key && it->weight > 0)
-      for (int d = 0; d < 3; ++d) c[size_t(d)] = it->sum[d] / it->weight;
-    else
-      for (int d = 0; d < 3; ++d) c[size_t(d)] = 0.5 * (centroid[x][size_t(d)] + centroid[y][size_t(d)]);
+    const PairPrior* sp = shared_prior(x, y);
+    for (int d = 0; d < 3; ++d) c[size_t(d)] = sp ? sp->sum[d] / sp->weight : 0.5 * (centroid[x][size_t(d)] + centroid[y][size_t(d)]);
     return c;
   };
   struct E { double w; uint32_t x, y; bool shared; };
@@ -237,20 +237,8 @@ Skeleton build_skeleton(const MeshAnimation& a, const SkinWeights& skin, size_t 
     }
     const uint32_t p = uint32_t(s.parents[j]);
     std::array<double, 3> prior{0, 0, 0};
-    double wsum = 0;
-    for (size_t i = 0; i < V; ++i) {
-      double wa = 0, wb = 0;
-      for (int k = 0; k < 4; ++k) {
-        if (skin.bones[4 * i + size_t(k)] == j) wa += skin.weights[4 * i + size_t(k)];
-        if (skin.bones[4 * i + size_t(k)] == p) wb += skin.weights[4 * i + size_t(k)];
-      }
-      double w = std::min(wa, wb);
-      if (w <= 0) continue;
-      for (int c = 0; c < 3; ++c) prior[size_t(c)] += w * a.rest[3 * i + size_t(c)];
-      wsum += w;
-    }
-    if (wsum > 0) {
-      for (double& c : prior) c /= wsum;
+    if (const PairPrior* sp = shared_prior(j, p)) {
+      for (int c = 0; c < 3; ++c) prior[size_t(c)] = sp->sum[c] / sp->weight;
     } else {
       // No shared vertex: midway between the closest vertices dominated by each bone.
       double bd = -1;
