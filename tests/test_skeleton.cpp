@@ -176,8 +176,14 @@ TEST(SkeletonData, FoxSurveyReseededAfterItsIdleRestartsFitsNoWorse) {
               plain->metrics.erms, reseeded->idle_restarts->rounds_kept, reseeded->metrics.erms, reseeded->reseed->rounds_kept,
               reseeded->reseed->rounds_tried);
   EXPECT_LE(reseeded->metrics.erms, plain->metrics.erms);
-  // The rounds started from the restarted rig.
-  EXPECT_EQ(reseeded->reseed->squared_error.front(), reseeded->idle_restarts->squared_error.back());
+  // The rounds started from the restarted rig (an error the restarts reached, below where they
+  // began). The round can starve a bone in turn, and the restarts after it take it back: then the
+  // report's errors go on below the round's (measured: 4 restarts, then the round, then 4 more).
+  const std::vector<double>& restarts = reseeded->idle_restarts->squared_error;
+  const double from = reseeded->reseed->squared_error.front();
+  EXPECT_NE(std::find(restarts.begin(), restarts.end(), from), restarts.end());
+  EXPECT_LT(from, restarts.front());
+  EXPECT_LE(restarts.back(), reseeded->reseed->squared_error.back());
   auto a = load_fox_clip(path, "0");
   ASSERT_TRUE(a) << a.message();
   const SkeletonComparison c = compare_skeletons(reseeded->rig, encoder::true_skeleton_from_reference(a->reference));

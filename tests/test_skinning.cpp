@@ -412,7 +412,8 @@ TEST(Skinning, ReseedingRestartsAnIdleBoneFirst) {
   EXPECT_LT(after, 0.5 * before);
 }
 
-// Idle means less weight than one vertex carries, and the lightest comes first.
+// Idle means less weight than one vertex carries (here, where a tenth of an average bone's share
+// is less: V / J = 8 / 5), and the lightest comes first.
 TEST(Skinning, IdleBonesCarryLessThanAVertexLightestFirst) {
   SkinWeights skin;
   // Vertices 0-4 on bone 0; vertex 5 shares bone 0 with bone 3 (0.6) and bone 1 (0.3); bone 2 has
@@ -420,6 +421,18 @@ TEST(Skinning, IdleBonesCarryLessThanAVertexLightestFirst) {
   skin.bones = {0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 3, 1, 0, 4, 0, 0, 0, 4, 0, 0, 0};
   skin.weights = {1, 0, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0, 0.1, 0.6, 0.3, 0, 0.5, 0, 0, 0, 0.5, 0, 0, 0};
   EXPECT_EQ(idle_bones(skin, 5), (std::vector<uint32_t>{2, 1, 3}));
+}
+
+// ... or less than a tenth of an average bone's share where that is more: 100 vertices over 2
+// bones give a bound of 5 vertices' weight, and 3 full vertices are under it.
+TEST(Skinning, IdleBonesCarryLessThanATenthOfAnAverageShare) {
+  SkinWeights skin;
+  skin.bones.assign(400, 0);
+  skin.weights.assign(400, 0.0);
+  for (size_t i = 0; i < 100; ++i) skin.weights[4 * i] = 1, skin.bones[4 * i] = i < 3 ? 1 : 0;
+  EXPECT_EQ(idle_bones(skin, 2), (std::vector<uint32_t>{1}));
+  for (size_t i = 3; i < 6; ++i) skin.bones[4 * i] = 1;  // 6 vertices: over the bound
+  EXPECT_TRUE(idle_bones(skin, 2).empty());
 }
 
 // A round that cannot help leaves the state exactly as it was.
@@ -1184,13 +1197,17 @@ TEST(SkinningData, ClosestFitSettingsBeatDemBonesWhereTheDefaultsDoNot) {
 }
 
 // The refinement ahead of the re-seeding stops early (reseed_after_gain). When no round is kept,
-// it must still end where the refinement alone ends: horse-gallop at 10 bones rejects its round
-// (measured: the restart refines to 56.2 against 54.3 for the rig it would replace), and before
-// this was handled it stayed at the early stop, erms 4.595 against 4.444.
+// it must still end where the refinement alone ends: horse-collapse at 10 bones rejects its round
+// (measured on 2026-12-18: the restart refines to 125.9 against 112.0 for the rig it would
+// replace). Before this was handled, horse-gallop at 10 bones, which rejected its round then,
+// stayed at the early stop, erms 4.595 against 4.444.
 TEST(SkinningData, RejectedReseedingEndsWhereTheRefinementAloneDoes) {
-  OSSIFY_LOAD_HORSE_GALLOP(a);
+  OSSIFY_REQUIRE_DATA(dir, "horse-collapse", true);
+  auto a = load_mesh_animation(dir);
+  ASSERT_TRUE(a) << a.message();
   EncodeOptions o;
   o.bones = 10;
+  o.reseed_rounds = 0;
   auto plain = encode(*a, o);
   o.reseed_rounds = 1;
   auto reseeded = encode(*a, o);
@@ -1616,36 +1633,38 @@ TEST(SkinningData, HorseGallopThoroughReachesOneErms) {
   EXPECT_LE(r->metrics.erms, 1.0);  // issue 4's target (Dem Bones' best: 1.35)
 }
 
-// CesiumMan's one re-seeding round starves another bone (measured: one with no weight left);
-// the idle-bone restart after it takes that bone back (erms 0.370 -> 0.359).
-TEST(SkinningData, ReseedingRoundsThatStarveABoneAreFollowedByItsRestart) {
+// CesiumMan at 19 bones puts 63% of its vertices on the torso bone, and the refinement leaves 4
+// bones with 6.7 to 27.7 vertices' weight of the 172 an average bone carries: parts of no one's,
+// blending at their neighbours' edges. They count as idle (idle_bones: under a tenth of that
+// share) and are restarted on the worst-fitted patches, which fits the man closer. Measured on
+// 2026-12-18 without re-seeding: erms 0.395 -> 0.246 (the skeleton test has the tree).
+TEST(SkinningData, CesiumManRestartsItsLightBones) {
   OSSIFY_REQUIRE_DATA(path, "gltf-CesiumMan/CesiumMan.glb", false);
   auto a = load_mesh_animation(path);
   ASSERT_TRUE(a) << a.message();
-  std::optional<EncodeResult> starved, restarted;
+  std::optional<EncodeResult> kept, restarted;
   for (bool restart : {false, true}) {
     EncodeOptions o;
-    o.bones = 19, o.reseed_rounds = 1, o.restart_idle_bones = restart;
+    o.bones = 19, o.reseed_rounds = 0, o.restart_idle_bones = restart;
     auto r = encode(*a, o);
     ASSERT_TRUE(r) << r.message();
-    (restart ? restarted : starved) = std::move(*r);
+    (restart ? restarted : kept) = std::move(*r);
   }
-  auto idle_count = [](const EncodeResult& r) {
+  auto light = [](const EncodeResult& r) {
     SkinWeights skin;
     skin.bones = r.rig.skin_bones;
     skin.weights.assign(r.rig.skin_weights.begin(), r.rig.skin_weights.end());
     return idle_bones(skin, r.rig.parents.size()).size();
   };
-  std::printf("CesiumMan 19 bones, 1 re-seeding round: %zu idle bones, erms %.4f; restarted: %zu, erms %.4f\n", idle_count(*starved),
-              starved->metrics.erms, idle_count(*restarted), restarted->metrics.erms);
-  ASSERT_TRUE(starved->reseed && restarted->reseed);
-  EXPECT_EQ(starved->reseed->rounds_kept, 1);
-  EXPECT_GT(idle_count(*starved), 0u);
-  EXPECT_FALSE(starved->idle_restarts);
+  std::printf("CesiumMan 19 bones: %zu light bones, erms %.4f; restarted (%d of %d rounds kept): %zu, erms %.4f\n", light(*kept),
+              kept->metrics.erms, restarted->idle_restarts ? restarted->idle_restarts->rounds_kept : 0,
+              restarted->idle_restarts ? restarted->idle_restarts->rounds_tried : 0, light(*restarted), restarted->metrics.erms);
+  EXPECT_GE(light(*kept), 2u);
+  EXPECT_FALSE(kept->idle_restarts);
   ASSERT_TRUE(restarted->idle_restarts);
-  EXPECT_GE(restarted->idle_restarts->rounds_kept, 1);
-  EXPECT_EQ(idle_count(*restarted), 0u);
-  EXPECT_LT(restarted->metrics.erms, starved->metrics.erms);
+  EXPECT_GE(restarted->idle_restarts->rounds_kept, 2);
+  EXPECT_LT(light(*restarted), light(*kept));
+  EXPECT_LT(restarted->metrics.erms, 0.7 * kept->metrics.erms);
 }
 
 TEST(SkinningData, CesiumManIsWeldedAndFitsWell) {

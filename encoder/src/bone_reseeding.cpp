@@ -93,8 +93,17 @@ uint32_t idle_bone(const SkinWeights& skin, size_t J) {
 // were the first case seen (Fox Survey at 20 bones: 2); with this bound, Fox Survey 24 bones had
 // 7 (0 with no weight) and Walk 24 bones 2, and restarting them lowered erms 0.065 -> 0.021 and
 // 0.239 -> 0.161 against 0.051 and 0.239 for the weightless ones only. None of the eleven Dem
-// Bones rows, cheburashka or CesiumMan has one.
+// Bones rows, cheburashka or CesiumMan has one by this bound alone.
 constexpr double kIdleBoneWeight = 1.0;
+
+// ... or less than this fraction of an average bone's share of the vertices (V / J), when that is
+// more. A bone that carries a couple of vertices' weight has no part of its own: it blends at the
+// edge of its neighbours', and its joint, which no motion of its own fixes, lands anywhere.
+// Measured on 2026-12-18, CesiumMan at 19 bones (V / J = 172): 4 bones carried 6.7 to 27.7, and
+// restarting them lowered erms 0.395 -> 0.246, recovered 12 of 14 true edges against 9 of 11, and
+// took the mean joint error from 2.51% to 0.81% of the diagonal; 0.2 and 0.3 gave the same rig.
+// The eleven Dem Bones rows have no bone that light.
+constexpr double kIdleShareFraction = 0.1;
 
 // The bone other than `except` with the most weight over triangle f's three vertices (lowest
 // index on ties); `except` itself when no other bone has any.
@@ -179,9 +188,10 @@ std::vector<uint32_t> idle_bones(const SkinWeights& skin, size_t J) {
   std::vector<double> carried(J, 0);  // Σ_i w_ij
   for (size_t x = 0; x < skin.weights.size(); ++x)
     if (skin.weights[x] > 0) carried[skin.bones[x]] += skin.weights[x];
+  const double bound = std::max(kIdleBoneWeight, kIdleShareFraction * double(skin.weights.size() / 4) / double(std::max<size_t>(J, 1)));
   std::vector<uint32_t> idle;
   for (size_t j = 0; j < J; ++j)
-    if (carried[j] < kIdleBoneWeight) idle.push_back(uint32_t(j));
+    if (carried[j] < bound) idle.push_back(uint32_t(j));
   std::stable_sort(idle.begin(), idle.end(), [&](uint32_t x, uint32_t y) { return carried[x] < carried[y]; });
   return idle;
 }
@@ -234,6 +244,7 @@ Result<ReseedReport> reseed_bones(const MeshAnimation& a, std::vector<uint32_t>&
     };
     RefineOptions trial = o.refine;
     if (o.trial_iterations > 0) trial.max_iterations = std::min(trial.max_iterations, o.trial_iterations);
+    if (o.free_phase_trials && trial.skinning.enforce_locality && !trial.thorough) trial.free_phase_iterations = trial.max_iterations;
     auto rep = refine_rig(a, next_labels, J, next_tr, next_skin, trial, within);
     if (!rep) return rep.error();
     const double next = rep->squared_error.back();

@@ -247,6 +247,8 @@ void move_joints(const MeshAnimation& a, const SkinWeights& skin, AttachedJoints
   // bones (plus 5% of its largest side, as in build_skeleton): where the motion barely fixes a
   // joint, the least squares would otherwise let it fly off at no cost in error.
   std::vector<double> lo(3 * J, 1e300), hi(3 * J, -1e300);
+  double mesh_lo[3], mesh_hi[3];
+  bounding_box(a.rest, mesh_lo, mesh_hi);
   for (size_t i = 0; i < V; ++i)
     for (int u = 0; u < 4; ++u) {
       if (!(skin.weights[4 * i + size_t(u)] > 0)) continue;
@@ -309,12 +311,15 @@ void move_joints(const MeshAnimation& a, const SkinWeights& skin, AttachedJoints
       extent = std::max(extent, box_hi[c] - box_lo[c]);
     }
     bool inside = true;
+    Eigen::Vector3d step = delta;
     for (int c = 0; c < 3; ++c) {
       const double x = s.joints[3 * size_t(b) + size_t(c)] + delta(c);
       if (box_lo[c] <= box_hi[c] && (x < box_lo[c] - 0.05 * extent || x > box_hi[c] + 0.05 * extent)) inside = false;
+      // The mesh's own box bounds every joint, as build_skeleton's do: the step stops at its face.
+      step(c) = std::clamp(x, mesh_lo[c], mesh_hi[c]) - s.joints[3 * size_t(b) + size_t(c)];
     }
     if (!inside) continue;
-    for (int c = 0; c < 3; ++c) s.joints[3 * size_t(b) + size_t(c)] += delta(c);
+    for (int c = 0; c < 3; ++c) s.joints[3 * size_t(b) + size_t(c)] += step(c);
     for (size_t k = 0; k < F; ++k) {
       double Rp[9], Rb[9];
       detail::rotation_matrix(tr[k * J + p], Rp);
@@ -322,7 +327,7 @@ void move_joints(const MeshAnimation& a, const SkinWeights& skin, AttachedJoints
       double d[3];
       for (int r = 0; r < 3; ++r) {
         d[r] = 0;
-        for (int c = 0; c < 3; ++c) d[r] += (Rp[3 * r + c] - Rb[3 * r + c]) * delta(c);
+        for (int c = 0; c < 3; ++c) d[r] += (Rp[3 * r + c] - Rb[3 * r + c]) * step(c);
       }
       for (size_t j = 0; j < J; ++j)
         if (tree.in_subtree(uint32_t(j), b))

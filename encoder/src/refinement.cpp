@@ -452,7 +452,8 @@ Result<RefineReport> refine_rig(const MeshAnimation& a, std::vector<uint32_t>& l
   const bool local = o.skinning.enforce_locality;
   // Every weight step with locality walks the same mesh edges: build them once.
   const MeshEdges edges = local ? mesh_edges(a, threads) : MeshEdges{};
-  if (!local || o.thorough) {
+  const bool free_phase = local && !o.thorough && o.free_phase_iterations > 0;
+  if (!local || o.thorough || free_phase) {
     // Phase 1, without locality: the bones settle where the unconstrained fit wants them.
     SkinningOptions free = o.skinning;
     free.enforce_locality = false;
@@ -461,9 +462,9 @@ Result<RefineReport> refine_rig(const MeshAnimation& a, std::vector<uint32_t>& l
     SkinWeights free_skin = skin;
     double free_error = current;
     report.unconstrained_error.push_back(free_error);
-    auto n = alternate(a, free_labels, J, free_tr, free_skin, free, nullptr, o.max_iterations, o.support_steps, o.min_relative_improvement,
-                       o.thorough, free_error, report.unconstrained_error, progress, 0.0, local ? 0.5 : 1.0,
-                       o.stop_at_error, &report.stopped_at_error, &report.resumable);
+    auto n = alternate(a, free_labels, J, free_tr, free_skin, free, nullptr, free_phase ? o.free_phase_iterations : o.max_iterations,
+                       o.support_steps, o.min_relative_improvement, o.thorough, free_error, report.unconstrained_error, progress,
+                       0.0, local ? 0.5 : 1.0, local ? 0.0 : o.stop_at_error, &report.stopped_at_error, &report.resumable);
     if (!n) return n.error();
     report.unconstrained_iterations = *n;
     if (!local) {
@@ -474,7 +475,14 @@ Result<RefineReport> refine_rig(const MeshAnimation& a, std::vector<uint32_t>& l
       return report;
     }
     // Project onto the locality rule (validate the weights, refit the transforms), and start the
-    // second phase from whichever of that and the input state fits better.
+    // second phase from whichever of that and the input state fits better. The loop without
+    // locality never relabels the triangles, and the rule seeds each bone at its triangles: give
+    // each triangle to the bone that now carries it most first, or a bone that moved in phase 1
+    // loses every weight away from where it started. Measured on 2026-12-18 (the eleven Dem Bones
+    // rows of docs/results.md, `--thorough`): the geometric mean of erms over Dem Bones' 0.889 ->
+    // 0.877, 10 rows at or below it against 9; horse-collapse 10 bones, a re-seeding trial's
+    // projection: squared error 1240 -> 393 (phase 1 ended at 86).
+    free_labels = relabel_triangles(a, free_skin, J, free_labels, threads);
     SkinWeights projected = solve_skin_weights(a, free_labels, J, free_tr, o.skinning, &free_skin, &edges);
     update_transforms(a, projected, J, free_tr, threads);
     const double projected_error = skinning_squared_error(a, projected, free_tr, J, threads);
@@ -485,12 +493,13 @@ Result<RefineReport> refine_rig(const MeshAnimation& a, std::vector<uint32_t>& l
     }
   }
   // Phase 2, with locality inside the loop, so that the transforms adapt to the valid weights.
-  const double from = o.thorough ? 0.5 : 0.0;
+  const double from = o.thorough || free_phase ? 0.5 : 0.0;
   auto n = alternate(a, labels, J, tr, skin, o.skinning, &edges, o.max_iterations, o.support_steps, o.min_relative_improvement, o.thorough, current,
-                     report.squared_error, progress, from, 1.0 - from, o.stop_at_error, &report.stopped_at_error,
-                     &report.resumable);
+                     report.squared_error, progress, from, 1.0 - from, free_phase ? 0.0 : o.stop_at_error,
+                     &report.stopped_at_error, &report.resumable);
   if (!n) return n.error();
   report.iterations = *n;
+  if (free_phase) report.resumable = false;  // another call would run the free phase again
   if (progress) progress("refine", 1.0);
   return report;
 }

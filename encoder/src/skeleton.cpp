@@ -230,6 +230,8 @@ Skeleton build_skeleton(const MeshAnimation& a, const SkinWeights& skin, size_t 
   }
 
   // Joints, with the prior ĉ: the centroid of vertices carrying both bones, weighted by min(α_a, α_b).
+  double mesh_lo[3], mesh_hi[3];
+  bounding_box(a.rest, mesh_lo, mesh_hi);
   for (uint32_t j = 0; j < J; ++j) {
     if (s.parents[j] < 0) {
       for (int c = 0; c < 3; ++c) s.joints[3 * j + size_t(c)] = centroid[j][size_t(c)];
@@ -287,6 +289,10 @@ Skeleton build_skeleton(const MeshAnimation& a, const SkinWeights& skin, size_t 
       ++s.regularized_joints;
     }
     if (!inside(q)) q = prior;
+    // And never outside the mesh's own box: the margin above can reach past it where a bone ends
+    // at the surface (a hoof). Clamped, not regularised, because a flat mesh has a box of zero
+    // thickness, which a joint computed in its plane misses by round-off.
+    for (int c = 0; c < 3; ++c) q[size_t(c)] = std::clamp(q[size_t(c)], mesh_lo[c], mesh_hi[c]);
     for (int c = 0; c < 3; ++c) s.joints[3 * j + size_t(c)] = q[size_t(c)];
   }
   return s;

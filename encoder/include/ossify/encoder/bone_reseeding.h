@@ -26,12 +26,20 @@ struct ReseedOptions {
   // one. With --thorough --reseed 4, 10 kept every Dem Bones row at or below Dem Bones and cut
   // the time by 19-37% on the horse rows (horse-collapse 10: 15.1 -> 9.5 s).
   int trial_iterations = 10;
+  // Each round's refinement first settles without locality (RefineOptions::free_phase_iterations,
+  // trial_iterations of them) when `refine` enforces it and is not thorough. A bone restarted on
+  // a patch can otherwise only creep outwards a ring of vertices per iteration, and the round is
+  // judged before it has reached the part it fits. Measured on 2026-12-18 (the eleven Dem Bones
+  // rows of docs/results.md, geometric mean of erms over Dem Bones', rows at or below it): one
+  // round 0.896 -> 0.869, 9 rows either way; two rounds 0.877 -> 0.830, 10 -> 11 rows. It costs
+  // time: horse-gallop 30 bones with one round, encode() 0.75 -> 0.92 s (erms 0.889 -> 0.854).
+  bool free_phase_trials = true;
   // Restart only idle bones (idle_bones): the rounds end when none is left (or after max_rounds).
   bool idle_only = false;
 };
 
-// The idle bones of `skin`: those whose weights sum to less than one vertex's (Σ_i w_ij < 1),
-// lightest first (ties by index).
+// The idle bones of `skin` (V x 4): those whose weights sum to less than one vertex's or a tenth
+// of an average bone's share (Σ_i w_ij < max(1, 0.1 V / J)), lightest first (ties by index).
 std::vector<uint32_t> idle_bones(const SkinWeights& skin, size_t bone_count);
 
 struct ReseedReport {
@@ -55,7 +63,7 @@ struct ReseedReport {
 //      of earlier rounds that did not help): the V / 2J vertices nearest it breadth-first, fitted
 //      rigidly in every frame (Horn), their triangles labelled with the restarted bone;
 //   3. solves the weights and refines (refine_rig with `options.refine`, at most
-//      `trial_iterations` per phase).
+//      `trial_iterations` per phase, with a free phase when free_phase_trials).
 // A round that does not help is dropped and the next one tries the next patch. After the rounds,
 // if one was kept, a full refinement (`options.refine`) finishes the fit.
 // Deterministic. Errors: cancelled via `progress`.

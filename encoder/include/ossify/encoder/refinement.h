@@ -33,11 +33,17 @@ struct RefineOptions {
   // weights store less well within the 2% quantization budget (61.7:1 against 64.6:1), and Fox
   // Survey and Walk fit worse (erms 0.032 and 0.218 against 0.021 and 0.161), so it is off by default.
   bool thorough = false;
+  // > 0, with locality enforced and not `thorough`: a first phase of at most this many iterations
+  // without locality, as `thorough` has, then the usual loop (no fallback in either). Re-seeding
+  // trials use it (ReseedOptions::free_phase_trials): a bone restarted on a small patch cannot
+  // grow past the vertices that carry it under the locality rule, and one unconstrained phase
+  // lets it reach the part it fits before the rule applies again.
+  int free_phase_iterations = 0;
   double min_relative_improvement = 1e-3;
   // > 0: stop once Σ_k Σ_i ‖v − v′‖² is at or below this, after a full weight step that lowered
   // it, even before the gain falls below min_relative_improvement. The bone-count search asks
   // each count only whether it meets the tolerance, and the error never rises again. Ignored with
-  // `thorough` or support steps, whose loops could not be resumed exactly.
+  // `thorough`, free_phase_iterations or support steps, whose loops could not be resumed exactly.
   double stop_at_error = 0;
   SkinningOptions skinning;
 };

@@ -42,6 +42,10 @@ struct MeshAnimation {
   std::span<float> frame(size_t k) { return {frames.data() + k * rest.size(), rest.size()}; }
 };
 
+// The axis-aligned bounding box of V x 3 positions, into lo and hi (3 each); +inf and −inf for
+// an empty set.
+void bounding_box(std::span<const float> positions, double lo[3], double hi[3]);
+
 // Diagonal of the axis-aligned bounding box of V x 3 positions (0 for an empty set). This is the
 // `d` of the metric definitions in docs/DESIGN.md §4 when given the rest positions.
 double bounding_box_diagonal(std::span<const float> positions);
