@@ -176,7 +176,7 @@ BENCHMARK(BM_ClusterHorseSubdivided)->Unit(benchmark::kMillisecond)->Iterations(
 // below is that size). Counters: each stage's
 // seconds, erms, and the process's peak resident memory so far (so run it alone:
 // --benchmark_filter=BM_EncodeHorse).
-void encode_case(benchmark::State& state, const MeshAnimation& a, int reseed_rounds = 0) {
+void encode_case(benchmark::State& state, const MeshAnimation& a, int reseed_rounds = encoder::EncodeOptions{}.reseed_rounds) {
   encoder::EncodeResult last;
   encoder::EncodeOptions options;
   options.bones = 30;
@@ -196,6 +196,7 @@ void encode_case(benchmark::State& state, const MeshAnimation& a, int reseed_rou
   state.counters["refine_iterations"] = last.refine.iterations;
   state.counters["polish_s"] = last.time.polish;
   if (reseed_rounds > 0) state.counters["reseed_s"] = last.time.reseed;
+  if (last.idle_restarts) state.counters["idle_restarts_s"] = last.time.idle_restarts;
   state.counters["triangles"] = double(a.triangle_count());
   rusage usage{};
   getrusage(RUSAGE_SELF, &usage);
@@ -206,12 +207,13 @@ void BM_EncodeHorseGallop30(benchmark::State& state) {
   if (a) encode_case(state, *a);
 }
 BENCHMARK(BM_EncodeHorseGallop30)->Unit(benchmark::kMillisecond)->Iterations(1)->UseRealTime();
-// With one round of bone re-seeding (--reseed 1): DESIGN.md §8's erms <= 1.0 at 30 bones.
-void BM_EncodeHorseGallop30Reseed1(benchmark::State& state) {
+// Without the default round of bone re-seeding (--reseed 0), for the comparison: the default
+// above is DESIGN.md §8's erms <= 1.0 at 30 bones in under 1 s.
+void BM_EncodeHorseGallop30NoReseed(benchmark::State& state) {
   const MeshAnimation* a = dataset(state, "horse-gallop");
-  if (a) encode_case(state, *a, 1);
+  if (a) encode_case(state, *a, 0);
 }
-BENCHMARK(BM_EncodeHorseGallop30Reseed1)->Unit(benchmark::kMillisecond)->Iterations(1)->UseRealTime();
+BENCHMARK(BM_EncodeHorseGallop30NoReseed)->Unit(benchmark::kMillisecond)->Iterations(1)->UseRealTime();
 void BM_EncodeHorseSubdivided30(benchmark::State& state) {
   const MeshAnimation* a = dataset(state, "horse-gallop");
   if (a) encode_case(state, subdivided(*a));
@@ -224,6 +226,11 @@ void BM_EncodeHorse85kFaces30(benchmark::State& state) {
   if (a) encode_case(state, centroid_split(subdivided(*a), 8800));
 }
 BENCHMARK(BM_EncodeHorse85kFaces30)->Unit(benchmark::kMillisecond)->Iterations(1)->UseRealTime();
+void BM_EncodeHorse85kFaces30NoReseed(benchmark::State& state) {
+  const MeshAnimation* a = dataset(state, "horse-gallop");
+  if (a) encode_case(state, centroid_split(subdivided(*a), 8800), 0);
+}
+BENCHMARK(BM_EncodeHorse85kFaces30NoReseed)->Unit(benchmark::kMillisecond)->Iterations(1)->UseRealTime();
 
 void BM_ClusterHorseGallop29(benchmark::State& s) { cluster_dataset(s, "horse-gallop", 29); }
 void BM_ClusterCat24(benchmark::State& s) { cluster_dataset(s, "cat-poses", 24); }

@@ -226,7 +226,7 @@ TEST(Cli, EncodeWritesARigThatInfoDescribes) {
   EXPECT_NE(r.out.find("\"file_bytes\":"), std::string::npos) << r.out;
   EXPECT_NE(r.out.find("\"raw_bytes\":168"), std::string::npos) << r.out;  // 12·3·4 + 12·2
   EXPECT_NE(r.out.find("\"write\":"), std::string::npos) << r.out;
-  EXPECT_EQ(r.out.find("\"reseed_rounds_tried\""), std::string::npos) << r.out;  // off by default
+  EXPECT_NE(r.out.find("\"reseed_rounds_tried\":"), std::string::npos) << r.out;  // one round by default
   ASSERT_TRUE(std::filesystem::exists(dir / "tiny.oss"));
 
   r = run_cli("info " + q(dir / "tiny.oss") + " --json");

@@ -25,15 +25,18 @@ Result<MeshAnimation> load_fox_clip(const std::string& path, const char* clip) {
   return load_mesh_animation(path, lo);
 }
 
-// One Fox clip encoded at `bones` bones twice: with the defaults, then with `change` applied.
+// One Fox clip encoded at `bones` bones twice: with the defaults (but `reseed_rounds`), then with
+// `change` applied.
 template <class Change>
 std::pair<Result<encoder::EncodeResult>, Result<encoder::EncodeResult>> encode_fox_clip_twice(const std::string& path,
                                                                                              const char* clip, int bones,
-                                                                                             Change change) {
+                                                                                             Change change,
+                                                                                             int reseed_rounds = encoder::EncodeOptions{}.reseed_rounds) {
   auto a = load_fox_clip(path, clip);
   if (!a) return {a.error(), a.error()};
   encoder::EncodeOptions o;
   o.bones = bones;
+  o.reseed_rounds = reseed_rounds;
   auto first = encoder::encode(*a, o);
   change(o);
   return {std::move(first), encoder::encode(*a, o)};
@@ -141,7 +144,8 @@ TEST(SkeletonData, FoxEveryClip) {
 // which fits the clip closer (erms 0.080 -> 0.024), and every bone of the rig carries weight.
 TEST(SkeletonData, FoxSurveyRestartsItsIdleBones) {
   OSSIFY_REQUIRE_DATA(path, "gltf-Fox/Fox.glb", false);
-  auto [restarted, kept] = encode_fox_clip_twice(path, "0", 20, [](encoder::EncodeOptions& o) { o.restart_idle_bones = false; });
+  // Without re-seeding, whose rounds would restart the idle bones too.
+  auto [restarted, kept] = encode_fox_clip_twice(path, "0", 20, [](encoder::EncodeOptions& o) { o.restart_idle_bones = false; }, 0);
   ASSERT_TRUE(kept && restarted);
   auto idle = [](const Rig& rig) {
     std::vector<char> carried(rig.parents.size(), 0);
@@ -169,7 +173,7 @@ TEST(SkeletonData, FoxSurveyRestartsItsIdleBones) {
 // error 8.5% against 4.7%); now it ends closer (measured 0.0179) with the same tree (10 of 16).
 TEST(SkeletonData, FoxSurveyReseededAfterItsIdleRestartsFitsNoWorse) {
   OSSIFY_REQUIRE_DATA(path, "gltf-Fox/Fox.glb", false);
-  auto [plain, reseeded] = encode_fox_clip_twice(path, "0", 24, [](encoder::EncodeOptions& o) { o.reseed_rounds = 1; });
+  auto [plain, reseeded] = encode_fox_clip_twice(path, "0", 24, [](encoder::EncodeOptions& o) { o.reseed_rounds = 1; }, 0);
   ASSERT_TRUE(plain && reseeded);
   ASSERT_TRUE(plain->idle_restarts && reseeded->idle_restarts && reseeded->reseed);
   std::printf("Fox Survey, 24 bones: erms %.4f; with one re-seeding round after %d idle restarts: erms %.4f (%d of %d kept)\n",

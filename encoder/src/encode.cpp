@@ -355,7 +355,8 @@ Result<EncodeResult> encode(const MeshAnimation& input, const EncodeOptions& o, 
   {
     char settings[256], extra[128] = "";
     if (o.support_steps > 0) std::snprintf(extra, sizeof extra, " support_steps=%d", o.support_steps);
-    if (o.reseed_rounds > 0) std::snprintf(extra + std::strlen(extra), sizeof extra - std::strlen(extra), " reseed=%d", o.reseed_rounds);
+    if (o.reseed_rounds != EncodeOptions{}.reseed_rounds)
+      std::snprintf(extra + std::strlen(extra), sizeof extra - std::strlen(extra), " reseed=%d", o.reseed_rounds);
     if (o.polish_iterations != EncodeOptions{}.polish_iterations)
       std::snprintf(extra + std::strlen(extra), sizeof extra - std::strlen(extra), " polish=%d", o.polish_iterations);
     if (!o.polish_growth) std::snprintf(extra + std::strlen(extra), sizeof extra - std::strlen(extra), " polish-keep-bones");

@@ -43,19 +43,18 @@ struct EncodeOptions {
   bool enforce_locality = true;
   bool thorough_refine = false;  // RefineOptions::thorough
   // After refining, this many rounds of reseed_bones (each a restart of the most redundant bone on
-  // the worst-fitted patch, then a short refinement, kept only when it fits better; then a full
-  // refinement). A rig with idle bones gets its idle restarts (restart_idle_bones) first, from the
-  // finished refinement, and the rounds start from that. With the bone-count search, every
-  // candidate count is re-seeded and judged by its re-seeded error. None runs with refine_iterations = 0. One round, measured on 2026-12-18
-  // (docs/encoder.md, before the growing polish): horse-gallop 30 bones erms 1.040 -> 0.910 in about
-  // the same time, since the refinement before it stops at reseed_after_gain; on the eleven Dem Bones
-  // rows of docs/results.md the geometric mean of erms over Dem Bones' goes from 0.961 to 0.917, 9
-  // rows at or below it against 7. Off by default for the skeleton: a restarted bone sits where the
-  // fit was worst, not where an animator puts one (CesiumMan at 19 bones: 12 of 14 true edges and a
-  // mean joint error of 3.02% of the diagonal with the pivot-weighted tree, 10 of 14 and 3.1%
-  // before it, against 9 of 11 and 2.5% without re-seeding; issue 5's floor is 3%;
-  // horse-gallop 30 bones with attached joints: a joint leaves the mesh's box).
-  int reseed_rounds = 0;
+  // the worst-fitted patch, then a short refinement that first settles without locality, kept only
+  // when it fits better; then a full refinement). A rig with idle bones gets its idle restarts
+  // (restart_idle_bones) first, from the finished refinement, and the rounds start from that. With
+  // the bone-count search, every candidate count is re-seeded and judged by its re-seeded error.
+  // None runs with refine_iterations = 0. One round by default, measured on 2026-12-18
+  // (docs/encoder.md): horse-gallop 30 bones erms 1.007 -> 0.854, encode() 0.81 -> 0.92 s (issue
+  // 4's target: 1.0 in 1 s); on the eleven Dem Bones rows of docs/results.md the geometric mean
+  // of erms over Dem Bones' goes from 0.937 to 0.869, 9 rows at or below it against 8; CesiumMan
+  // 19 bones 0.246 -> 0.081, with 13 of 15 true edges and a mean joint error of 0.63% of the
+  // diagonal (12 of 14 and 0.81% without). Two rounds put all eleven rows at or below Dem Bones
+  // (0.830), but horse-gallop 30 bones then takes 1.2 s. 0 turns it off (CLI: --reseed 0).
+  int reseed_rounds = 1;
   // After the refinement (and the re-seeding, if any), a rig with idle bones (weights summing to
   // less than one vertex's: the refinement can starve a bone whose neighbours fit its triangles
   // better) restarts them,
@@ -65,8 +64,9 @@ struct EncodeOptions {
   // Fox (erms, then the skeleton against the true one): Survey 24 bones 0.065 -> 0.021, true edges
   // 47% -> 62%, mean joint error 8.2% -> 5.6%; Walk 24 bones 0.239 -> 0.161, 93% -> 94%, 2.8% ->
   // 1.8%; Survey 20 bones 0.080 -> 0.024; Run 24 bones unchanged (4 rounds, none kept, +0.2 s).
-  // None of the eleven Dem Bones rows, cheburashka or CesiumMan has an idle bone. CLI:
-  // --keep-idle-bones.
+  // Since idle also means under a tenth of an average bone's share (idle_bones), CesiumMan at 19
+  // bones restarts 4 light bones: erms 0.395 -> 0.246 without re-seeding. None of the eleven Dem
+  // Bones rows or cheburashka has an idle bone. CLI: --keep-idle-bones.
   bool restart_idle_bones = true;
   // With re-seeding, the refinement before the rounds stops once its relative gain per iteration
   // falls below this, instead of RefineOptions::min_relative_improvement (1e-3): the rounds and the
