@@ -103,19 +103,24 @@ TEST(SkeletonData, CesiumManRecoversTheTrueTree) {
   double stage = 0;
   const SkeletonComparison c = encode_and_compare(*a, truth, 19, "CesiumMan", &stage);
   EXPECT_GE(c.edge_recovery, 0.8);      // issue 5's floors
-  EXPECT_LE(c.mean_joint_error, 0.03);  // measured 2.51% (2.66% before the pivot-weighted tree)
+  EXPECT_LE(c.mean_joint_error, 0.03);
+  // Measured on 2026-12-18 with the default round of re-seeding and the light bones restarted:
+  // 13 of 15 edges, 0.63% (12 of 14 and 0.81% without re-seeding; 9 of 11 and 2.51% before light
+  // bones were restarted; 2.66% before the pivot-weighted tree). A guard under the floor:
+  EXPECT_LE(c.mean_joint_error, 0.015);
   // Against each child's own joint only (the foot bone that took in the toes measured at the
-  // toes), measured 3.45% (3.92%): a guard, not a target.
-  EXPECT_LE(c.strict_mean_joint_error, 0.042);
+  // toes), measured 1.05% (3.45% before the light bones' restarts): a guard, not a target.
+  EXPECT_LE(c.strict_mean_joint_error, 0.025);
   EXPECT_LT(stage, 0.5);
 }
 
 TEST(SkeletonData, FoxEveryClip) {
   OSSIFY_REQUIRE_DATA(path, "gltf-Fox/Fox.glb", false);
-  // Clips exercise different joints. Measured on 2026-12-18: Survey 62% (10 of 16 edges) / 4.7%
-  // (the fox mostly stands, so many of its bones barely move and their joints are ill-determined),
-  // Walk 94% / 1.4%, Run 94% / 1.3% (5.6%, 1.8% and 1.4% before the pivot-weighted tree); these
-  // bounds guard that. Before idle bones were restarted
+  // Clips exercise different joints. Measured on 2026-12-18, with the default round of
+  // re-seeding: Survey 64% (9 of 14 edges) / 3.4% at erms 0.012 (the fox mostly stands, so many
+  // of its bones barely move and their joints are ill-determined), Walk 94% / 1.4%, Run 94% /
+  // 1.3%. Without re-seeding, before its trials settled without locality: Survey 62% (10 of 16) /
+  // 4.7% at 0.021 (5.6%, 1.8% and 1.4% before the pivot-weighted tree); these bounds guard that. Before idle bones were restarted
   // (EncodeOptions::restart_idle_bones: 7 of Survey's 24 bones and 2 of Walk's carried less than
   // a vertex's weight), Survey was 47% (7 of 15) / 8.2% at erms 0.065 (now 0.021) and Walk 93% /
   // 2.8% at 0.239 (now 0.161). Survey measured 60% / 6.4% while the locality rounds stopped at 8
@@ -170,7 +175,8 @@ TEST(SkeletonData, FoxSurveyRestartsItsIdleBones) {
 // --reseed on a rig with idle bones: the idle restarts run first, from the finished refinement,
 // and the rounds start from their rig. Taken from the refinement's early stop, the one round went to
 // an idle bone and the clip ended worse than with no re-seeding (erms 0.040 against 0.021, joint
-// error 8.5% against 4.7%); now it ends closer (measured 0.0179) with the same tree (10 of 16).
+// error 8.5% against 4.7%); now it ends closer (measured 0.0120 against 0.0148 since the trials
+// settle without locality; 0.0179 against 0.0212 before).
 TEST(SkeletonData, FoxSurveyReseededAfterItsIdleRestartsFitsNoWorse) {
   OSSIFY_REQUIRE_DATA(path, "gltf-Fox/Fox.glb", false);
   auto [plain, reseeded] = encode_fox_clip_twice(path, "0", 24, [](encoder::EncodeOptions& o) { o.reseed_rounds = 1; }, 0);
@@ -288,9 +294,10 @@ TEST(SkeletonData, CheburashkaElevenBoneTree) {
   const auto truth = read_cheburashka_truth(dir, a->vertex_count());
   ASSERT_EQ(truth.bone_count, 11u);
   const SkeletonComparison c = encode_and_compare(*a, truth, 11, "cheburashka");
-  // Measured 5 of 7 contracted edges and 4.9% (5.5% against each child's own joint) since the
-  // tree weighs shared skin by the pivot mismatch (4 of 7, 5.6% and 6.4% before): the clustering
-  // finds 8 of the 11 true bones (issue 3), so the whole tree is not reached.
+  // Measured 6 of 7 contracted edges and 3.3% (3.8% against each child's own joint) with the
+  // default round of re-seeding; 5 of 7 and 4.9% (5.5%) without it, since the tree weighs shared
+  // skin by the pivot mismatch (4 of 7, 5.6% and 6.4% before): the clustering finds 8 of the 11
+  // true bones (issue 3), so the whole tree is not reached.
   EXPECT_GE(c.edge_recovery, 0.7);
   EXPECT_LE(c.mean_joint_error, 0.055);
 }

@@ -1152,45 +1152,31 @@ TEST(SkinningData, CheburashkaFromItsTrueBonesRecoversTheTrueWeights) {
   auto var = load_mesh_animation(var##_dir);                \
   ASSERT_TRUE(var) << var.message()
 
-// One round of re-seeding takes horse-gallop at 30 bones under issue 4's erms target. Measured:
-// erms 0.910 as fitted, polished (without re-seeding 1.040); 0.836 before the refinement ahead of
-// the round stopped at EncodeOptions::reseed_after_gain.
-TEST(SkinningData, HorseGallopReseededReachesOneErms) {
-  OSSIFY_LOAD_HORSE_GALLOP(a);
-  EncodeOptions o;
-  o.bones = 30;
-  o.reseed_rounds = 1;
-  auto r = encode(*a, o);
-  ASSERT_TRUE(r) << r.message();
-  expect_valid_skin(r->rig);
-  std::printf("horse-gallop 30 bones, 1 re-seeding round (%d kept): erms %.4f\n", r->reseed->rounds_kept, r->metrics.erms);
-  EXPECT_EQ(r->reseed->rounds_kept, 1);
-  EXPECT_LE(r->metrics.erms, 1.0);
-}
-
-// The closest-fit settings (the thorough schedule and 4 re-seeding rounds) on the three Dem Bones
-// rows that the defaults leave above Dem Bones' error (1 thread, regularisers off; issue 4's
-// anchors). Measured on 2026-12-18: horse-gallop 10 bones 3.713 against 4.15 (defaults 4.330),
-// horse-collapse 10 3.200 against 3.57 (3.714), cat-poses 15 2.794 against 3.39 (3.471); every
-// one of the eleven rows lands at 0.80-0.92 of Dem Bones' (docs/encoder.md).
-TEST(SkinningData, ClosestFitSettingsBeatDemBonesWhereTheDefaultsDoNot) {
+// Two re-seeding rounds on all eleven Dem Bones rows (issue 4's anchors: Dem Bones 1 thread,
+// regularisers off): every one at or below Dem Bones' error. Measured on 2026-12-18: 0.56-0.99 of
+// it, geometric mean 0.830, in 0.34-2.1 s per row against Dem Bones' 9.3-18.9 s; the default
+// (one round) leaves horse-gallop 10 bones at 1.021 and horse-collapse 10 at 1.040.
+TEST(SkinningData, TwoReseedingRoundsBeatDemBonesOnEveryRow) {
   struct Row {
     const char* dataset;
     int bones;
     double dem_bones_erms;
   };
-  for (const Row& row : {Row{"horse-gallop", 10, 4.15}, Row{"horse-collapse", 10, 3.57}, Row{"cat-poses", 15, 3.39}}) {
+  const Row rows[] = {{"horse-gallop", 10, 4.15}, {"horse-gallop", 20, 1.89},  {"horse-gallop", 30, 1.35},
+                      {"horse-collapse", 10, 3.57}, {"horse-collapse", 20, 2.25}, {"cat-poses", 10, 4.63},
+                      {"cat-poses", 15, 3.39},    {"cat-poses", 20, 2.58},    {"cat-poses", 25, 1.92},
+                      {"lion-poses", 10, 4.93},   {"lion-poses", 21, 2.58}};
+  for (const Row& row : rows) {
     OSSIFY_REQUIRE_DATA(dir, row.dataset, true);
     auto a = load_mesh_animation(dir);
     ASSERT_TRUE(a) << a.message();
     EncodeOptions o;
     o.bones = row.bones;
-    o.thorough_refine = true;
-    o.reseed_rounds = 4;
+    o.reseed_rounds = 2;
     auto r = encode(*a, o);
     ASSERT_TRUE(r) << r.message();
     expect_valid_skin(r->rig);
-    std::printf("%s %d bones, --thorough --reseed 4 (%d of %d rounds kept): erms %.4f, Dem Bones %.2f\n", row.dataset, row.bones,
+    std::printf("%s %d bones, --reseed 2 (%d of %d rounds kept): erms %.4f, Dem Bones %.2f\n", row.dataset, row.bones,
                 r->reseed->rounds_kept, r->reseed->rounds_tried, r->metrics.erms, row.dem_bones_erms);
     EXPECT_LE(r->metrics.erms, row.dem_bones_erms) << row.dataset << " at " << row.bones << " bones";
   }
@@ -1271,6 +1257,9 @@ TEST(SkinningData, HorseGallopAtThirtyBonesBeatsDemBones) {
   std::printf("horse-gallop 30 bones: erms %.4f (paper pipeline %.4f), %d iterations\n", r->metrics.erms,
               r->paper_erms, r->refine.iterations);
   EXPECT_LE(r->metrics.erms, 1.35);  // Dem Bones' best setting, measured on this machine
+  // Issue 4's target, with the default round of re-seeding (measured 0.854; 1.007 without it).
+  // Its other half, encode() in under 1 s, is BM_EncodeHorseGallop30's (913-950 ms).
+  EXPECT_LE(r->metrics.erms, 1.0);
 
   // Stored in the default quantization, the rig loses under 2% of its erms; lossless is exact.
   auto bytes = encode_rig_file(r->rig);
