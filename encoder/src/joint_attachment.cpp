@@ -316,7 +316,7 @@ void move_joints(const MeshAnimation& a, const SkinWeights& skin, AttachedJoints
       const double x = s.joints[3 * size_t(b) + size_t(c)] + delta(c);
       if (box_lo[c] <= box_hi[c] && (x < box_lo[c] - 0.05 * extent || x > box_hi[c] + 0.05 * extent)) inside = false;
       // The mesh's own box bounds every joint, as build_skeleton's do: the step stops at its face.
-      step(c) = std::clamp(x, mesh_lo[c], mesh_hi[c]) - s.joints[3 * size_t(b) + size_t(c)];
+      if (mesh_lo[c] <= mesh_hi[c]) step(c) = std::clamp(x, mesh_lo[c], mesh_hi[c]) - s.joints[3 * size_t(b) + size_t(c)];
     }
     if (!inside) continue;
     for (int c = 0; c < 3; ++c) s.joints[3 * size_t(b) + size_t(c)] += step(c);

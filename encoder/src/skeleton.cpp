@@ -292,7 +292,8 @@ Skeleton build_skeleton(const MeshAnimation& a, const SkinWeights& skin, size_t 
     // And never outside the mesh's own box: the margin above can reach past it where a bone ends
     // at the surface (a hoof). Clamped, not regularised, because a flat mesh has a box of zero
     // thickness, which a joint computed in its plane misses by round-off.
-    for (int c = 0; c < 3; ++c) q[size_t(c)] = std::clamp(q[size_t(c)], mesh_lo[c], mesh_hi[c]);
+    for (int c = 0; c < 3; ++c)
+      if (mesh_lo[c] <= mesh_hi[c]) q[size_t(c)] = std::clamp(q[size_t(c)], mesh_lo[c], mesh_hi[c]);
     for (int c = 0; c < 3; ++c) s.joints[3 * j + size_t(c)] = q[size_t(c)];
   }
   return s;
