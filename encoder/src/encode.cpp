@@ -139,22 +139,21 @@ Status refine_and_reseed(const MeshAnimation& a, size_t J, const EncodeOptions& 
     into.restarted.insert(into.restarted.end(), re->restarted.begin(), re->restarted.end());
     return {};
   };
-  if (o.reseed_rounds > 0 && o.restart_idle_bones && !idle_bones(f.skin, J).empty()) {
+  if (o.reseed_rounds > 0) {
     // Idle bones first get the restarts the defaults give them, from the finished refinement; the
     // rounds then start from that rig and are judged against it. Rounds taken from the early stop
     // spent themselves on the idle bones and ended worse than the defaults (Fox Survey 24 bones,
     // one round: erms 0.040 against 0.021, its joint error 8.5% against 4.7%).
-    if (Status st = finish_refinement(); !st) return st;
-    if (Status st = restart_idle(); !st) return st;
+    const bool idle_first = o.restart_idle_bones && !idle_bones(f.skin, J).empty();
+    if (idle_first) {
+      if (Status st = finish_refinement(); !st) return st;
+      if (Status st = restart_idle(); !st) return st;
+    }
     auto re = reseed_fit(a, J, o, o.reseed_rounds, false, f, time.reseed, progress);
     if (!re) return re.error();
     f.reseed = std::move(*re);
-  } else if (o.reseed_rounds > 0) {
-    auto re = reseed_fit(a, J, o, o.reseed_rounds, false, f, time.reseed, progress);
-    if (!re) return re.error();
-    f.reseed = std::move(*re);
-    // No round kept: the rig is the refinement stopped at reseed_after_gain.
-    if (f.reseed->rounds_kept == 0)
+    // No round kept after the early stop: the rig is the refinement stopped at reseed_after_gain.
+    if (!idle_first && f.reseed->rounds_kept == 0)
       if (Status st = finish_refinement(); !st) return st;
   }
   // Last, whatever came before: a re-seeding round can starve a bone too.
