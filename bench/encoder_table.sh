@@ -21,7 +21,9 @@ import json,sys
 peers={("horse-gallop",10):("4.15 (10)","2.83"),("horse-gallop",20):("1.89 (15)","1.40"),("horse-gallop",30):("1.35 (19)","0.88"),
        ("horse-collapse",10):("3.57 (12)","2.30"),("horse-collapse",20):("2.25 (10)","1.60"),
        ("cat-poses",10):("4.63 (14)","3.51"),("cat-poses",15):("3.39 (16)","2.36"),("cat-poses",20):("2.58 (9)","1.73"),("cat-poses",25):("1.92 (27)","1.32"),
-       ("lion-poses",10):("4.93 (4)","3.17"),("lion-poses",21):("2.58 (6)","1.66")}
+       ("lion-poses",10):("4.93 (4)","3.17"),("lion-poses",21):("2.58 (6)","1.66"),
+       ("pcow",10):("4.954 (3.3)","3.48"),("pcow",24):("2.321 (7.0)","1.57"),("pdance",10):("2.029 (5.0)","2.23"),
+       ("pdance",24):("0.546 (22.6)","0.65"),("crane",40):("1.266 (32.6)","-")}
 r=json.load(sys.stdin); t=r["time_s"]; dem,le=peers.get((sys.argv[1],r["bones"]),("-","-"))
 print("| %s | %d | %d | %d | %.3f | %.3f | %.3f | %s | %s | %.3f | %.4g | %.1f:1 | %.3f | %.2f:1 | %.3f | %.3f | %.3f | %.3f | %.4f | %.3f |" % (sys.argv[1], r["frames"], r["vertices"], r["bones"], r["erms"], r["erms_float"], r["erms_paper"], dem, le, r["kg"], r["max_err"], r["ratio"], r["bpvf"], r["baseline"]["ratio"], t["clustering"], t["skinning"], t["refine"], t["reseed"], t["skeleton"], t["total"]))' "$name"
 }
@@ -29,5 +31,8 @@ for b in 10 20 30; do run horse-gallop $b "$data/horse-gallop"; done
 for b in 10 20; do run horse-collapse $b "$data/horse-collapse"; done
 for b in 10 15 20 25; do run cat-poses $b "$data/cat-poses"; done
 for b in 10 21; do run lion-poses $b "$data/lion-poses"; done
+for b in 10 24; do run pcow $b "$data/pcow"; done
+for b in 10 24; do run pdance $b "$data/pdance"; done
+run crane 40 "$data/crane"
 run cheburashka 11 "$data/cheburashka-gt/poses" --rest "$data/cheburashka-gt/cheburashka.obj"
 run CesiumMan 19 "$root/samples/data/CesiumMan.glb"

@@ -5,6 +5,7 @@ add_library(ossify_encoder STATIC
   src/face_clustering.cpp
   src/skin_weights.cpp
   src/mesh_edges.cpp
+  src/piece_bridges.cpp
   src/row_product.cpp
   src/joint_attachment.cpp
   src/refinement.cpp

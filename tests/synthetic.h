@@ -1,7 +1,9 @@
 // Synthetic animations with known structure, built in the tests.
 #pragma once
 
+#include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <vector>
 
 #include "ossify/formats/mesh_animation.h"
@@ -125,6 +127,142 @@ inline MeshAnimation star_sheet(int frames, std::vector<float>* pivots = nullptr
   a.rest_is_separate = true;
   a.name = "star_sheet";
   return a;
+}
+
+inline MeshAnimation cut_along(const MeshAnimation& a, const std::vector<uint32_t>& part, double shrink = 0.03);
+
+// `a` cut into `pieces` separate parts, the way game characters are built from eyes, teeth,
+// clothes and armour: k-means (deterministic, `iterations` Lloyd steps from evenly spaced seeds)
+// over the rest triangles' centroids, each part given its own copy of its vertices, and every
+// part shrunk by `shrink` about its own centroid in the rest pose and in every frame, so that no
+// two parts share or touch a position. The parts still move as the original surface does.
+// piece_of_triangle receives each triangle's part (T, the input's triangle order is kept).
+inline MeshAnimation cut_into_pieces(const MeshAnimation& a, size_t pieces, double shrink = 0.03,
+                                     std::vector<uint32_t>* piece_of_triangle = nullptr, int iterations = 10) {
+  const size_t T = a.triangle_count();
+  pieces = std::max<size_t>(1, std::min(pieces, T));
+  std::vector<double> cen(3 * T);
+  for (size_t t = 0; t < T; ++t)
+    for (int c = 0; c < 3; ++c) {
+      double s = 0;
+      for (int m = 0; m < 3; ++m) s += a.rest[3 * a.triangles[3 * t + size_t(m)] + size_t(c)];
+      cen[3 * t + size_t(c)] = s / 3;
+    }
+  std::vector<double> seed(3 * pieces);
+  for (size_t p = 0; p < pieces; ++p)
+    for (int c = 0; c < 3; ++c) seed[3 * p + size_t(c)] = cen[3 * (p * T / pieces) + size_t(c)];
+  std::vector<uint32_t> part(T, 0);
+  for (int it = 0; it <= iterations; ++it) {
+    for (size_t t = 0; t < T; ++t) {
+      double best = 1e300;
+      for (size_t p = 0; p < pieces; ++p) {
+        double d = 0;
+        for (int c = 0; c < 3; ++c) d += (cen[3 * t + size_t(c)] - seed[3 * p + size_t(c)]) * (cen[3 * t + size_t(c)] - seed[3 * p + size_t(c)]);
+        if (d < best) best = d, part[t] = uint32_t(p);
+      }
+    }
+    std::vector<double> sum(3 * pieces, 0.0), n(pieces, 0.0);
+    for (size_t t = 0; t < T; ++t) {
+      n[part[t]] += 1;
+      for (int c = 0; c < 3; ++c) sum[3 * part[t] + size_t(c)] += cen[3 * t + size_t(c)];
+    }
+    for (size_t p = 0; p < pieces; ++p)
+      if (n[p] > 0)
+        for (int c = 0; c < 3; ++c) seed[3 * p + size_t(c)] = sum[3 * p + size_t(c)] / n[p];
+  }
+  MeshAnimation out = cut_along(a, part, shrink);
+  if (piece_of_triangle) *piece_of_triangle = part;
+  return out;
+}
+
+// `a` cut into the parts `part` names (T, 0-based): each part given its own copy of its vertices
+// and shrunk by `shrink` about its own centroid in the rest pose and in every frame.
+inline MeshAnimation cut_along(const MeshAnimation& a, const std::vector<uint32_t>& part, double shrink) {
+  const size_t T = a.triangle_count(), V = a.vertex_count(), F = a.frame_count();
+  const size_t pieces = part.empty() ? 1 : size_t(*std::max_element(part.begin(), part.end())) + 1;
+  // One copy of a vertex per part that uses it, in order of first use.
+  MeshAnimation out;
+  std::vector<uint32_t> source;           // the input vertex of each new vertex
+  std::vector<uint32_t> owner;            // its part
+  std::vector<int64_t> copy(V * pieces, -1);
+  out.triangles.resize(3 * T);
+  for (size_t t = 0; t < T; ++t)
+    for (int m = 0; m < 3; ++m) {
+      const uint32_t v = a.triangles[3 * t + size_t(m)];
+      int64_t& c = copy[size_t(v) * pieces + part[t]];
+      if (c < 0) c = int64_t(source.size()), source.push_back(v), owner.push_back(part[t]);
+      out.triangles[3 * t + size_t(m)] = uint32_t(c);
+    }
+  const size_t W = source.size();
+  auto place = [&](const float* positions, float* into) {
+    std::vector<double> mid(3 * pieces, 0.0), n(pieces, 0.0);
+    for (size_t i = 0; i < W; ++i) {
+      n[owner[i]] += 1;
+      for (int c = 0; c < 3; ++c) mid[3 * owner[i] + size_t(c)] += positions[3 * source[i] + size_t(c)];
+    }
+    for (size_t i = 0; i < W; ++i)
+      for (int c = 0; c < 3; ++c) {
+        const double m = mid[3 * owner[i] + size_t(c)] / n[owner[i]];
+        into[3 * i + size_t(c)] = float(m + (1 - shrink) * (positions[3 * source[i] + size_t(c)] - m));
+      }
+  };
+  out.rest.resize(3 * W);
+  place(a.rest.data(), out.rest.data());
+  out.frames.resize(3 * W * F);
+  for (size_t k = 0; k < F; ++k) place(a.frame(k).data(), &out.frames[3 * W * k]);
+  out.fps = a.fps;
+  out.rest_is_separate = a.rest_is_separate;
+  out.name = a.name + "-pieces";
+  return out;
+}
+
+// `a` with separate follower pieces, the way eyes, teeth or armour plates sit on a character: a
+// copy of each triangle list in `patches` (triangle indices into `a`), its vertices pushed out by
+// `offset` along their area-weighted normals in the rest pose and in every frame. A follower
+// moves with the surface under it (rigidly where that surface is rigid) but shares no vertex
+// with it. The followers' vertices come after `a`'s.
+inline MeshAnimation with_followers(const MeshAnimation& a, const std::vector<std::vector<uint32_t>>& patches, double offset) {
+  const size_t V = a.vertex_count(), T = a.triangle_count(), F = a.frame_count();
+  MeshAnimation out = a;
+  std::vector<uint32_t> source;  // the vertex of `a` each follower vertex copies
+  for (const auto& patch : patches) {
+    std::vector<int64_t> copy(V, -1);
+    for (uint32_t t : patch)
+      for (int m = 0; m < 3; ++m) {
+        const uint32_t v = a.triangles[3 * size_t(t) + size_t(m)];
+        if (copy[v] < 0) copy[v] = int64_t(V + source.size()), source.push_back(v);
+        out.triangles.push_back(uint32_t(copy[v]));
+      }
+  }
+  auto pushed = [&](const float* p, std::vector<float>& into) {
+    std::vector<double> n(3 * V, 0.0);
+    for (size_t t = 0; t < T; ++t) {
+      const float* x = p + 3 * a.triangles[3 * t];
+      const float* y = p + 3 * a.triangles[3 * t + 1];
+      const float* z = p + 3 * a.triangles[3 * t + 2];
+      const double e1[3] = {double(y[0]) - x[0], double(y[1]) - x[1], double(y[2]) - x[2]};
+      const double e2[3] = {double(z[0]) - x[0], double(z[1]) - x[1], double(z[2]) - x[2]};
+      const double c[3] = {e1[1] * e2[2] - e1[2] * e2[1], e1[2] * e2[0] - e1[0] * e2[2], e1[0] * e2[1] - e1[1] * e2[0]};
+      for (int m = 0; m < 3; ++m)
+        for (int q = 0; q < 3; ++q) n[3 * a.triangles[3 * t + size_t(m)] + size_t(q)] += c[q];
+    }
+    for (uint32_t v : source) {
+      const double* d = &n[3 * size_t(v)];
+      const double l = std::sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
+      for (int q = 0; q < 3; ++q) into.push_back(float(p[3 * size_t(v) + size_t(q)] + (l > 0 ? offset * d[q] / l : 0.0)));
+    }
+  };
+  out.rest.clear();
+  out.rest.insert(out.rest.end(), a.rest.begin(), a.rest.end());
+  pushed(a.rest.data(), out.rest);
+  out.frames.clear();
+  for (size_t k = 0; k < F; ++k) {
+    const auto f = a.frame(k);
+    out.frames.insert(out.frames.end(), f.begin(), f.end());
+    pushed(f.data(), out.frames);
+  }
+  out.name = a.name + "-followers";
+  return out;
 }
 
 }  // namespace ossify::test

@@ -239,9 +239,9 @@ TEST(Clustering, RobustToIslandsDegenerateAndStaticMeshes) {
     ASSERT_TRUE(r) << r.message();
     EXPECT_EQ(r->errors.size(), size_t(target));
     EXPECT_EQ(r->transforms.size(), F * size_t(target));
-    if (target < 3) {
-      EXPECT_GT(r->non_adjacent_merges, 0);
-    }
+    // The far triangle is its own piece: the bridge between the pieces (piece_bridges) makes it
+    // adjacent, so no merge needs the last-resort rule.
+    EXPECT_EQ(r->non_adjacent_merges, 0);
   }
   // A mesh that never moves: everything is rigid, one bone costs nothing.
   MeshAnimation still = a;

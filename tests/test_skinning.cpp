@@ -435,17 +435,21 @@ TEST(Skinning, IdleBonesCarryLessThanATenthOfAnAverageShare) {
   EXPECT_TRUE(idle_bones(skin, 2).empty());
 }
 
-// A round that cannot help leaves the state exactly as it was.
+// A rig that already reproduces its input gets no round, and is exactly the rig without
+// re-seeding.
 TEST(Skinning, ReseedingLeavesAnExactRigAlone) {
   MeshAnimation a = test::jointed_tube(3, 10);
   EncodeOptions o;
   o.bones = 3;
+  o.reseed_rounds = 0;
   auto plain = encode(a, o);
   o.reseed_rounds = 2;
   auto reseeded = encode(a, o);
   ASSERT_TRUE(plain && reseeded);
   ASSERT_TRUE(reseeded->reseed);
-  EXPECT_EQ(reseeded->reseed->rounds_kept, 0);
+  EXPECT_EQ(reseeded->reseed->rounds_tried, 0);
+  EXPECT_LT(reseeded->metrics.erms, kNegligibleErms);
+  EXPECT_FALSE(plain->reseed);
   EXPECT_EQ(plain->rig.skin_weights, reseeded->rig.skin_weights);
   EXPECT_EQ(plain->rig.rotations, reseeded->rig.rotations);
 }
@@ -1529,8 +1533,11 @@ TEST(MeshEdges, ListEachNeighbourOnceInOrder) {
   a.rest.assign(3 * 7, 0.0f);
   a.frames = a.rest;
   a.triangles = {0, 1, 2, 0, 2, 3, 2, 0, 1, 4, 4, 5};  // vertex 6 is on no triangle
-  const std::vector<std::vector<uint32_t>> expected = {{1, 2, 3}, {0, 2}, {0, 1, 3}, {0, 2}, {5}, {4}, {}};
+  // Two pieces, 0-3 and 4-5, joined by one bridge between their first vertices (every position
+  // is the same, so the spanning tree's first sampled pair is the closest).
+  const std::vector<std::vector<uint32_t>> expected = {{1, 2, 3, 4}, {0, 2}, {0, 1, 3}, {0, 2}, {0, 5}, {4}, {}};
   const MeshEdges e = mesh_edges(a);
+  EXPECT_EQ(e.bridges, (std::vector<std::pair<uint32_t, uint32_t>>{{0, 4}}));
   ASSERT_EQ(e.begin.size(), 8u);
   for (size_t i = 0; i < 7; ++i)
     EXPECT_EQ(std::vector<uint32_t>(e.neighbours.begin() + e.begin[i], e.neighbours.begin() + e.begin[i + 1]), expected[i])

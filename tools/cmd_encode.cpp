@@ -89,6 +89,15 @@ int run_encode(int argc, char** argv) {
     std::fprintf(stderr, "ossify encode: %s: erms %.4f at %zu bones, the most the search tries, is above the tolerance %g%s\n",
                  input.c_str(), result->metrics.erms, rig.bone_count(), tolerance,
                  rig.bone_count() < rig.triangle_count() ? "; --bones N allows more" : " (one bone per triangle)");
+  // A refinement that ended hardly below the clustering's error is what a locked fit looks like
+  // (no vertex may take a bone it needs): say so, with why the refinement stopped. Rigs already
+  // at the input's own precision have nothing left to gain and are not flagged.
+  if (eo.refine_iterations > 0 && result->paper_erms > encoder::kNegligibleErms && result->metrics.erms > 0.9 * result->paper_erms)
+    std::fprintf(stderr,
+                 "ossify encode: %s: the refined rig (erms %.4f) is hardly better than its clustering (erms %.4f); the "
+                 "refinement stopped after %d iterations (%s)%s\n",
+                 input.c_str(), result->metrics.erms, result->paper_erms, result->refine.iterations,
+                 encoder::refine_stop_name(result->refine.stop), eo.enforce_locality ? "; compare --no-locality" : "");
   // The figures a user gets are those of the stored file: encode, reload, measure.
   ErrorMetrics m = result->metrics;
   SizeMetrics size;
@@ -137,6 +146,9 @@ int run_encode(int argc, char** argv) {
         .field("quantization_level", quant_level)
         .field("erms_paper", result->paper_erms)
         .field("refine_iterations", result->refine.iterations)
+        .field("stop_reason", encoder::refine_stop_name(result->refine.stop))
+        .field("pieces", result->pieces)
+        .field("piece_bridges", result->piece_bridges)
         .field("polish_iterations", result->polish.iterations)
         .field("root", size_t(0));
     if (result->reseed)

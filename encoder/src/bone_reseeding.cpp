@@ -201,11 +201,12 @@ Result<ReseedReport> reseed_bones(const MeshAnimation& a, std::vector<uint32_t>&
                                   const ProgressFn& progress) {
   ReseedReport report;
   const size_t V = a.vertex_count(), F = a.frame_count(), T = a.triangle_count();
+  std::vector<char> tried(V, 0);  // vertices of the patches of rounds that did not help
   double current = skinning_squared_error(a, skin, tr, J, o.refine.skinning.threads);
   report.squared_error.push_back(current);
   if (J < 2 || V == 0) return report;
-  std::vector<char> tried(V, 0);  // vertices of the patches of rounds that did not help
   for (int round = 0; round < o.max_rounds; ++round) {
+    if (o.stop_at_error > 0 && current <= o.stop_at_error) break;
     if (progress && !progress("reseed", double(round) / double(o.max_rounds))) return Error{a.name + ": bone re-seeding cancelled"};
     uint32_t retired = 0, kept = 0;
     const uint32_t idle = idle_bone(skin, J);

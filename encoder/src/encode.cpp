@@ -7,6 +7,7 @@
 #include <cstring>
 #include <string>
 
+#include "ossify/encoder/piece_bridges.h"
 #include "ossify/formats/rig_pose.h"
 #include "ossify/formats/rig_reconstruction.h"
 #include "ossify/formats/weld.h"
@@ -69,17 +70,19 @@ void append_refinement(RefineReport& into, const RefineReport& resumed) {
   into.squared_error.insert(into.squared_error.end(), resumed.squared_error.begin() + 1, resumed.squared_error.end());
   into.stopped_at_error = resumed.stopped_at_error;
   into.resumable = resumed.resumable;
+  if (resumed.iterations > 0) into.stop = resumed.stop;
 }
 
 // reseed_bones on `f` (`rounds` at most, only idle bones if `idle_only`) with the encoder's
 // refinement settings; adds its time to `seconds`.
 Result<ReseedReport> reseed_fit(const MeshAnimation& a, size_t J, const EncodeOptions& o, int rounds, bool idle_only, Fit& f,
-                                double& seconds, const ProgressFn& progress) {
+                                double enough_sq, double& seconds, const ProgressFn& progress) {
   const auto t = std::chrono::steady_clock::now();
   ReseedOptions rs;
   rs.max_rounds = rounds;
   rs.idle_only = idle_only;
   rs.refine = refine_options(o);
+  rs.stop_at_error = enough_sq;
   auto re = reseed_bones(a, f.labels, J, f.transforms, f.skin, rs, progress);
   seconds += seconds_since(t);
   if (re) f.final_sq = re->squared_error.back();
@@ -89,9 +92,10 @@ Result<ReseedReport> reseed_fit(const MeshAnimation& a, size_t J, const EncodeOp
 // The refinement of `f` from its current state (up to what is left of its iterations, stopping
 // at `stop_at_sq` when > 0: RefineOptions::stop_at_error), then the re-seeding unless the
 // refinement stopped there. A fit whose refinement stopped is `partial`; finish it by calling
-// this again with no stop.
-Status refine_and_reseed(const MeshAnimation& a, size_t J, const EncodeOptions& o, double stop_at_sq, Fit& f,
-                         EncodeTimings& time, const ProgressFn& progress) {
+// this again with no stop. The idle restarts and the re-seeding rounds run only while the squared
+// error is above `enough_sq` (the rig fits within its tolerance there: they could only lower it).
+Status refine_and_reseed(const MeshAnimation& a, size_t J, const EncodeOptions& o, double stop_at_sq, double enough_sq,
+                         Fit& f, EncodeTimings& time, const ProgressFn& progress) {
   auto t = std::chrono::steady_clock::now();
   RefineOptions ro = refine_options(o);
   ro.max_iterations = o.refine_iterations - f.refine.iterations;
@@ -126,8 +130,8 @@ Status refine_and_reseed(const MeshAnimation& a, size_t J, const EncodeOptions& 
     return {};
   };
   auto restart_idle = [&]() -> Status {
-    if (!o.restart_idle_bones || idle_bones(f.skin, J).empty()) return {};
-    auto re = reseed_fit(a, J, o, kMaxIdleRestarts, true, f, time.idle_restarts, progress);
+    if (!o.restart_idle_bones || f.final_sq <= enough_sq || idle_bones(f.skin, J).empty()) return {};
+    auto re = reseed_fit(a, J, o, kMaxIdleRestarts, true, f, enough_sq, time.idle_restarts, progress);
     if (!re) return re.error();
     if (!f.idle_restarts) {
       f.idle_restarts = std::move(*re);
@@ -145,11 +149,16 @@ Status refine_and_reseed(const MeshAnimation& a, size_t J, const EncodeOptions& 
     // spent themselves on the idle bones and ended worse than the defaults (Fox Survey 24 bones,
     // one round: erms 0.040 against 0.021, its joint error 8.5% against 4.7%).
     const bool idle_first = o.restart_idle_bones && !idle_bones(f.skin, J).empty();
-    if (idle_first) {
+    if (idle_first || f.final_sq <= enough_sq)
       if (Status st = finish_refinement(); !st) return st;
+    if (idle_first)
       if (Status st = restart_idle(); !st) return st;
+    if (f.final_sq <= enough_sq) {
+      f.reseed = ReseedReport{};  // no round was needed
+      f.reseed->squared_error = {f.final_sq};
+      return {};
     }
-    auto re = reseed_fit(a, J, o, o.reseed_rounds, false, f, time.reseed, progress);
+    auto re = reseed_fit(a, J, o, o.reseed_rounds, false, f, enough_sq, time.reseed, progress);
     if (!re) return re.error();
     f.reseed = std::move(*re);
     // No round kept after the early stop: the rig is the refinement stopped at reseed_after_gain.
@@ -161,7 +170,8 @@ Status refine_and_reseed(const MeshAnimation& a, size_t J, const EncodeOptions& 
 }
 
 Result<Fit> fit_bones(const MeshAnimation& a, std::vector<uint32_t> labels, size_t J, std::vector<RigidTransform> transforms,
-                      const EncodeOptions& o, EncodeTimings& time, const ProgressFn& progress, double stop_at_sq = 0) {
+                      const EncodeOptions& o, double enough_sq, EncodeTimings& time, const ProgressFn& progress,
+                      double stop_at_sq = 0) {
   Fit f;
   f.labels = std::move(labels);
   f.transforms = std::move(transforms);
@@ -169,7 +179,7 @@ Result<Fit> fit_bones(const MeshAnimation& a, std::vector<uint32_t> labels, size
   f.skin = solve_skin_weights(a, f.labels, J, f.transforms, skinning_options(o));
   time.skinning += seconds_since(t);
   f.paper_sq = skinning_squared_error(a, f.skin, f.transforms, J, o.threads);
-  if (Status st = refine_and_reseed(a, J, o, stop_at_sq, f, time, progress); !st) return Error{st.message()};
+  if (Status st = refine_and_reseed(a, J, o, stop_at_sq, enough_sq, f, time, progress); !st) return Error{st.message()};
   return f;
 }
 
@@ -236,12 +246,20 @@ Result<EncodeResult> encode(const MeshAnimation& input, const EncodeOptions& o, 
                    (fit > 0 ? "at most " + std::to_string(fit) + " bones fit" : "not even one bone fits")};
     }
   }
+  {
+    const PieceBridges bridges = piece_bridges(a);
+    out.pieces = bridges.pieces, out.piece_bridges = bridges.pairs.size();
+  }
   auto t = std::chrono::steady_clock::now();
   auto clusters = cluster_faces(a, co, progress);
   if (!clusters) return clusters.error();
   out.time.clustering = seconds_since(t);
   out.lloyd_moves = clusters->lloyd_moves;
 
+  // The squared error of erms e: (e √(3FV) d / 1000)².
+  const double points = 3.0 * double(a.frame_count()) * double(a.vertex_count());
+  auto squared_error_of = [&](double erms) { return std::pow(erms * std::sqrt(points) * diag / 1000.0, 2); };
+  const double negligible_sq = squared_error_of(kNegligibleErms);
   Fit fit;
   size_t J = 0;
   if (!search) {
@@ -250,7 +268,7 @@ Result<EncodeResult> encode(const MeshAnimation& input, const EncodeOptions& o, 
       fit.labels = clusters->labels;
       fit.transforms = clusters->transforms;
     } else {
-      auto f = fit_bones(a, clusters->labels, J, clusters->transforms, o, out.time, progress);
+      auto f = fit_bones(a, clusters->labels, J, clusters->transforms, o, negligible_sq, out.time, progress);
       if (!f) return f.error();
       fit = std::move(*f);
     }
@@ -260,14 +278,13 @@ Result<EncodeResult> encode(const MeshAnimation& input, const EncodeOptions& o, 
     // tolerance (its error never rises again, so the answer is known); only the count chosen is
     // refined on to the end, from where it stopped, which gives the rig a refinement run through
     // would have given (horse-gallop at the default tolerance, 23 bones: refine 3.11 -> 2.03 s).
-    const double points = 3.0 * double(a.frame_count()) * double(a.vertex_count());
-    const double stop_at_sq = std::pow(tolerance * std::sqrt(points) * diag / 1000.0, 2) * (1 - 1e-12);
+    const double stop_at_sq = squared_error_of(tolerance) * (1 - 1e-12);
     auto try_count = [&](int n) -> Result<Fit> {
       std::vector<uint32_t> labels = labels_after(clusters->hierarchy, T - size_t(n), T);
       auto tt = std::chrono::steady_clock::now();
       auto tr = fit_cluster_transforms(a, labels, size_t(n), o.threads);
       out.time.clustering += seconds_since(tt);
-      return fit_bones(a, labels, size_t(n), tr, o, out.time, progress, stop_at_sq);
+      return fit_bones(a, labels, size_t(n), tr, o, std::max(negligible_sq, stop_at_sq), out.time, progress, stop_at_sq);
     };
     out.tolerance = tolerance;
     int lo = 1, hi = max_bones;
@@ -291,7 +308,8 @@ Result<EncodeResult> encode(const MeshAnimation& input, const EncodeOptions& o, 
     fit = std::move(*best);
     J = size_t(best_n);
     if (fit.partial) {
-      if (Status st = refine_and_reseed(a, J, o, 0, fit, out.time, progress); !st) return Error{st.message()};
+      if (Status st = refine_and_reseed(a, J, o, 0, std::max(negligible_sq, stop_at_sq), fit, out.time, progress); !st)
+        return Error{st.message()};
       for (auto& [n, e] : out.tolerance_search)
         if (n == best_n) e = erms_of(a, fit.final_sq, diag);  // the chosen count's finished fit
     }

@@ -12,6 +12,7 @@
 #include <immintrin.h>
 #endif
 
+#include "ossify/encoder/piece_bridges.h"
 #include "cpu_features.h"
 #include "parallel.h"
 #include "transform_math.h"
@@ -223,6 +224,26 @@ std::vector<std::pair<uint32_t, uint32_t>> dual_edges(const std::vector<uint32_t
   return edges;
 }
 
+// The triangle pairs the merges and the Lloyd sweeps may join: those sharing an edge, and across
+// each bridge between separate pieces (piece_bridges.h) the first triangle of one end with the
+// first of the other, so that touching pieces merge by cost like one surface instead of only as
+// wholes after every piece has become one cluster. Sorted, each pair once, (x, y) with x < y.
+std::vector<std::pair<uint32_t, uint32_t>> adjacent_triangles(const MeshAnimation& a) {
+  std::vector<std::pair<uint32_t, uint32_t>> edges = dual_edges(a.triangles);
+  const PieceBridges bridges = piece_bridges(a);
+  if (bridges.pairs.empty()) return edges;
+  const size_t T = a.triangle_count();
+  std::vector<uint32_t> first(a.vertex_count(), uint32_t(T));
+  for (size_t n = 3 * T; n-- > 0;) first[a.triangles[n]] = uint32_t(n / 3);
+  for (auto [u, v] : bridges.pairs) {
+    const uint32_t x = first[u], y = first[v];
+    if (x != y && x < T && y < T) edges.push_back({std::min(x, y), std::max(x, y)});
+  }
+  std::sort(edges.begin(), edges.end());
+  edges.erase(std::unique(edges.begin(), edges.end()), edges.end());
+  return edges;
+}
+
 // Frames of a merge cost evaluated per step of the lazy evaluation.
 constexpr size_t kFramesPerEvaluation = 8;
 
@@ -367,7 +388,7 @@ Result<ClusteringResult> cluster_faces(const MeshAnimation& a, const ClusteringO
     return options.cost == MergeCost::kMergedError ? merged : merged - error[x] - error[y];
   };
   std::vector<std::vector<uint32_t>> nbr(T);
-  const auto edges = dual_edges(a.triangles);
+  const auto edges = adjacent_triangles(a);
   for (auto [x, y] : edges) nbr[x].push_back(y), nbr[y].push_back(x);
   std::vector<double> edge_cost(edges.size());
   detail::parallel_for(edges.size(), options.threads, [&](size_t b, size_t e) {

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 
+#include "ossify/encoder/piece_bridges.h"
 #include "parallel.h"
 
 namespace ossify::encoder {
@@ -11,11 +12,13 @@ MeshEdges mesh_edges(const MeshAnimation& a, int threads) {
   MeshEdges out;
   out.begin.assign(V + 1, 0);
   std::vector<uint32_t>& nbr = out.neighbours;
-  nbr.resize(6 * T);
-  // Each triangle gives its corners two neighbours; the short lists are then sorted and made
-  // unique in place.
+  out.bridges = piece_bridges(a).pairs;
+  nbr.resize(6 * T + 2 * out.bridges.size());
+  // Each triangle gives its corners two neighbours, and each bridge its ends one; the short lists
+  // are then sorted and made unique in place.
   std::vector<uint32_t> at(V + 1, 0);
   for (size_t n = 0; n < 3 * T; ++n) at[a.triangles[n] + 1] += 2;
+  for (auto [u, v] : out.bridges) ++at[u + 1], ++at[v + 1];
   for (size_t i = 0; i < V; ++i) at[i + 1] += at[i];
   std::vector<uint32_t> fill(at.begin(), at.end() - 1);
   for (size_t f = 0; f < T; ++f)
@@ -24,6 +27,7 @@ MeshEdges mesh_edges(const MeshAnimation& a, int threads) {
                      w = a.triangles[3 * f + size_t((m + 2) % 3)];
       nbr[fill[u]++] = v, nbr[fill[u]++] = w;
     }
+  for (auto [u, v] : out.bridges) nbr[fill[u]++] = v, nbr[fill[v]++] = u;
   // Each vertex's list sorted and made unique in place, in parallel; then packed in order.
   std::vector<uint32_t> kept(V);
   detail::parallel_for(V, threads, [&](size_t b, size_t e) {

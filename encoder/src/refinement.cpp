@@ -327,13 +327,14 @@ std::optional<double> refit_step(const MeshAnimation& a, size_t J, std::vector<R
 Result<int> alternate(const MeshAnimation& a, std::vector<uint32_t>& labels, size_t J, std::vector<RigidTransform>& tr,
                       SkinWeights& skin, const SkinningOptions& so, const MeshEdges* edges, int max_iterations, int support_steps, double min_gain,
                       bool support_fallback, double& current, std::vector<double>& trace, const ProgressFn& progress,
-                      double progress_from, double progress_span, double stop_at = 0, bool* stopped = nullptr,
-                      bool* resumable = nullptr) {
+                      double progress_from, double progress_span, RefineStop& why, double stop_at = 0,
+                      bool* stopped = nullptr, bool* resumable = nullptr) {
   const int threads = so.threads;
   int iterations = 0, failed = 0;
   // The last full weight step: its iteration and the error after it (the input state at first).
   int last_full = -1;
   double last_full_error = current;
+  why = max_iterations > 0 ? RefineStop::kIterationCap : RefineStop::kNotRun;
   for (int it = 0; it < max_iterations; ++it) {
     if (progress && !progress("refine", progress_from + progress_span * double(it) / double(max_iterations)))
       return Error{a.name + ": refinement cancelled"};
@@ -384,11 +385,15 @@ Result<int> alternate(const MeshAnimation& a, std::vector<uint32_t>& labels, siz
     last_full = it, last_full_error = next;
     current = next;
     // A failed step's small gain says little about the next full step; failures end the loop.
-    if (support_fallback ? gain < min_gain : (failed >= kMaxFailedWeightSteps || (failed == 0 && gain < min_gain))) break;
+    if (support_fallback ? gain < min_gain : (failed >= kMaxFailedWeightSteps || (failed == 0 && gain < min_gain))) {
+      why = !support_fallback && failed > 0 ? RefineStop::kWeightStepFailed : RefineStop::kConverged;
+      break;
+    }
     // After a kept full step, the next iteration starts from nothing but the state: a new loop
     // from it (last full step "before" it, no failures) runs the same iterations.
     if (stop_at > 0 && failed == 0 && support_steps == 0 && !support_fallback && current <= stop_at) {
       if (stopped) *stopped = true;
+      why = RefineStop::kReachedError;
       break;
     }
   }
@@ -404,6 +409,17 @@ Result<int> alternate(const MeshAnimation& a, std::vector<uint32_t>& labels, siz
 constexpr int kGrowthPassesPerPolishStep = 2;
 
 }  // namespace
+
+const char* refine_stop_name(RefineStop stop) {
+  switch (stop) {
+    case RefineStop::kNotRun: return "not_run";
+    case RefineStop::kConverged: return "converged";
+    case RefineStop::kWeightStepFailed: return "weight_step_failed";
+    case RefineStop::kIterationCap: return "iteration_cap";
+    case RefineStop::kReachedError: return "reached_error";
+  }
+  return "not_run";
+}
 
 Result<PolishReport> polish_rig(const MeshAnimation& a, size_t J, std::vector<RigidTransform>& tr, SkinWeights& skin,
                                 int max_iterations, double min_gain, int threads, const ProgressFn& progress,
@@ -464,7 +480,8 @@ Result<RefineReport> refine_rig(const MeshAnimation& a, std::vector<uint32_t>& l
     report.unconstrained_error.push_back(free_error);
     auto n = alternate(a, free_labels, J, free_tr, free_skin, free, nullptr, free_phase ? o.free_phase_iterations : o.max_iterations,
                        o.support_steps, o.min_relative_improvement, o.thorough, free_error, report.unconstrained_error, progress,
-                       0.0, local ? 0.5 : 1.0, local ? 0.0 : o.stop_at_error, &report.stopped_at_error, &report.resumable);
+                       0.0, local ? 0.5 : 1.0, report.stop, local ? 0.0 : o.stop_at_error, &report.stopped_at_error,
+                       &report.resumable);
     if (!n) return n.error();
     report.unconstrained_iterations = *n;
     if (!local) {
@@ -495,7 +512,7 @@ Result<RefineReport> refine_rig(const MeshAnimation& a, std::vector<uint32_t>& l
   // Phase 2, with locality inside the loop, so that the transforms adapt to the valid weights.
   const double from = o.thorough || free_phase ? 0.5 : 0.0;
   auto n = alternate(a, labels, J, tr, skin, o.skinning, &edges, o.max_iterations, o.support_steps, o.min_relative_improvement, o.thorough, current,
-                     report.squared_error, progress, from, 1.0 - from, free_phase ? 0.0 : o.stop_at_error,
+                     report.squared_error, progress, from, 1.0 - from, report.stop, free_phase ? 0.0 : o.stop_at_error,
                      &report.stopped_at_error, &report.resumable);
   if (!n) return n.error();
   report.iterations = *n;

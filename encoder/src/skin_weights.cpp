@@ -1,5 +1,7 @@
 #include "ossify/encoder/skin_weights.h"
 
+#include "ossify/encoder/piece_bridges.h"
+
 #include <Eigen/Dense>
 #include <immintrin.h>
 #include <algorithm>
@@ -371,7 +373,10 @@ struct Topology {
   std::span<const uint32_t> vertex_bones(size_t i) const { return {bones.data() + begin[i], bones.data() + begin[i + 1]}; }
 };
 
-Topology build_topology(const MeshAnimation& a, const std::vector<uint32_t>& labels, size_t J) {
+// `bridges` (MeshEdges::bridges) join separate pieces: the bones at one end of a bridge neighbour
+// those at the other, as if the two vertices shared a triangle.
+Topology build_topology(const MeshAnimation& a, const std::vector<uint32_t>& labels, size_t J,
+                        const std::vector<std::pair<uint32_t, uint32_t>>& bridges) {
   Topology t;
   const size_t V = a.vertex_count(), T = a.triangle_count();
   std::vector<uint32_t> at(V + 1, 0);
@@ -394,6 +399,10 @@ Topology build_topology(const MeshAnimation& a, const std::vector<uint32_t>& lab
     t.bones.insert(t.bones.end(), first, last);
     t.begin[i + 1] = uint32_t(t.bones.size());
   }
+  for (auto [u, v] : bridges)
+    for (uint32_t x : t.vertex_bones(u))
+      for (uint32_t y : t.vertex_bones(v))
+        if (x != y) adjacent[size_t(x) * J + y] = adjacent[size_t(y) * J + x] = 1;
   t.bone_neighbours.resize(J);
   for (size_t x = 0; x < J; ++x)
     for (size_t y = 0; y < J; ++y)
@@ -603,7 +612,13 @@ SkinWeights solve_skin_weights(const MeshAnimation& a, const std::vector<uint32_
                                const MeshEdges* edges) {
   const size_t V = a.vertex_count(), F = a.frame_count();
   const int max_inf = std::clamp(o.max_influences, 1, 4);
-  Topology topo = build_topology(a, labels, J);
+  // The locality rule walks the mesh's edges and bridges; without it, the bridges still widen the
+  // candidates.
+  const MeshEdges own_edges = edges || !o.enforce_locality ? MeshEdges{} : mesh_edges(a, o.threads);
+  const MeshEdges& mesh = edges ? *edges : own_edges;
+  const std::vector<std::pair<uint32_t, uint32_t>> own_bridges =
+      edges || o.enforce_locality ? std::vector<std::pair<uint32_t, uint32_t>>{} : piece_bridges(a).pairs;
+  Topology topo = build_topology(a, labels, J, edges || o.enforce_locality ? mesh.bridges : own_bridges);
   std::vector<double> R(9 * F * J);
   for (size_t n = 0; n < F * J; ++n) detail::rotation_matrix(tr[n], &R[9 * n]);
   const BoneMoments mo(a, R, tr, J, o.threads);
@@ -685,8 +700,6 @@ SkinWeights solve_skin_weights(const MeshAnimation& a, const std::vector<uint32_
 
   // Locality: a weight on bone j is valid only if the vertex is joined to bone j's triangles by a
   // path of vertices that all carry bone j.
-  const MeshEdges own_edges = edges ? MeshEdges{} : mesh_edges(a, o.threads);
-  const MeshEdges& mesh = edges ? *edges : own_edges;
   const std::vector<uint32_t>& nbr_begin = mesh.begin;
   const std::vector<uint32_t>& nbr = mesh.neighbours;
   // Per vertex, bit sets over the bones (W words each): the bones it carries, and of those the

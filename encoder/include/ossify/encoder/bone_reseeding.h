@@ -36,6 +36,9 @@ struct ReseedOptions {
   bool free_phase_trials = true;
   // Restart only idle bones (idle_bones): the rounds end when none is left (or after max_rounds).
   bool idle_only = false;
+  // > 0: no round starts once Σ_k Σ_i ‖v − v′‖² is at or below this (the rig fits within its
+  // tolerance; a round could only lower the error).
+  double stop_at_error = 0;
 };
 
 // The idle bones of `skin` (V x 4): those whose weights sum to less than one vertex's or a tenth
@@ -64,7 +67,8 @@ struct ReseedReport {
 //      rigidly in every frame (Horn), their triangles labelled with the restarted bone;
 //   3. solves the weights and refines (refine_rig with `options.refine`, at most
 //      `trial_iterations` per phase, with a free phase when free_phase_trials).
-// A round that does not help is dropped and the next one tries the next patch. After the rounds,
+// A round that does not help is dropped and the next one tries the next patch; no round starts
+// once the error is at or below `stop_at_error`. After the rounds,
 // if one was kept, a full refinement (`options.refine`) finishes the fit.
 // Deterministic. Errors: cancelled via `progress`.
 Result<ReseedReport> reseed_bones(const MeshAnimation& animation, std::vector<uint32_t>& labels, size_t bone_count,

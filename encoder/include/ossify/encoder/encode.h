@@ -17,6 +17,10 @@ namespace ossify::encoder {
 // With neither `bones` nor `tolerance` set, the encoder searches for the smallest bone count whose
 // refined rig reaches kDefaultTolerance erms, up to kMaxSearchBones.
 inline constexpr double kDefaultTolerance = 1.5;
+// An erms at which a rig reproduces its input to 1e-5 of the diagonal (20 µm on a 2 m character):
+// nothing a viewer or the rig file's quantization could tell apart. With a fixed bone count the
+// idle-bone restarts and the re-seeding, which can only lower the error, stop there.
+inline constexpr double kNegligibleErms = 0.01;
 inline constexpr int kMaxSearchBones = 64;
 
 // Peak bytes of the dense tables the skinning and the refinement keep for V vertices and J bones:
@@ -126,6 +130,8 @@ struct EncodeResult {
   double free_erms = 0;            // with attach_joints: erms before the joints were attached
   int lloyd_moves = 0;
   int joined_components = 0;
+  size_t pieces = 0;          // connected pieces of the (welded) mesh's triangles
+  size_t piece_bridges = 0;   // vertex pairs joining them (piece_bridges.h); 0 for one piece
   // (bones, erms) tried by the bone-count search, in order. A count that met the tolerance before
   // its refinement ended shows the erms it stopped at; the chosen count shows its finished fit's.
   std::vector<std::pair<int, double>> tolerance_search;

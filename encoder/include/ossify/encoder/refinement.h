@@ -48,6 +48,18 @@ struct RefineOptions {
   SkinningOptions skinning;
 };
 
+// Why a refinement ended (RefineReport::stop).
+enum class RefineStop {
+  kNotRun,            // max_iterations 0: the input state is returned
+  kConverged,         // the relative gain per iteration fell below min_relative_improvement
+  kWeightStepFailed,  // a weight step (with the new labels and the old) would have raised the error
+  kIterationCap,      // max_iterations ran out while the gain was still above the bound
+  kReachedError,      // the error fell to stop_at_error
+};
+// "not_run", "converged", "weight_step_failed", "iteration_cap", "reached_error": the JSON's
+// `stop_reason`.
+const char* refine_stop_name(RefineStop stop);
+
 struct RefineReport {
   // Σ_k Σ_i ‖v − v′‖² of the returned kind of rig: the input state, then (with locality) the
   // projected first-phase state where it was better, then every iteration. Never increasing.
@@ -64,6 +76,7 @@ struct RefineReport {
   // min_relative_improvement, goes on exactly as one loop with that gain would have. The
   // re-seeding's early start relies on it when no round is kept.
   bool resumable = false;
+  RefineStop stop = RefineStop::kNotRun;  // why the last loop (phase 2 with locality) ended
 };
 
 // Σ_k Σ_i ‖Σ_s w_is (R_jk v_i + t_jk) − v_ik‖² for a skin and F x J transforms.
