@@ -219,3 +219,54 @@ TEST(PiecesData, HorseGallopInFortyPiecesIsNeverLocked) {
   // Before the bridges: 20 bones erms 2.38 against 1.67 without locality, after 2 iterations.
   for (int bones : {20, 30}) expect_not_locked(a, bones);
 }
+
+// Issue 26's invariants on every dataset: the defaults end at most 20% above the same encode
+// without locality (not locked), and four more bones never fit more than 5% worse. One bone count
+// per dataset, where its Dem Bones row is (or, for the bundled CesiumMan and cheburashka, their
+// true bone counts). Measured with bridges (no dataset has more than one piece, so these are the
+// rows of docs/results.md): the closest to the 20% bound is horse-gallop 30 (0.854 against 0.718,
+// 1.19); every J + 4 fit was below its J fit.
+TEST(PiecesData, EveryDatasetIsNeitherLockedNorWorseWithMoreBones) {
+  struct Row {
+    const char* dataset;
+    const char* rest;  // a separate rest mesh under the dataset, or ""
+    const char* frames;  // the frames' folder under the dataset, or ""
+    int bones;
+  };
+  const Row rows[] = {{"horse-gallop", "", "", 30}, {"horse-collapse", "", "", 10}, {"cat-poses", "", "", 15},
+                      {"lion-poses", "", "", 10},   {"pcow", "", "", 10},           {"pdance", "", "", 10},
+                      {"crane", "", "", 40},        {"cheburashka-gt", "cheburashka.obj", "poses", 11}};
+  for (const Row& row : rows) {
+    OSSIFY_REQUIRE_DATA(dir, row.dataset, true);
+    LoadOptions lo;
+    if (*row.rest) lo.rest_obj = dir + "/" + row.rest;
+    auto a = load_mesh_animation(*row.frames ? dir + "/" + row.frames : dir, lo);
+    ASSERT_TRUE(a) << a.message();
+    a->name = row.dataset;
+    expect_not_locked(*a, row.bones);
+    EncodeOptions o;
+    o.bones = row.bones + 4;
+    auto more = encode(*a, o);
+    ASSERT_TRUE(more) << more.message();
+    o.bones = row.bones;
+    auto fewer = encode(*a, o);
+    ASSERT_TRUE(fewer) << fewer.message();
+    std::printf("%s: %d bones erms %.4f, %d bones %.4f\n", row.dataset, row.bones, fewer->metrics.erms, row.bones + 4,
+                more->metrics.erms);
+    EXPECT_LE(more->metrics.erms, 1.05 * fewer->metrics.erms) << row.dataset;
+  }
+}
+
+TEST(Pieces, TheBundledCesiumManIsNeitherLockedNorWorseWithMoreBones) {
+  auto a = load_mesh_animation(std::string(OSSIFY_SOURCE_DIR) + "/samples/data/CesiumMan.glb");
+  ASSERT_TRUE(a) << a.message();
+  expect_not_locked(*a, 19);
+  EncodeOptions o;
+  o.bones = 23;
+  auto more = encode(*a, o);
+  ASSERT_TRUE(more) << more.message();
+  o.bones = 19;
+  auto fewer = encode(*a, o);
+  ASSERT_TRUE(fewer) << fewer.message();
+  EXPECT_LE(more->metrics.erms, 1.05 * fewer->metrics.erms);
+}
