@@ -74,12 +74,17 @@ PieceBridges piece_bridges(const MeshAnimation& a) {
     if (fits) {
       std::vector<std::pair<uint64_t, uint32_t>> grid;
       grid.reserve(members.size());
-      for (uint32_t i : members) grid.push_back({key(coord(i, 0) + 1, coord(i, 1) + 1, coord(i, 2) + 1), i});
+      for (uint32_t i : members)
+        if (std::isfinite(P[3 * size_t(i)]) && std::isfinite(P[3 * size_t(i) + 1]) && std::isfinite(P[3 * size_t(i) + 2]))
+          grid.push_back({key(coord(i, 0) + 1, coord(i, 1) + 1, coord(i, 2) + 1), i});
       std::sort(grid.begin(), grid.end());
       for (uint32_t i : members) {
         const double radius = std::min(longest[i], cell);
         double best = radius * radius;
         uint32_t nearest = std::numeric_limits<uint32_t>::max();
+        bool finite = true;
+        for (int c = 0; c < 3; ++c) finite &= std::isfinite(P[3 * size_t(i) + size_t(c)]);
+        if (!finite) continue;  // a non-finite position is near nothing
         const uint32_t mine = piece.find(i);
         const int64_t cx = coord(i, 0) + 1, cy = coord(i, 1) + 1, cz = coord(i, 2) + 1;
         for (int64_t x = cx - 1; x <= cx + 1; ++x)
@@ -125,6 +130,7 @@ PieceBridges piece_bridges(const MeshAnimation& a) {
     }
     auto sampled = [&](size_t g, size_t h, uint32_t& pi, uint32_t& pj) {
       double best = std::numeric_limits<double>::infinity();
+      pi = sample[g][0], pj = sample[h][0];
       for (uint32_t i : sample[g])
         for (uint32_t j : sample[h]) {
           const double d = distance2(P + 3 * size_t(i), P + 3 * size_t(j));
@@ -137,10 +143,10 @@ PieceBridges piece_bridges(const MeshAnimation& a) {
     std::vector<std::pair<uint32_t, uint32_t>> via(G, {0, 0});
     for (size_t step = 0; step < G; ++step) {
       size_t g = 0;
-      if (step > 0) {
-        double best = std::numeric_limits<double>::infinity();
+      if (step > 0) {  // the nearest group outside the tree (any, where distances are not finite)
+        g = G;
         for (size_t h = 0; h < G; ++h)
-          if (!in_tree[h] && reach[h] < best) best = reach[h], g = h;
+          if (!in_tree[h] && (g == G || reach[h] < reach[g])) g = h;
       }
       in_tree[g] = 1;
       if (step > 0) {
