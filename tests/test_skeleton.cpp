@@ -43,7 +43,7 @@ std::pair<Result<encoder::EncodeResult>, Result<encoder::EncodeResult>> encode_f
 }
 
 SkeletonComparison encode_and_compare(const MeshAnimation& a, const encoder::TrueSkeleton& truth, int bones,
-                                      const char* label, double* stage_s = nullptr, bool attach_joints = false) {
+                                      const char* label, bool attach_joints = false) {
   encoder::EncodeOptions o;
   o.bones = bones;
   o.attach_joints = attach_joints;
@@ -59,7 +59,6 @@ SkeletonComparison encode_and_compare(const MeshAnimation& a, const encoder::Tru
               label, bones, c.recovered_edges, c.exercised_edges, 100 * c.edge_recovery, 100 * c.mean_joint_error,
               100 * c.strict_mean_joint_error,
               100 * c.max_joint_error, r->time.skeleton, r->metrics.erms);
-  if (stage_s) *stage_s = r->time.skeleton;
   EXPECT_EQ(std::count(r->rig.parents.begin(), r->rig.parents.end(), -1), 1) << "one tree";
   return c;
 }
@@ -100,8 +99,7 @@ TEST(SkeletonData, CesiumManRecoversTheTrueTree) {
   ASSERT_TRUE(a) << a.message();
   ASSERT_EQ(a->reference.parents.size(), 19u);
   const auto truth = encoder::true_skeleton_from_reference(a->reference);
-  double stage = 0;
-  const SkeletonComparison c = encode_and_compare(*a, truth, 19, "CesiumMan", &stage);
+  const SkeletonComparison c = encode_and_compare(*a, truth, 19, "CesiumMan");
   EXPECT_GE(c.edge_recovery, 0.8);      // issue 5's floors
   EXPECT_LE(c.mean_joint_error, 0.03);
   // Measured on 2026-12-18 with the default round of re-seeding and the light bones restarted:
@@ -111,7 +109,7 @@ TEST(SkeletonData, CesiumManRecoversTheTrueTree) {
   // Against each child's own joint only (the foot bone that took in the toes measured at the
   // toes), measured 1.05% (3.45% before the light bones' restarts): a guard, not a target.
   EXPECT_LE(c.strict_mean_joint_error, 0.025);
-  EXPECT_LT(stage, 0.5);
+  // The stage's speed is bench_encoder's to measure, not a test's.
 }
 
 TEST(SkeletonData, FoxEveryClip) {
@@ -222,7 +220,7 @@ TEST(SkeletonData, FoxWalkWithAttachedJoints) {
   const double n = double(std::size(counts));
   for (int bones : counts) {
     const std::string label = "Fox Walk, joints attached, at " + std::to_string(bones);
-    const SkeletonComparison c = encode_and_compare(*a, truth, bones, "Fox Walk, joints attached", nullptr, true);
+    const SkeletonComparison c = encode_and_compare(*a, truth, bones, "Fox Walk, joints attached", true);
     EXPECT_GE(c.edge_recovery, 0.75) << label;
     EXPECT_LE(c.mean_joint_error, 0.08) << label;
     EXPECT_LE(c.max_joint_error, 0.35) << label;  // the old failure was hundreds of diagonals
