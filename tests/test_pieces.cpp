@@ -154,8 +154,8 @@ TEST(PieceBridges, FarPiecesAreJoinedByTheirClosestPairs) {
 
 TEST(Pieces, ATubeInRigidPartsIsNeverLocked) {
   // Six separate parts at and above the piece count: without bridges each bone stayed on the
-  // pieces its triangles had (6 bones ended at erms 2.43 against 0.045 without locality, 9 at
-  // 1.13 against 0.028). Below it, see docs/encoder.md: at 3 bones locality costs 1.5x here, for
+  // pieces its triangles had (6 bones ended at erms 1.19 against 0.084 without locality, 9 at
+  // 0.31 against 0.028; 3 bones at 8.21 against 2.06). Below it, see docs/encoder.md: at 3 bones locality costs 1.5x here, for
   // the cause that it exists (without it every bone spreads thin weights over parts it does not
   // touch).
   const MeshAnimation a = tube_in_parts(6, 40);
