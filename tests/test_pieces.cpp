@@ -107,7 +107,6 @@ TEST(PieceBridges, TouchingPiecesAreJoinedWhereTheyTouch) {
   EXPECT_GE(b.pairs.size(), 4u * 10u);
   EXPECT_EQ(pieces_with(cut, b.pairs), 1u);
   // Each bridge joins two pieces, no longer than the tube's longest rest edge.
-  const std::vector<std::pair<uint32_t, uint32_t>> none;
   for (auto [i, j] : b.pairs) {
     EXPECT_LT(i, j);
     EXPECT_LE(distance(cut, i, j), 0.25);  // edges: 1/6 along, 0.094 around, 0.19 diagonal
@@ -189,7 +188,7 @@ TEST(Pieces, EyesThatFollowTheHeadTakeTheHeadsBones) {
   ASSERT_TRUE(r) << r.message();
   EXPECT_EQ(r->pieces, 3u);
   EXPECT_GT(r->piece_bridges, 0u);
-  // Each eye vertex follows its segment as well as a vertex of the segment does.
+  // With a bone per segment the eyes ride on the last one's: the whole rig is near exact.
   EXPECT_LT(r->metrics.erms, 0.1);
 }
 

@@ -466,8 +466,9 @@ Result<RefineReport> refine_rig(const MeshAnimation& a, std::vector<uint32_t>& l
   report.squared_error.push_back(current);
   if (o.max_iterations == 0) return report;
   const bool local = o.skinning.enforce_locality;
-  // Every weight step with locality walks the same mesh edges: build them once.
-  const MeshEdges edges = local ? mesh_edges(a, threads) : MeshEdges{};
+  // Every weight step walks the same mesh edges (with locality) or reads their piece bridges
+  // (the candidates): build them once.
+  const MeshEdges edges = mesh_edges(a, threads);
   const bool free_phase = local && !o.thorough && o.free_phase_iterations > 0;
   if (!local || o.thorough || free_phase) {
     // Phase 1, without locality: the bones settle where the unconstrained fit wants them.
@@ -478,7 +479,7 @@ Result<RefineReport> refine_rig(const MeshAnimation& a, std::vector<uint32_t>& l
     SkinWeights free_skin = skin;
     double free_error = current;
     report.unconstrained_error.push_back(free_error);
-    auto n = alternate(a, free_labels, J, free_tr, free_skin, free, nullptr, free_phase ? o.free_phase_iterations : o.max_iterations,
+    auto n = alternate(a, free_labels, J, free_tr, free_skin, free, &edges, free_phase ? o.free_phase_iterations : o.max_iterations,
                        o.support_steps, o.min_relative_improvement, o.thorough, free_error, report.unconstrained_error, progress,
                        0.0, local ? 0.5 : 1.0, report.stop, local ? 0.0 : o.stop_at_error, &report.stopped_at_error,
                        &report.resumable);

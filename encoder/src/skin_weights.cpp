@@ -613,12 +613,12 @@ SkinWeights solve_skin_weights(const MeshAnimation& a, const std::vector<uint32_
   const size_t V = a.vertex_count(), F = a.frame_count();
   const int max_inf = std::clamp(o.max_influences, 1, 4);
   // The locality rule walks the mesh's edges and bridges; without it, the bridges still widen the
-  // candidates.
-  const MeshEdges own_edges = edges || !o.enforce_locality ? MeshEdges{} : mesh_edges(a, o.threads);
+  // candidates, and only they are needed.
+  MeshEdges own_edges;
+  if (!edges && o.enforce_locality) own_edges = mesh_edges(a, o.threads);
+  else if (!edges) own_edges.bridges = piece_bridges(a).pairs;
   const MeshEdges& mesh = edges ? *edges : own_edges;
-  const std::vector<std::pair<uint32_t, uint32_t>> own_bridges =
-      edges || o.enforce_locality ? std::vector<std::pair<uint32_t, uint32_t>>{} : piece_bridges(a).pairs;
-  Topology topo = build_topology(a, labels, J, edges || o.enforce_locality ? mesh.bridges : own_bridges);
+  Topology topo = build_topology(a, labels, J, mesh.bridges);
   std::vector<double> R(9 * F * J);
   for (size_t n = 0; n < F * J; ++n) detail::rotation_matrix(tr[n], &R[9 * n]);
   const BoneMoments mo(a, R, tr, J, o.threads);
