@@ -131,6 +131,156 @@ TEST(Runtime, HalfwaySampleInterpolatesTranslationAndRotation) {
   EXPECT_FALSE(player.sample(0, runtime::PlaybackMode::kClamp, small));
 }
 
+namespace {
+
+// An independent palette at frame position f (between frames k and k + 1), in double precision
+// and without rig_pose.h: each bone's local transform at both frames (rotation relative to its
+// parent's, its joint point in its parent's frame), the rotation nlerped on the shortest arc and
+// the joint point lerped, then composed down the hierarchy. `global_blend` instead nlerps and
+// lerps the global transforms: the wrong player the sampling test must catch.
+std::vector<std::array<double, 12>> reference_palette(const Rig& rig, double f, bool global_blend = false) {
+  const size_t J = rig.bone_count(), F = rig.frame_count();
+  const size_t k0 = std::min(size_t(f), F - 1), k1 = std::min(k0 + 1, F - 1);
+  const double u = f - double(k0);
+  using Q = std::array<double, 4>;  // x, y, z, w
+  using M = std::array<double, 9>;
+  auto matrix = [](const Q& q) {
+    const double x = q[0], y = q[1], z = q[2], w = q[3];
+    return M{1 - 2 * (y * y + z * z), 2 * (x * y - w * z),     2 * (x * z + w * y),
+             2 * (x * y + w * z),     1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
+             2 * (x * z - w * y),     2 * (y * z + w * x),     1 - 2 * (x * x + y * y)};
+  };
+  auto mul = [](const Q& a, const Q& b) {  // a ⊗ b
+    return Q{a[3] * b[0] + a[0] * b[3] + a[1] * b[2] - a[2] * b[1], a[3] * b[1] - a[0] * b[2] + a[1] * b[3] + a[2] * b[0],
+             a[3] * b[2] + a[0] * b[1] - a[1] * b[0] + a[2] * b[3], a[3] * b[3] - a[0] * b[0] - a[1] * b[1] - a[2] * b[2]};
+  };
+  auto conj = [](const Q& q) { return Q{-q[0], -q[1], -q[2], q[3]}; };
+  auto rotate = [&](const Q& q, const double v[3], double out[3]) {
+    const M m = matrix(q);
+    for (int r = 0; r < 3; ++r) out[r] = m[3 * r] * v[0] + m[3 * r + 1] * v[1] + m[3 * r + 2] * v[2];
+  };
+  auto nlerp = [](const Q& a, const Q& b, double t) {
+    const double d = a[0] * b[0] + a[1] * b[1] + a[2] * b[2] + a[3] * b[3], s = d < 0 ? -1.0 : 1.0;
+    Q q;
+    double n = 0;
+    for (int c = 0; c < 4; ++c) q[size_t(c)] = (1 - t) * a[size_t(c)] + t * s * b[size_t(c)], n += q[size_t(c)] * q[size_t(c)];
+    for (double& x : q) x /= std::sqrt(n);
+    return q;
+  };
+  auto global_at = [&](size_t k, size_t j, Q& q, double t[3]) {
+    for (int c = 0; c < 4; ++c) q[size_t(c)] = rig.rotations[4 * (k * J + j) + size_t(c)];
+    for (int c = 0; c < 3; ++c) t[c] = rig.translations[3 * (k * J + j) + size_t(c)];
+  };
+  auto joint_world = [&](const Q& q, const double t[3], size_t j, double p[3]) {  // R q_j + t
+    const double qj[3] = {rig.joints[3 * j], rig.joints[3 * j + 1], rig.joints[3 * j + 2]};
+    rotate(q, qj, p);
+    for (int c = 0; c < 3; ++c) p[c] += t[c];
+  };
+  std::vector<Q> g_rot(J);
+  std::vector<std::array<double, 3>> g_joint(J);  // each bone's joint point in the world
+  std::vector<std::array<double, 12>> out(J);
+  for (size_t j = 0; j < J; ++j) {
+    Q qa, qb;
+    double ta[3], tb[3];
+    global_at(k0, j, qa, ta);
+    global_at(k1, j, qb, tb);
+    Q q;
+    double pj[3];
+    if (global_blend) {
+      q = nlerp(qa, qb, u);
+      double t[3];
+      for (int c = 0; c < 3; ++c) t[c] = (1 - u) * ta[c] + u * tb[c];
+      joint_world(q, t, j, pj);
+    } else {
+      // Local at both frames, relative to the parent's global transform at the same frame.
+      auto local = [&](size_t k, const Q& gq, const double gt[3], Q& lq, double d[3]) {
+        double p[3];
+        joint_world(gq, gt, j, p);
+        const int32_t parent = rig.parents[j];
+        if (parent < 0) {
+          lq = gq;
+          for (int c = 0; c < 3; ++c) d[c] = p[c];
+          return;
+        }
+        Q pq;
+        double pt[3], pp[3];
+        global_at(k, size_t(parent), pq, pt);
+        joint_world(pq, pt, size_t(parent), pp);
+        lq = mul(conj(pq), gq);
+        const double rel[3] = {p[0] - pp[0], p[1] - pp[1], p[2] - pp[2]};
+        rotate(conj(pq), rel, d);
+      };
+      Q la, lb;
+      double da[3], db[3], d[3];
+      local(k0, qa, ta, la, da);
+      local(k1, qb, tb, lb, db);
+      const Q lq = nlerp(la, lb, u);
+      for (int c = 0; c < 3; ++c) d[c] = (1 - u) * da[c] + u * db[c];
+      const int32_t parent = rig.parents[j];
+      if (parent < 0) {
+        q = lq;
+        for (int c = 0; c < 3; ++c) pj[c] = d[c];
+      } else {
+        const size_t p = size_t(parent);
+        q = mul(g_rot[p], lq);
+        double r[3];
+        rotate(g_rot[p], d, r);
+        for (int c = 0; c < 3; ++c) pj[c] = g_joint[p][size_t(c)] + r[c];
+      }
+    }
+    g_rot[j] = q;
+    for (int c = 0; c < 3; ++c) g_joint[j][size_t(c)] = pj[c];
+    const M m = matrix(q);
+    const double qj[3] = {rig.joints[3 * j], rig.joints[3 * j + 1], rig.joints[3 * j + 2]};
+    double rq[3];
+    rotate(q, qj, rq);
+    for (int r = 0; r < 3; ++r) {
+      for (int c = 0; c < 3; ++c) out[j][size_t(4 * r + c)] = m[size_t(3 * r + c)];
+      out[j][size_t(4 * r + 3)] = pj[r] - rq[r];  // t = G(q_j) - R q_j
+    }
+  }
+  return out;
+}
+
+double largest_difference(const std::vector<runtime::Matrix3x4>& palette, const std::vector<std::array<double, 12>>& expected) {
+  double d = 0;
+  for (size_t j = 0; j < palette.size(); ++j)
+    for (int c = 0; c < 12; ++c) d = std::max(d, std::fabs(double(palette[j].m[c]) - expected[j][size_t(c)]));
+  return d;
+}
+
+}  // namespace
+
+// Between frames the palette is the local nlerp and lerp composed down the hierarchy, for every
+// bone at 1e-5, against the independent double-precision evaluation above. The probe that blends
+// the global transforms instead differs by far more on this rig, so a player doing that fails.
+TEST(Runtime, SamplingBetweenFramesMatchesAnIndependentHierarchyBlend) {
+  const MeshAnimation a = test::jointed_tube(5, 12);
+  encoder::EncodeOptions o;
+  o.bones = 5;
+  auto r = encoder::encode(a, o);
+  ASSERT_TRUE(r) << r.message();
+  const Rig& rig = r->rig;
+  const size_t J = rig.bone_count();
+  size_t depth = 0;  // the hierarchy must have grandchildren for the composition to matter
+  for (size_t j = 0; j < J; ++j) {
+    size_t d = 0;
+    for (int32_t p = rig.parents[j]; p >= 0; p = rig.parents[size_t(p)]) ++d;
+    depth = std::max(depth, d);
+  }
+  ASSERT_GE(depth, 2u);
+  runtime::Player player(rig);
+  std::vector<runtime::Matrix3x4> palette(J);
+  double probe_gap = 0;
+  for (double f : {0.0, 0.25, 1.5, 3.8, 7.125, 10.999, 11.0}) {
+    ASSERT_TRUE(player.sample(f / rig.fps, runtime::PlaybackMode::kClamp, palette));
+    EXPECT_LE(largest_difference(palette, reference_palette(rig, f)), 1e-5) << "frame position " << f;
+    probe_gap = std::max(probe_gap, largest_difference(palette, reference_palette(rig, f, true)));
+  }
+  std::printf("global-blend probe: off by up to %.4g\n", probe_gap);
+  EXPECT_GT(probe_gap, 1e-3);
+}
+
 TEST(Runtime, SkinningJobRejectsInconsistentSpans) {
   std::vector<runtime::Matrix3x4> palette(1, runtime::Matrix3x4{{1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0}});
   std::vector<float> rest = {1, 2, 3}, w = {1, 0, 0, 0}, out(3);
