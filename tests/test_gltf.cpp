@@ -12,6 +12,7 @@
 #include "ossify/formats/atomic_file.h"
 #include "ossify/formats/gltf_export.h"
 #include "ossify/formats/load_animation.h"
+#include "gltf_sampler_fixture.h"
 #include "rig_fixture.h"
 #include "test_support.h"
 
@@ -306,4 +307,94 @@ TEST(Gltf, RejectsClipsTooLongToBakeBeforeCountingTheirFrames) {
   auto ok = bake_gltf(write_moving_triangle(dir, "short", 1.0f));
   ASSERT_TRUE(ok) << ok.message();
   EXPECT_EQ(ok->frame_count(), 31u);  // 0 .. 1 s at 30 fps
+}
+
+namespace {
+
+// glTF 2.0's sampler formulas (§3.11.2.4 and Appendix C), evaluated here from the fixture's key
+// arrays: STEP holds key i on [t_i, t_i+1); LINEAR lerps translations and slerps rotations;
+// CUBICSPLINE is the Hermite spline with tangents scaled by the key interval, rotations then
+// normalised. Writes the translation (3) and rotation (4) at time t.
+void spec_sample(const test::SampledTriangle& s, double t, double tr[3], double q[4]) {
+  const size_t keys = s.times.size();
+  const bool cubic = s.interpolation == "CUBICSPLINE";
+  auto value = [&](const std::vector<float>& v, size_t w, size_t k, size_t part) {  // part: 0 in, 1 value, 2 out
+    return &v[cubic ? (3 * k + part) * w : k * w];
+  };
+  auto eval = [&](const std::vector<float>& v, size_t w, double* out, bool rotation) {
+    if (t <= s.times.front() || t >= s.times.back()) {
+      const size_t k = t <= s.times.front() ? 0 : keys - 1;
+      for (size_t c = 0; c < w; ++c) out[c] = value(v, w, k, 1)[c];
+      return;
+    }
+    size_t i = 0;
+    while (!(t >= s.times[i] && t < s.times[i + 1])) ++i;
+    const double td = double(s.times[i + 1]) - s.times[i], u = (t - s.times[i]) / td;
+    const float* a = value(v, w, i, 1);
+    const float* b = value(v, w, i + 1, 1);
+    if (s.interpolation == "STEP") {
+      for (size_t c = 0; c < w; ++c) out[c] = a[c];
+    } else if (s.interpolation == "LINEAR" && rotation) {
+      double d = 0;
+      for (size_t c = 0; c < 4; ++c) d += double(a[c]) * b[c];
+      const double sign = d < 0 ? -1 : 1, th = std::acos(std::min(1.0, std::fabs(d)));
+      const double wa = std::sin((1 - u) * th) / std::sin(th), wb = sign * std::sin(u * th) / std::sin(th);
+      for (size_t c = 0; c < 4; ++c) out[c] = wa * a[c] + wb * b[c];
+    } else if (s.interpolation == "LINEAR") {
+      for (size_t c = 0; c < w; ++c) out[c] = (1 - u) * a[c] + u * b[c];
+    } else {
+      const float* out_tangent = value(v, w, i, 2);
+      const float* in_tangent = value(v, w, i + 1, 0);
+      const double u2 = u * u, u3 = u2 * u;
+      for (size_t c = 0; c < w; ++c)
+        out[c] = (2 * u3 - 3 * u2 + 1) * a[c] + td * (u3 - 2 * u2 + u) * out_tangent[c] + (-2 * u3 + 3 * u2) * b[c] +
+                 td * (u3 - u2) * in_tangent[c];
+      if (rotation) {
+        const double n = std::sqrt(out[0] * out[0] + out[1] * out[1] + out[2] * out[2] + out[3] * out[3]);
+        for (size_t c = 0; c < 4; ++c) out[c] /= n;
+      }
+    }
+  };
+  eval(s.translations, 3, tr, false);
+  eval(s.rotations, 4, q, true);
+}
+
+}  // namespace
+
+// Each sampler baked at rates off the key grid (keys at 0, 0.4, 1.0, 1.7 s; frames every 1/7 and
+// 1/30 s), every vertex of every frame against the specification's formulas at 1e-5.
+TEST(Gltf, EverySamplerBakesBetweenKeysAsTheSpecificationSays) {
+  ScratchDir dir;
+  for (const char* interpolation : {"STEP", "LINEAR", "CUBICSPLINE"}) {
+    const test::SampledTriangle s = test::sampled_triangle(interpolation);
+    const std::string path = dir / (std::string(interpolation) + ".gltf");
+    write_text(path, s.gltf);
+    for (float fps : {7.0f, 30.0f}) {
+      GltfBakeOptions o;
+      o.fps = fps;
+      auto a = bake_gltf(path, o);
+      ASSERT_TRUE(a) << a.message();
+      ASSERT_EQ(a->frame_count(), size_t(std::floor(1.7 * fps + 1e-3)) + 1) << interpolation;
+      double worst = 0;
+      for (size_t k = 0; k < a->frame_count(); ++k) {
+        const double t = std::min(1.7, double(k) / fps);
+        double tr[3], q[4];
+        spec_sample(s, t, tr, q);
+        const glm::dquat r(q[3], q[0], q[1], q[2]);
+        for (size_t i = 0; i < 3; ++i) {
+          const glm::dvec3 p = r * glm::dvec3(s.positions[3 * i], s.positions[3 * i + 1], s.positions[3 * i + 2]) +
+                               glm::dvec3(tr[0], tr[1], tr[2]);
+          for (int c = 0; c < 3; ++c) worst = std::max(worst, std::fabs(double(a->frame(k)[3 * i + size_t(c)]) - p[c]));
+        }
+      }
+      EXPECT_LE(worst, 1e-5) << interpolation << " at " << fps << " fps";
+    }
+  }
+  // The fixture tells the samplers apart: between keys, STEP and CUBICSPLINE differ from LINEAR.
+  double t1[3], q1[4], t2[3], q2[4], t3[3], q3[4];
+  spec_sample(test::sampled_triangle("STEP"), 0.7, t1, q1);
+  spec_sample(test::sampled_triangle("LINEAR"), 0.7, t2, q2);
+  spec_sample(test::sampled_triangle("CUBICSPLINE"), 0.7, t3, q3);
+  EXPECT_GT(std::fabs(t1[0] - t2[0]), 0.1);
+  EXPECT_GT(std::fabs(t3[1] - t2[1]) + std::fabs(q3[0] - q2[0]), 1e-3);
 }

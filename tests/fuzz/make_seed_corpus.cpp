@@ -1,6 +1,7 @@
 // Writes the fuzzers' seed corpora. `make_seed_corpus DIR`: the rig loader's (test rigs in every
 // mode, and the frozen v1-v3 files). `make_seed_corpus --inputs DIR`: the input readers' (a small
-// animated strip as OBJ, PC2, MDD, .glb and .gltf, each behind fuzz_input_readers' selector byte).
+// animated strip as OBJ, PC2, MDD, .glb and .gltf, and a triangle under each glTF sampler, each behind
+// fuzz_input_readers' selector byte).
 // `make_seed_corpus --encoder DIR`: the encoder's (pseudo-random animations at the largest sizes
 // fuzz_encoder decodes, under several settings).
 #include <cstdio>
@@ -11,6 +12,7 @@
 #include "../golden_rig_v1.h"
 #include "../golden_rig_v2.h"
 #include "../golden_rig_v3.h"
+#include "../gltf_sampler_fixture.h"
 #include "../rig_fixture.h"
 #include "ossify/formats/atomic_file.h"
 #include "ossify/formats/gltf_export.h"
@@ -70,6 +72,9 @@ int write_input_seeds(const std::string& dir) {
     put(binary ? 3 : 4, "", *bytes);
     put(binary ? 0x83 : 0x84, "", *bytes);
   }
+  // The animation samplers the exports never write: STEP and CUBICSPLINE (and LINEAR beside them),
+  // each a self-contained .gltf.
+  for (const char* interpolation : {"STEP", "LINEAR", "CUBICSPLINE"}) put(4, "", text(test::sampled_triangle(interpolation).gltf));
   std::printf("%d seeds in %s\n", n, dir.c_str());
   return 0;
 }
