@@ -162,7 +162,7 @@ TEST(GltfData, SimpleSkinMatchesIndependentSkinningAtKeyframes) {
 }
 
 TEST(GltfData, CesiumManMatchesIndependentSkinningAtKeyframes) {
-  OSSIFY_REQUIRE_DATA(path, "gltf-CesiumMan/CesiumMan.glb", false);
+  const std::string path = ::ossify::test::bundled_cesium_man();
   tinygltf::Model m = load(path);
   for (size_t key : {size_t(10), size_t(31)}) {
     MeshAnimation a = bake_on_key(path, m, key);

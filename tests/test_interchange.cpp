@@ -5,6 +5,8 @@
 #include <algorithm>
 #include <cmath>
 #include <nlohmann/json.hpp>
+#include <glm/glm.hpp>
+#include <glm/gtc/quaternion.hpp>
 
 #include "ossify/formats/dcc_scripts.h"
 #include "ossify/formats/gltf_bake.h"
@@ -99,8 +101,40 @@ void expect_script_carries_the_rig(const std::string& script, const Rig& rig, co
     }
     EXPECT_NEAR(sum, 1.0, 1e-6);
   }
-  EXPECT_EQ(d["tracks"]["rotation"].size(), 4 * F * J) << "one key per joint per frame";
-  EXPECT_EQ(d["tracks"]["translation"].size(), 3 * F * J);
+  ASSERT_EQ(d["tracks"]["rotation"].size(), 4 * F * J) << "one key per joint per frame";
+  ASSERT_EQ(d["tracks"]["translation"].size(), 3 * F * J);
+  // Values, not only counts: the rest positions and joints as the rig has them, and the local
+  // tracks composed back down the hierarchy (here, in double precision: a child's rotation is its
+  // parent's times its key, its joint point its parent's plus the parent's rotation of its key's
+  // translation) give every bone's global rotation matrix and joint point in every frame.
+  const std::vector<double> positions = d["positions"].get<std::vector<double>>(), rest = d["joints"]["rest"].get<std::vector<double>>();
+  for (size_t n = 0; n < positions.size(); ++n) EXPECT_NEAR(positions[n], rig.rest_positions[n], 1e-6) << "position " << n;
+  ASSERT_EQ(rest.size(), 3 * J);
+  for (size_t n = 0; n < rest.size(); ++n) EXPECT_NEAR(rest[n], rig.joints[n], 1e-6) << "joint " << n;
+  const std::vector<double> rot = d["tracks"]["rotation"].get<std::vector<double>>(),
+                            trans = d["tracks"]["translation"].get<std::vector<double>>();
+  double worst = 0;
+  for (size_t k = 0; k < F; ++k) {
+    std::vector<glm::dquat> g(J);
+    std::vector<glm::dvec3> point(J);
+    for (size_t j = 0; j < J; ++j) {
+      const size_t o = k * J + j;
+      const glm::dquat l(rot[4 * o + 3], rot[4 * o], rot[4 * o + 1], rot[4 * o + 2]);
+      const glm::dvec3 t(trans[3 * o], trans[3 * o + 1], trans[3 * o + 2]);
+      const int32_t p = rig.parents[j];
+      g[j] = p < 0 ? l : g[size_t(p)] * l;
+      point[j] = p < 0 ? t : point[size_t(p)] + g[size_t(p)] * t;
+      const float* q = &rig.rotations[4 * o];
+      const glm::dquat truth(q[3], q[0], q[1], q[2]);
+      const glm::dmat3 mg = glm::mat3_cast(g[j]), mt = glm::mat3_cast(truth);
+      for (int r = 0; r < 3; ++r)
+        for (int c = 0; c < 3; ++c) worst = std::max(worst, std::fabs(mg[r][c] - mt[r][c]));
+      const glm::dvec3 joint(rig.joints[3 * j], rig.joints[3 * j + 1], rig.joints[3 * j + 2]);
+      const glm::dvec3 expected = truth * joint + glm::dvec3(rig.translations[3 * o], rig.translations[3 * o + 1], rig.translations[3 * o + 2]);
+      for (int c = 0; c < 3; ++c) worst = std::max(worst, std::fabs(point[j][c] - expected[c]));
+    }
+  }
+  EXPECT_LE(worst, 1e-6) << path;
   // It is valid Python.
   const std::string cmd = "python3 -m py_compile '" + path + "'";
   EXPECT_EQ(std::system(cmd.c_str()), 0) << cmd;

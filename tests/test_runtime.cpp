@@ -596,7 +596,7 @@ TEST(GpuSkinning, AnUnusablePlatformIsAClearErrorAndTheCpuPathStillWorks) {
 }
 
 TEST(GpuSkinningData, CesiumManOnTheGpuMatchesTheCpuReference) {
-  OSSIFY_REQUIRE_DATA(path, "gltf-CesiumMan/CesiumMan.glb", false);
+  const std::string path = ::ossify::test::bundled_cesium_man();
   OSSIFY_REQUIRE_GPU(ctx);
   auto a = load_mesh_animation(path);
   ASSERT_TRUE(a) << a.message();
@@ -628,7 +628,7 @@ TEST(GpuSkinningData, CesiumManOnTheGpuMatchesTheCpuReference) {
 }
 
 TEST(GltfExportData, CesiumManExportPlaysWhatTheRuntimePlays) {
-  OSSIFY_REQUIRE_DATA(path, "gltf-CesiumMan/CesiumMan.glb", false);
+  const std::string path = ::ossify::test::bundled_cesium_man();
   auto a = load_mesh_animation(path);
   ASSERT_TRUE(a) << a.message();
   encoder::EncodeOptions o;

@@ -94,7 +94,7 @@ TEST(SkeletonEvaluation, ContractedEdgeIsMeasuredAgainstTheNearestJointOfItsChai
 }
 
 TEST(SkeletonData, CesiumManRecoversTheTrueTree) {
-  OSSIFY_REQUIRE_DATA(path, "gltf-CesiumMan/CesiumMan.glb", false);
+  const std::string path = ::ossify::test::bundled_cesium_man();
   auto a = load_mesh_animation(path);
   ASSERT_TRUE(a) << a.message();
   ASSERT_EQ(a->reference.parents.size(), 19u);

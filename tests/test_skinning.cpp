@@ -15,6 +15,7 @@
 #include "ossify/encoder/skin_weights.h"
 #include "ossify/formats/load_animation.h"
 #include "ossify/formats/rig_pose.h"
+#include "ossify/formats/weld.h"
 #include "../encoder/src/available_memory.h"
 #include "../encoder/src/frame_bone_sums.h"
 #include "../encoder/src/row_product.h"
@@ -90,6 +91,23 @@ TEST(Skinning, SimplexSolverIsOptimal) {
     }
     ASSERT_NEAR(sum, 1.0, 1e-12);
     Eigen::Map<Eigen::VectorXd> wv(w.data(), Eigen::Index(n));
+    // The KKT conditions of min wᵀGw − 2hᵀw on the simplex, exact at an optimum: the gradient
+    // 2(Gw − h) takes one value λ on the support and is at least λ off it. Random points of the
+    // simplex (below) land 3-8% above the optimum, so only these catch a solver a little off.
+    const Eigen::VectorXd grad = 2.0 * (G * wv - h);
+    const double scale = 1.0 + G.cwiseAbs().maxCoeff() + h.cwiseAbs().maxCoeff();
+    double lambda = 0;
+    int support = 0;
+    for (size_t x = 0; x < n; ++x)
+      if (w[x] > 1e-12) lambda += grad(Eigen::Index(x)), ++support;
+    ASSERT_GT(support, 0);
+    lambda /= support;
+    for (size_t x = 0; x < n; ++x) {
+      if (w[x] > 1e-12)
+        EXPECT_NEAR(grad(Eigen::Index(x)), lambda, 1e-9 * scale) << "trial " << trial << ", weight " << x;
+      else
+        EXPECT_GE(grad(Eigen::Index(x)), lambda - 1e-9 * scale) << "trial " << trial << ", weight " << x;
+    }
     const double best = (A * wv - b).squaredNorm();
     // No random point of the simplex does better.
     for (int s = 0; s < 2000; ++s) {
@@ -1030,8 +1048,10 @@ TEST(SkinningData, CheburashkaAtElevenBones) {
   std::printf("cheburashka 11 bones: erms %.4f (paper pipeline %.4f), %d iterations\n", r->metrics.erms, r->paper_erms,
               r->refine.iterations);
   // The target is erms < 0.05, out of reach at 4 influences (see
-  // CheburashkaFromItsTrueBonesRecoversTheTrueWeights); measured 0.931 (0.952 unpolished).
-  EXPECT_LT(r->metrics.erms, 1.5);
+  // CheburashkaFromItsTrueBonesRecoversTheTrueWeights). Measured 0.734 with the defaults; the
+  // defaults before the light-bone restarts and the re-seeding round gave 0.928. The floor sits
+  // between: 16% above the measure, so losing either of those fails.
+  EXPECT_LT(r->metrics.erms, 0.85);
   EXPECT_LT(r->metrics.erms, r->paper_erms);
 
   size_t B = 0;
@@ -1044,23 +1064,30 @@ TEST(SkinningData, CheburashkaAtElevenBones) {
 }
 
 // Re-seeding restarts the bones that the clustering spent twice on one part. Measured with 4
-// rounds: erms 0.795 and weight difference 0.0327 (against 0.931 and 0.0393 without), 1 round kept.
+// rounds: erms 0.618 and weight difference 0.0306, against 0.928 and 0.0393 with --reseed 0.
 TEST(SkinningData, CheburashkaReseededFindsMoreOfTheTrueBones) {
   OSSIFY_REQUIRE_DATA(dir, "cheburashka-gt", true);
   auto a = test::load_cheburashka(dir);
   ASSERT_TRUE(a) << a.message();
   EncodeOptions o;
   o.bones = 11;
+  o.reseed_rounds = 0;
+  auto plain = encode(*a, o);
+  ASSERT_TRUE(plain) << plain.message();
   o.reseed_rounds = 4;
   auto r = encode(*a, o);
   ASSERT_TRUE(r) << r.message();
   expect_valid_skin(r->rig);
   size_t B = 0;
   const std::vector<double> W = test::load_cheburashka_weights(dir, a->vertex_count(), B);
-  const double mad = weight_difference(r->rig, W, B);
-  std::printf("cheburashka 11 bones, 4 re-seeding rounds (%d kept): erms %.4f, mean absolute weight difference %.4f\n",
-              r->reseed->rounds_kept, r->metrics.erms, mad);
+  const double mad = weight_difference(r->rig, W, B), plain_mad = weight_difference(plain->rig, W, B);
+  std::printf("cheburashka 11 bones, 4 re-seeding rounds (%d kept): erms %.4f, mean absolute weight difference %.4f; "
+              "without re-seeding %.4f, %.4f\n",
+              r->reseed->rounds_kept, r->metrics.erms, mad, plain->metrics.erms, plain_mad);
   EXPECT_GE(r->reseed->rounds_kept, 1);
+  // Re-seeding is what finds the bones: closer in fit and in weights than the same encode without it.
+  EXPECT_LT(r->metrics.erms, plain->metrics.erms);
+  EXPECT_LT(mad, plain_mad);
   EXPECT_LT(r->metrics.erms, 0.85);
   EXPECT_LT(mad, 0.035);
 }
@@ -1635,7 +1662,7 @@ TEST(SkinningData, HorseGallopThoroughReachesOneErms) {
 // share) and are restarted on the worst-fitted patches, which fits the man closer. Measured on
 // 2026-12-18 without re-seeding: erms 0.395 -> 0.246 (the skeleton test has the tree).
 TEST(SkinningData, CesiumManRestartsItsLightBones) {
-  OSSIFY_REQUIRE_DATA(path, "gltf-CesiumMan/CesiumMan.glb", false);
+  const std::string path = ::ossify::test::bundled_cesium_man();
   auto a = load_mesh_animation(path);
   ASSERT_TRUE(a) << a.message();
   std::optional<EncodeResult> kept, restarted;
@@ -1664,7 +1691,7 @@ TEST(SkinningData, CesiumManRestartsItsLightBones) {
 }
 
 TEST(SkinningData, CesiumManIsWeldedAndFitsWell) {
-  OSSIFY_REQUIRE_DATA(path, "gltf-CesiumMan/CesiumMan.glb", false);
+  const std::string path = ::ossify::test::bundled_cesium_man();
   auto a = load_mesh_animation(path);
   ASSERT_TRUE(a) << a.message();
   EncodeOptions o;
@@ -1673,6 +1700,24 @@ TEST(SkinningData, CesiumManIsWeldedAndFitsWell) {
   ASSERT_TRUE(r) << r.message();
   EXPECT_EQ(r->rig.vertex_count(), a->vertex_count());  // the input's vertex order is kept
   expect_valid_skin(r->rig);
+  // Welded: the file's seams split 3,273 vertices that move as 2,338, and the encoder fits the
+  // welded mesh, so every copy of a welded vertex carries exactly its weights. Fitted unwelded,
+  // the copies on either side of a seam would get weights of their own.
+  const WeldResult weld = weld_coincident_vertices(*a);
+  ASSERT_LT(weld.animation.vertex_count(), a->vertex_count());
+  size_t copies = 0;
+  for (size_t i = 0; i < a->vertex_count(); ++i) {
+    const size_t first = weld.welded_to_original[weld.original_to_welded[i]];
+    if (first == i) continue;
+    ++copies;
+    for (int s = 0; s < 4; ++s) {
+      EXPECT_EQ(r->rig.skin_weights[4 * i + size_t(s)], r->rig.skin_weights[4 * first + size_t(s)]) << "vertex " << i;
+      EXPECT_EQ(r->rig.skin_bones[4 * i + size_t(s)], r->rig.skin_bones[4 * first + size_t(s)]) << "vertex " << i;
+    }
+  }
+  EXPECT_EQ(copies, a->vertex_count() - weld.animation.vertex_count());
   std::printf("CesiumMan 19 bones: erms %.4f\n", r->metrics.erms);
-  EXPECT_LT(r->metrics.erms, 1.0);
+  // Measured 0.081; 0.246 without the re-seeding round and 0.395 before the light bones'
+  // restarts. The floor, 50% above the measure, fails if either is lost.
+  EXPECT_LT(r->metrics.erms, 0.12);
 }

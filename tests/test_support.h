@@ -31,11 +31,25 @@ inline std::string data_path(const std::string& rel, bool extracted) {
   return fs::exists(p) ? p.string() : std::string();
 }
 
-#define OSSIFY_REQUIRE_DATA(var, rel, extracted)                                                        \
-  const std::string var = ::ossify::test::data_path(rel, extracted);                                     \
-  if (var.empty()) GTEST_SKIP() << "dataset " << (rel) << " not found under "                            \
-                                << ((extracted) ? ::ossify::test::extracted_dir() : ::ossify::test::data_dir()) \
-                                << " (set OSSIFY_DATA_DIR to ../shared/data)"
+// OSSIFY_REQUIRE_DATA=1 (set by .ci/run, where ../shared is always beside the clone) turns every
+// missing-data skip into a failure, so that a test cannot go quiet while CI stays green.
+inline bool data_required() {
+  const char* v = std::getenv("OSSIFY_REQUIRE_DATA");
+  return v && *v && std::string(v) != "0";
+}
+
+// The CesiumMan bundled in samples/data (byte for byte ../shared/data's): tests that need it never skip.
+inline std::string bundled_cesium_man() { return std::string(OSSIFY_SOURCE_DIR) + "/samples/data/CesiumMan.glb"; }
+
+#define OSSIFY_REQUIRE_DATA(var, rel, extracted)                                                                        \
+  const std::string var = ::ossify::test::data_path(rel, extracted);                                                     \
+  if (var.empty()) {                                                                                                     \
+    const std::string where_ = (extracted) ? ::ossify::test::extracted_dir() : ::ossify::test::data_dir();              \
+    if (::ossify::test::data_required())                                                                                 \
+      GTEST_FAIL() << "dataset " << (rel) << " not found under " << where_ << " and OSSIFY_REQUIRE_DATA is set";         \
+    GTEST_SKIP() << "dataset " << (rel) << " not found under " << where_ << " (set OSSIFY_DATA_DIR to ../shared/data)"; \
+  }                                                                                                                      \
+  static_assert(true)
 
 // cheburashka.DMAT, libigl's ASCII dense matrix ("cols rows", then column-major values): the true
 // skin weights, returned V x B row-major (w[i * B + b]) with B in `bones`. Empty when unreadable

@@ -22,6 +22,9 @@ if [ -d "$data/horse-gallop" ]; then
   "$cli" encode "$data/horse-gallop" --bones 30 --refine 5 -o "$work/horse.oss" --quiet
   "$cli" export "$work/horse.oss" --gltf "$work/horse.glb"
   files+=("$work/horse.glb")
+elif [ -n "${OSSIFY_REQUIRE_DATA:-}" ] && [ "${OSSIFY_REQUIRE_DATA}" != 0 ]; then
+  echo "horse-gallop not extracted under $data and OSSIFY_REQUIRE_DATA is set" >&2
+  exit 1
 else
   echo "note: horse-gallop not extracted under $data; validating CesiumMan only"
 fi
