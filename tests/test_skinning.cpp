@@ -550,6 +550,28 @@ TEST(Skinning, DeterministicAtAnyThreadCount) {
   expect_same_at_one_and_two_threads(a, o);
 }
 
+// On a real dataset, the stored file is the same bytes at 1, 2, 3 and 5 threads: threads take
+// ranges of frames and vertices whose bounds move with the count, so the sums must not.
+TEST(SkinningData, AnyThreadCountWritesTheSameFile) {
+  OSSIFY_REQUIRE_DATA(dir, "horse-gallop", true);
+  auto a = load_mesh_animation(dir);
+  ASSERT_TRUE(a) << a.message();
+  std::vector<uint8_t> first;
+  for (int threads : {1, 2, 3, 5}) {
+    EncodeOptions o;
+    o.bones = 10;
+    o.threads = threads;
+    auto r = encode(*a, o);
+    ASSERT_TRUE(r) << r.message();
+    auto file = encode_rig_file_smallest_within_budget(r->rig, *a, 0.02);
+    ASSERT_TRUE(file) << file.message();
+    if (first.empty())
+      first = file->bytes;
+    else
+      EXPECT_EQ(file->bytes, first) << threads << " threads";
+  }
+}
+
 // Encodes from several threads at once: one of them has the encoder's persistent workers, the
 // others find them busy and run their loops on threads of their own; every rig is the one a
 // lone encode makes, at 2 and at 3 threads per encode.
