@@ -85,6 +85,62 @@ TEST(Cli, EveryCommandHasHelpListingOptionsItAccepts) {
   EXPECT_NE(run_cli("--help").out.find("'ossify COMMAND --help'"), std::string::npos);
 }
 
+// `--help` lists the options a user chooses, `--help all` adds the research switches, and the
+// two together are every option the parser accepts (the --json table lists them all).
+TEST(Cli, HelpAndHelpAllListEveryOptionTheParserAccepts) {
+  for (const std::string command : {"info", "convert", "encode", "eval", "export", "render"}) {
+    SCOPED_TRACE(command);
+    const std::string short_help = run_cli(command + " --help").out, all = run_cli(command + " --help all").out;
+    EXPECT_EQ(run_cli("help " + command + " all").out, all);
+    const std::string json = run_cli(command + " --help --json").out;
+    size_t options = 0, research = 0;
+    for (size_t at = json.find("{\"name\":\""); at != std::string::npos; at = json.find("{\"name\":\"", at + 1)) {
+      const size_t b = at + 9, e = json.find('"', b);
+      const std::string name = json.substr(b, e - b);
+      const bool is_research = json.find("\"research\":true", e) < json.find('}', e);
+      ++options, research += is_research;
+      auto listed = [&](const std::string& help) { return help.find("  " + name + " ") != std::string::npos; };
+      EXPECT_TRUE(listed(all)) << name;
+      EXPECT_EQ(listed(short_help), !is_research) << name;
+      // The parser knows it (without its value it may be a usage error, never an unknown option).
+      EXPECT_EQ(run_cli(command + " " + name).err.find("unknown option"), std::string::npos) << name;
+    }
+    EXPECT_GE(options, 3u);
+    EXPECT_NE(run_cli(command + " --bogus-option x").err.find("unknown option"), std::string::npos);
+    if (research > 0) {
+      EXPECT_NE(short_help.find("'ossify " + command + " --help all'"), std::string::npos);
+    }
+  }
+  // The encoder's research switches are the ones issue 30 names, among others.
+  const std::string encode = run_cli("encode --help").out;
+  for (const char* name : {"--support-steps", "--polish-keep-bones", "--keep-idle-bones", "--joint-regularization", "--reseed", "--thorough"})
+    EXPECT_EQ(encode.find(std::string("  ") + name + " "), std::string::npos) << name;
+  EXPECT_NE(encode.find("  --effort fast|default|best "), std::string::npos);
+}
+
+// Every effort preset encodes a small input; `best` is the closest of its three schedules, so no
+// further than the default or the two schedules it tries; a name it does not know is a usage error.
+TEST(Cli, EveryEffortPresetEncodes) {
+  ScratchDir dir;
+  write_tiny_sequence(dir, "seq");
+  auto erms = [&](const std::string& flags) {
+    auto r = run_cli("encode " + q(dir / "seq") + " --bones 2 --json --quiet " + flags);
+    EXPECT_EQ(r.exit_code, 0) << flags << ": " << r.err;
+    const size_t at = r.out.find("\"erms_float\":");
+    EXPECT_NE(at, std::string::npos) << r.out;
+    return at == std::string::npos ? -1.0 : std::atof(r.out.c_str() + at + 13);
+  };
+  const double fast = erms("--effort fast"), usual = erms("--effort default"), best = erms("--effort best");
+  EXPECT_GE(fast, 0.0);
+  EXPECT_DOUBLE_EQ(usual, erms(""));
+  EXPECT_LE(best, usual);
+  EXPECT_LE(best, erms("--reseed 2"));
+  EXPECT_LE(best, erms("--reseed 2 --thorough"));
+  auto bad = run_cli("encode " + q(dir / "seq") + " --effort slow");
+  EXPECT_EQ(bad.exit_code, 2);
+  EXPECT_NE(bad.err.find("--effort takes fast, default or best, got 'slow'"), std::string::npos) << bad.err;
+}
+
 // A tolerance the bone-count search cannot reach is said on stderr and in the JSON; the rig is
 // still written. Three corners of two triangles move three ways, which no two rigid bones blend
 // exactly.

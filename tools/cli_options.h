@@ -23,6 +23,12 @@ struct CommandSpec {
   const char* operands;  // "INPUT", "OUT.oss INPUT"
   const char* summary;   // what the command does, one line
   std::vector<OptionSpec> options;
+  // Of `options`, the research switches (docs/encoder.md): accepted like any other, listed only
+  // by `--help all`.
+  std::vector<std::string_view> research = {};
+  bool is_research(std::string_view option) const {
+    return std::find(research.begin(), research.end(), option) != research.end();
+  }
 };
 
 namespace detail {
@@ -57,6 +63,7 @@ inline const std::vector<CommandSpec>& command_specs() {
            {"--bones", "N", "exactly N bones"},
            {"--tolerance", "E", "the fewest bones (up to 64) whose rig reaches erms E (default 1.5, without --bones)"},
            {"--max-influences", "K", "bones per vertex, 1..4 (default 4)"},
+           {"--effort", "fast|default|best", "how long to work on the fit: fast (about half the time), default, or best (closest)"},
            {"--refine", "ITERS", "alternation iterations per phase (default 40); 0 gives the paper's pipeline alone"},
            {"--threads", "N", "worker threads (default: every core); the rig does not depend on it"},
            {"--no-locality", nullptr, "let a vertex take weight from bones its mesh region does not reach"},
@@ -76,7 +83,10 @@ inline const std::vector<CommandSpec>& command_specs() {
            {"--rotation-bits", "B", "start the quantization search at this many bits per rotation component, 4..16"},
            {"--translation-tolerance", "T", "start the quantization search at this translation step, a fraction of the diagonal"},
            {"--weight-bits", "B", "start the quantization search at this many bits per skin weight, 1..16"},
-       }))},
+       })),
+       {"--refine", "--no-locality", "--thorough", "--reseed", "--support-steps", "--polish", "--polish-keep-bones",
+        "--keep-idle-bones", "--joint-regularization", "--stop-after", "--position-tolerance", "--rotation-bits",
+        "--translation-tolerance", "--weight-bits"}},
       {"eval", "OUT.oss INPUT", "skin a rig over the input's frames and report its error, ratio and speed",
        with_output_flags(with_input({
            {"--gpu", nullptr, "skin on the GPU only (an error where EGL or GL 4.3 is missing)"},
@@ -126,21 +136,33 @@ inline bool asks_for_help(int argc, char** argv, int first) {
   return has_argument(argc, argv, first, "--help") || has_argument(argc, argv, first, "-h");
 }
 
-// `ossify COMMAND --help`: the synopsis, the summary, then one line per option.
-inline std::string command_help(const CommandSpec& c) {
+// `ossify COMMAND --help`: the synopsis, the summary, then one line per option; the research
+// switches only with `all` (`ossify COMMAND --help all`), else a line saying how to list them.
+inline std::string command_help(const CommandSpec& c, bool all = false) {
   std::string out = std::string("usage: ossify ") + c.name + " " + c.operands + " [options]\n" + c.summary + "\n\noptions:\n";
-  size_t width = 0;
+  size_t width = 0, hidden = 0;
   auto label = [](const OptionSpec& o) { return std::string(o.name) + (o.value ? std::string(" ") + o.value : ""); };
   for (const OptionSpec& o : c.options) width = std::max(width, label(o).size());
   for (const OptionSpec& o : c.options) {
+    if (c.is_research(o.name) && !all) {
+      ++hidden;
+      continue;
+    }
     const std::string l = label(o);
-    out += "  " + l + std::string(width - l.size() + 2, ' ') + o.help + "\n";
+    out += "  " + l + std::string(width - l.size() + 2, ' ') + o.help + (c.is_research(o.name) ? " [research]" : "") + "\n";
+  }
+  if (hidden > 0) {
+    out += '\n';
+    out += std::to_string(hidden);
+    out += " research switches (what --effort presets, one by one): 'ossify ";
+    out += c.name;
+    out += " --help all' and docs/encoder.md\n";
   }
   return out;
 }
 
 // `ossify COMMAND --help --json`: {"command", "usage", "summary", "options": [{"name", "value"
-// (null for a switch), "help"}]}.
+// (null for a switch), "help", "research"}]}, every option.
 inline std::string command_help_json(const CommandSpec& c) {
   JsonWriter j;
   j.begin_object().field("command", c.name).field("usage", std::string("ossify ") + c.name + " " + c.operands + " [options]");
@@ -151,7 +173,7 @@ inline std::string command_help_json(const CommandSpec& c) {
       j.value(o.value);
     else
       j.null();
-    j.field("help", o.help).end_object();
+    j.field("help", o.help).field("research", c.is_research(o.name)).end_object();
   }
   j.end_array().end_object();
   return j.str();

@@ -24,13 +24,20 @@ int run_encode(int argc, char** argv) {
   }
   const std::string input = args->positional()[0];
   encoder::EncodeOptions eo;
+  // The effort preset first; a research switch given as well overrides its part of the preset.
+  const auto effort = encoder::effort_from_name(args->get("--effort", "default"));
+  if (!effort) {
+    std::fprintf(stderr, "ossify encode: --effort takes fast, default or best, got '%s'\n", args->get("--effort").c_str());
+    return 2;
+  }
+  eo = encoder::with_effort(eo, *effort);
   eo.bones = int(args->integer("--bones", 0, 1, 65535));
   eo.tolerance = args->number("--tolerance", -1, 1e-9, 1e9);
   eo.max_influences = int(args->integer("--max-influences", 4, 1, 4));
-  eo.refine_iterations = int(args->integer("--refine", encoder::EncodeOptions{}.refine_iterations, 0, 10000));
+  eo.refine_iterations = int(args->integer("--refine", eo.refine_iterations, 0, 10000));
   eo.threads = int(args->integer("--threads", 0, 0, 256));
   eo.enforce_locality = !args->has("--no-locality");
-  eo.thorough_refine = args->has("--thorough");
+  eo.thorough_refine = eo.thorough_refine || args->has("--thorough");
   eo.reseed_rounds = int(args->integer("--reseed", eo.reseed_rounds, 0, 1000));
   eo.support_steps = int(args->integer("--support-steps", eo.support_steps, 0, 100));
   eo.polish_iterations = int(args->integer("--polish", eo.polish_iterations, 0, 10000));

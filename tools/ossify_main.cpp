@@ -14,14 +14,16 @@ int main(int argc, char** argv) {
   if (argc < 2 || !std::strcmp(argv[1], "--help") || !std::strcmp(argv[1], "-h") || !std::strcmp(argv[1], "help")) {
     // `ossify help encode` is `ossify encode --help`.
     const ossify::cli::CommandSpec* spec = argc >= 3 && !std::strcmp(argv[1], "help") ? ossify::cli::find_command(argv[2]) : nullptr;
-    std::fputs(spec ? ossify::cli::command_help(*spec).c_str() : general_usage().c_str(), argc < 2 ? stderr : stdout);
+    const bool all = argc >= 4 && !std::strcmp(argv[3], "all");  // `ossify help encode all`
+    std::fputs(spec ? ossify::cli::command_help(*spec, all).c_str() : general_usage().c_str(), argc < 2 ? stderr : stdout);
     return argc < 2 ? 2 : 0;
   }
   std::string command = argv[1];
   if (const ossify::cli::CommandSpec* spec = ossify::cli::find_command(command); spec && ossify::cli::asks_for_help(argc, argv, 2)) {
     // With --json the contract holds: one object on stdout, the option table for tools.
     const bool json = ossify::cli::has_argument(argc, argv, 2, "--json");
-    std::fputs(json ? (ossify::cli::command_help_json(*spec) + "\n").c_str() : ossify::cli::command_help(*spec).c_str(), stdout);
+    const bool all = ossify::cli::has_argument(argc, argv, 2, "all");
+    std::fputs(json ? (ossify::cli::command_help_json(*spec) + "\n").c_str() : ossify::cli::command_help(*spec, all).c_str(), stdout);
     return 0;
   }
   try {

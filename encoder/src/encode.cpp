@@ -185,6 +185,23 @@ Result<Fit> fit_bones(const MeshAnimation& a, std::vector<uint32_t> labels, size
 
 }  // namespace
 
+EncodeOptions with_effort(EncodeOptions o, Effort effort) {
+  const EncodeOptions plain;
+  o.refine_iterations = plain.refine_iterations, o.reseed_rounds = plain.reseed_rounds;
+  o.polish_iterations = plain.polish_iterations, o.thorough_refine = plain.thorough_refine;
+  if (effort == Effort::kFast) o.reseed_rounds = 0, o.refine_iterations = 10, o.polish_iterations = 5;
+  o.best_of_schedules = effort == Effort::kBest;
+  if (effort == Effort::kBest) o.reseed_rounds = 2;
+  return o;
+}
+
+std::optional<Effort> effort_from_name(std::string_view name) {
+  if (name == "fast") return Effort::kFast;
+  if (name == "default") return Effort::kDefault;
+  if (name == "best") return Effort::kBest;
+  return std::nullopt;
+}
+
 double encoder_table_bytes(size_t V, size_t J) {
   const double j = double(J), jp = double((J + 7) / 8 * 8);  // the weight solve pads the bones
   return std::max(136.0 * j * j, 105.0 * j * j + 8.0 * double(V) * jp);
@@ -192,6 +209,27 @@ double encoder_table_bytes(size_t V, size_t J) {
 
 Result<EncodeResult> encode(const MeshAnimation& input, const EncodeOptions& o, const ProgressFn& progress) {
   const auto start = std::chrono::steady_clock::now();
+  if (o.best_of_schedules) {
+    EncodeOptions plain = o, thorough = o, usual = o;
+    plain.best_of_schedules = thorough.best_of_schedules = usual.best_of_schedules = false;
+    thorough.thorough_refine = true;
+    usual.reseed_rounds = EncodeOptions{}.reseed_rounds, usual.thorough_refine = false;
+    std::optional<EncodeResult> best;
+    EncodeTimings sum;
+    for (const EncodeOptions* v : {&usual, &plain, &thorough}) {
+      if (v != &usual && v->reseed_rounds == usual.reseed_rounds && v->thorough_refine == usual.thorough_refine) continue;
+      auto r = encode(input, *v, progress);
+      if (!r) return r.error();
+      const EncodeTimings& t = r->time;
+      sum.clustering += t.clustering, sum.skinning += t.skinning, sum.refine += t.refine, sum.reseed += t.reseed;
+      sum.idle_restarts += t.idle_restarts, sum.skeleton += t.skeleton, sum.attach_joints += t.attach_joints;
+      sum.polish += t.polish;
+      if (!best || r->metrics.erms < best->metrics.erms) best = std::move(*r);
+    }
+    best->time = sum;  // every stage over the three fits
+    best->time.total = seconds_since(start);
+    return std::move(*best);
+  }
   if (input.triangle_count() == 0) return Error{input.name + ": no triangles to encode"};
   if (input.frame_count() == 0) return Error{input.name + ": no frames to encode"};
   // Seams and unindexed meshes split vertices that move together, which cuts the face adjacency

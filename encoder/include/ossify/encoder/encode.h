@@ -2,6 +2,7 @@
 #pragma once
 
 #include <optional>
+#include <string_view>
 #include <vector>
 
 #include "ossify/encoder/bone_reseeding.h"
@@ -101,6 +102,10 @@ struct EncodeOptions {
   // +0.04-0.06 s; 1.003 with 40); the eleven rows 0.961 -> 0.939, 8 at or below Dem Bones against
   // 7. With two: 1.007 and 0.937.
   bool polish_growth = true;
+  // Encode three times and keep the fit with the lowest erms: the default schedule (one
+  // re-seeding round), and these options with and without thorough_refine. Ties go to the
+  // earlier. Effort::kBest sets it with reseed_rounds = 2. Each fit alone varies by row (docs/encoder.md, "Effort").
+  bool best_of_schedules = false;
   bool stop_after_clustering = false;  // rig has bones and one rigid bone per triangle's vertices
   int threads = 0;
   // A bone count whose dense tables (encoder_table_bytes) need more than this is refused before
@@ -137,6 +142,21 @@ struct EncodeResult {
   std::vector<std::pair<int, double>> tolerance_search;
   double tolerance = 0;  // the erms the bone-count search looked for; 0 when the count was given
 };
+
+// How long the encoder works on a fit: presets of the research switches of EncodeOptions
+// (refine_iterations, reseed_rounds, polish_iterations, thorough_refine), which a caller can still
+// set one by one afterwards. What each sets and what it measured is in docs/encoder.md, "Effort".
+//   kFast:    no re-seeding, 10 refinement iterations, 5 polish steps;
+//   kDefault: EncodeOptions as declared;
+//   kBest:    two re-seeding rounds, and best_of_schedules: the closest of three fits.
+enum class Effort { kFast, kDefault, kBest };
+
+// `base` with the switches of `effort` set; the bone count, tolerance, influences, threads and
+// every other field are kept.
+EncodeOptions with_effort(EncodeOptions base, Effort effort);
+
+// "fast", "default" or "best"; nothing for any other name.
+std::optional<Effort> effort_from_name(std::string_view name);
 
 // Encodes `animation`. Deterministic for a given input and options, at any thread count.
 // Errors name the animation: no triangles or frames, bad options, cancelled through `progress`.
