@@ -29,6 +29,8 @@ for k in 0 20 40; do
 done
 "$ossify" render "$out/cesium.oss" --frame 20 -o "$out/error_20.png" --size 960x480 --color-by error \
   --input "$sample" --fps 30 --side-by-side --quiet
+"$ossify" render "$out/cesium.oss" --frame 20 -o "$out/bones_20.png" --size 960x480 --color-by bone \
+  --input "$sample" --fps 30 --side-by-side --quiet
 
 python3 - "$out" <<'PY'
 import json, os, sys

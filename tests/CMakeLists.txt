@@ -59,3 +59,8 @@ set_tests_properties(gltf_validator PROPERTIES SKIP_RETURN_CODE 77 FIXTURES_REQU
 add_test(NAME demo
   COMMAND bash -c "OSSIFY_CLI='$<TARGET_FILE:ossify>' bash '${PROJECT_SOURCE_DIR}/scripts/demo.sh' '${CMAKE_CURRENT_BINARY_DIR}/demo' >/dev/null && python3 '${CMAKE_CURRENT_SOURCE_DIR}/demo_check.py' '$<TARGET_FILE:ossify>' '${CMAKE_CURRENT_BINARY_DIR}/demo' '${CMAKE_CURRENT_BINARY_DIR}/interchange/node/node_modules'")
 set_tests_properties(demo PROPERTIES DEPENDS gltf_validator)
+
+# Every command of the README's sh blocks, so that the README cannot go stale.
+add_test(NAME readme_commands
+  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/readme_commands.sh ${PROJECT_SOURCE_DIR} $<TARGET_FILE:ossify>
+          ${CMAKE_CURRENT_BINARY_DIR}/readme_commands)

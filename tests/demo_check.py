@@ -33,7 +33,7 @@ def png_pixels(path):
 
 
 for name, size in [("frame_0.png", (640, 480)), ("frame_20.png", (640, 480)), ("frame_40.png", (640, 480)),
-                   ("error_20.png", (960, 480))]:
+                   ("error_20.png", (960, 480)), ("bones_20.png", (960, 480))]:
     w, h, raw = png_pixels(os.path.join(out, name))
     if (w, h) != size:
         failures.append("%s is %dx%d, expected %dx%d" % (name, w, h, size[0], size[1]))
