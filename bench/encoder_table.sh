@@ -1,38 +1,81 @@
 #!/usr/bin/env bash
-# Prints the results table (encoder figures, the stored file's size and error, the baseline) on the datasets of OSSIFY_DATA_DIR (extracted into
-# build/release/data by the test fixture). Usage: bench/encoder_table.sh [build-dir] [encode flags...]
-# (for example --thorough)
+# Writes docs/results.md: one table of every dataset of OSSIFY_DATA_DIR (extracted into
+# BUILD/data) and the bundled CesiumMan, encoded with the defaults and with --effort best, each
+# stored with -o, against Dem Bones; with the date, the commit and the machine.
+# Usage: bench/encoder_table.sh [BUILD_DIR] > docs/results.md
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 build="${1:-$root/build/release}"
-shift || true
-extra=("$@")
 data="$build/data"
 bash "$root/scripts/extract_data.sh" "$data" "$root/../shared/data" >/dev/null
 ossify="$build/tools/ossify"
-mkdir -p "$build/tables"
-echo "| dataset | frames | vertices | bones | erms (file) | erms (float rig) | erms (paper pipeline) | Dem Bones noreg erms (s) | Le SSD affine erms | kg | max_err | ratio | bpvf | baseline ratio | clustering s | skinning s | refine s | reseed s | skeleton s | total s |"
-echo "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
-run() {
-  local name="$1" bones="$2"; shift 2
-  "$ossify" encode "$@" "${extra[@]}" --bones "$bones" -o "$build/tables/$name-$bones.oss" --json --quiet | python3 -c '
-import json,sys
-# Peers measured on this machine (../shared/data/README.md): Dem Bones noreg (erms, fit seconds), Le SSD.
-peers={("horse-gallop",10):("4.15 (10)","2.83"),("horse-gallop",20):("1.89 (15)","1.40"),("horse-gallop",30):("1.35 (19)","0.88"),
-       ("horse-collapse",10):("3.57 (12)","2.30"),("horse-collapse",20):("2.25 (10)","1.60"),
-       ("cat-poses",10):("4.63 (14)","3.51"),("cat-poses",15):("3.39 (16)","2.36"),("cat-poses",20):("2.58 (9)","1.73"),("cat-poses",25):("1.92 (27)","1.32"),
-       ("lion-poses",10):("4.93 (4)","3.17"),("lion-poses",21):("2.58 (6)","1.66"),
-       ("pcow",10):("4.954 (3.3)","3.48"),("pcow",24):("2.321 (7.0)","1.57"),("pdance",10):("2.029 (5.0)","2.23"),
-       ("pdance",24):("0.546 (22.6)","0.65"),("crane",40):("1.266 (32.6)","-")}
-r=json.load(sys.stdin); t=r["time_s"]; dem,le=peers.get((sys.argv[1],r["bones"]),("-","-"))
-print("| %s | %d | %d | %d | %.3f | %.3f | %.3f | %s | %s | %.3f | %.4g | %.1f:1 | %.3f | %.2f:1 | %.3f | %.3f | %.3f | %.3f | %.4f | %.3f |" % (sys.argv[1], r["frames"], r["vertices"], r["bones"], r["erms"], r["erms_float"], r["erms_paper"], dem, le, r["kg"], r["max_err"], r["ratio"], r["bpvf"], r["baseline"]["ratio"], t["clustering"], t["skinning"], t["refine"], t["reseed"], t["skeleton"], t["total"]))' "$name"
-}
-for b in 10 20 30; do run horse-gallop $b "$data/horse-gallop"; done
-for b in 10 20; do run horse-collapse $b "$data/horse-collapse"; done
-for b in 10 15 20 25; do run cat-poses $b "$data/cat-poses"; done
-for b in 10 21; do run lion-poses $b "$data/lion-poses"; done
-for b in 10 24; do run pcow $b "$data/pcow"; done
-for b in 10 24; do run pdance $b "$data/pdance"; done
-run crane 40 "$data/crane"
-run cheburashka 11 "$data/cheburashka-gt/poses" --rest "$data/cheburashka-gt/cheburashka.obj"
-run CesiumMan 19 "$root/samples/data/CesiumMan.glb"
+work="$build/tables"
+mkdir -p "$work"
+rows=(
+  "horse-gallop 10 $data/horse-gallop" "horse-gallop 20 $data/horse-gallop" "horse-gallop 30 $data/horse-gallop"
+  "horse-collapse 10 $data/horse-collapse" "horse-collapse 20 $data/horse-collapse"
+  "cat-poses 10 $data/cat-poses" "cat-poses 15 $data/cat-poses" "cat-poses 20 $data/cat-poses" "cat-poses 25 $data/cat-poses"
+  "lion-poses 10 $data/lion-poses" "lion-poses 21 $data/lion-poses"
+  "pcow 10 $data/pcow" "pcow 24 $data/pcow" "pdance 10 $data/pdance" "pdance 24 $data/pdance" "crane 40 $data/crane"
+  "cheburashka 11 $data/cheburashka-gt/poses --rest $data/cheburashka-gt/cheburashka.obj"
+  "CesiumMan 19 $root/samples/data/CesiumMan.glb"
+)
+: > "$work/runs.jsonl"
+for row in "${rows[@]}"; do
+  read -r name bones input rest <<<"$row"
+  for effort in default best; do
+    # shellcheck disable=SC2086
+    "$ossify" encode "$input" ${rest:-} --bones "$bones" --effort "$effort" -o "$work/$name-$bones-$effort.oss" --json --quiet |
+      python3 -c 'import json,sys; r=json.load(sys.stdin); r["name"]=sys.argv[1]; r["effort"]=sys.argv[2]; print(json.dumps(r))' \
+        "$name" "$effort" >> "$work/runs.jsonl"
+  done
+done
+commit="$(git -C "$root" rev-parse --short HEAD 2>/dev/null || echo unknown)"
+cpu="$(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2- | sed 's/^ *//')"
+python3 - "$work/runs.jsonl" "$commit" "$cpu" "$(nproc)" "$(free -g | awk '/Mem:/{print $2}')" <<'PY'
+import datetime, json, math, sys
+runs = [json.loads(l) for l in open(sys.argv[1])]
+commit, cpu, cores, mem = sys.argv[2:6]
+# Dem Bones noreg (regularisers off, 1 thread): erms and fit seconds, ../shared/data/README.md.
+dem = {("horse-gallop", 10): (4.15, 10), ("horse-gallop", 20): (1.89, 15), ("horse-gallop", 30): (1.35, 19),
+       ("horse-collapse", 10): (3.57, 12), ("horse-collapse", 20): (2.25, 10), ("cat-poses", 10): (4.63, 14),
+       ("cat-poses", 15): (3.39, 16), ("cat-poses", 20): (2.58, 9), ("cat-poses", 25): (1.92, 27),
+       ("lion-poses", 10): (4.93, 4), ("lion-poses", 21): (2.58, 6), ("pcow", 10): (4.954, 3.3),
+       ("pcow", 24): (2.321, 7.0), ("pdance", 10): (2.029, 5.0), ("pdance", 24): (0.546, 22.6), ("crane", 40): (1.266, 32.6)}
+by = {(r["name"], r["bones"], r["effort"]): r for r in runs}
+print("# Results\n")
+print("Generated by `bench/encoder_table.sh build/release > docs/results.md` on %s at commit %s: %s, %s cores,"
+      " %s GiB, Release build, the encoder on every core. Timings on this VM drift by up to 2x between runs."
+      % (datetime.datetime.utcnow().strftime("%Y-%m-%d %H:%M UTC"), commit, cpu, cores, mem))
+print()
+print("Each row is encoded with the defaults and with `--effort best`, and stored with `-o` (the coarsest level of the"
+      " quantization ladder within 2% of the float rig's erms). erms is over every input frame in thousandths of the rest"
+      " mesh's diagonal (`docs/DESIGN.md` §4), of the stored file and (in brackets) of the float rig; s is the JSON's"
+      " `time_s.total` (load, encode, the file search and write). Dem Bones is EA's implementation with its regularisers"
+      " off, 1 thread, from `../shared/data/README.md`. How each default was chosen: `docs/encoder.md`.")
+print()
+print("| dataset | frames | vertices | bones | Dem Bones erms (s) | defaults erms (float) | ratio | s | best erms (float) | ratio | s |")
+print("|---|---|---|---|---|---|---|---|---|---|---|")
+ratios = {"default": [], "best": []}
+below = {"default": 0, "best": 0}
+order = []
+for r in runs:
+    key = (r["name"], r["bones"])
+    if key not in order: order.append(key)
+for name, bones in order:
+    d, b = by[(name, bones, "default")], by[(name, bones, "best")]
+    peer = dem.get((name, bones))
+    cells = []
+    for r in (d, b):
+        cells.append("%.3f (%.3f) | %.1f:1 | %.2f" % (r["erms"], r["erms_float"], r["ratio"], r["time_s"]["total"]))
+        if peer:
+            ratios[r["effort"]].append(r["erms_float"] / peer[0])
+            below[r["effort"]] += r["erms_float"] <= peer[0]
+    print("| %s | %d | %d | %d | %s | %s | %s |" % (name, d["frames"], d["vertices"], bones,
+          "%.3g (%.3g)" % peer if peer else "-", cells[0], cells[1]))
+print()
+for effort in ("default", "best"):
+    x = ratios[effort]
+    print("- `%s`: float erms over Dem Bones', geometric mean %.3f over the %d Dem Bones rows; %d of them at or below it."
+          % ("--effort " + effort, math.exp(sum(map(math.log, x)) / len(x)), len(x), below[effort]))
+PY
