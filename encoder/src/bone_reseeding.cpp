@@ -89,20 +89,12 @@ uint32_t idle_bone(const SkinWeights& skin, size_t J) {
   return idle.empty() ? uint32_t(J) : idle.front();
 }
 
-// Less weight than one vertex carries: the bone does next to nothing. Bones with no weight at all
-// were the first case seen (Fox Survey at 20 bones: 2); with this bound, Fox Survey 24 bones had
-// 7 (0 with no weight) and Walk 24 bones 2, and restarting them lowered erms 0.065 -> 0.021 and
-// 0.239 -> 0.161 against 0.051 and 0.239 for the weightless ones only. None of the eleven Dem
-// Bones rows, cheburashka or CesiumMan has one by this bound alone.
+// Less weight than one vertex carries: the bone does next to nothing.
 constexpr double kIdleBoneWeight = 1.0;
 
 // ... or less than this fraction of an average bone's share of the vertices (V / J), when that is
 // more. A bone that carries a couple of vertices' weight has no part of its own: it blends at the
 // edge of its neighbours', and its joint, which no motion of its own fixes, lands anywhere.
-// Measured on 2026-12-18, CesiumMan at 19 bones (V / J = 172): 4 bones carried 6.7 to 27.7, and
-// restarting them lowered erms 0.395 -> 0.246, recovered 12 of 14 true edges against 9 of 11, and
-// took the mean joint error from 2.51% to 0.81% of the diagonal; 0.2 and 0.3 gave the same rig.
-// The eleven Dem Bones rows have no bone that light.
 constexpr double kIdleShareFraction = 0.1;
 
 // The bone other than `except` with the most weight over triangle f's three vertices (lowest
@@ -131,9 +123,7 @@ uint32_t heaviest_bone_of_triangle(const MeshAnimation& a, const SkinWeights& sk
 }
 
 // The vertices of the breadth-first reach from `seed`, `count` of them at most, in visiting order.
-// reseed_bones asks for V / 2J: half a bone's share of the mesh. On the eleven peer rows of
-// docs/results.md, with 2 rounds (before the per-round iteration cap), that gave a geometric-mean
-// erms 0.907 of Dem Bones' against 0.928 for V / J and 0.908 for V / 4J.
+// reseed_bones asks for V / 2J: half a bone's share of the mesh.
 std::vector<uint32_t> patch_around(const MeshAnimation& a, uint32_t seed, size_t count) {
   const size_t V = a.vertex_count(), T = a.triangle_count();
   std::vector<uint32_t> begin(V + 1, 0), adj(6 * T);

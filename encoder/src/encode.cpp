@@ -22,8 +22,7 @@ double seconds_since(std::chrono::steady_clock::time_point t) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
 }
 
-// The polish's stop. 1e-4 gave the same eleven-row geometric mean (0.9613 against 0.9614) with
-// more iterations.
+// The polish's stop: the relative gain per step below which it ends.
 constexpr double kPolishMinGain = 3e-4;
 
 double erms_of(const MeshAnimation& a, double squared_error, double diag) {
@@ -145,9 +144,8 @@ Status refine_and_reseed(const MeshAnimation& a, size_t J, const EncodeOptions& 
   };
   if (o.reseed_rounds > 0) {
     // Idle bones first get the restarts the defaults give them, from the finished refinement; the
-    // rounds then start from that rig and are judged against it. Rounds taken from the early stop
-    // spent themselves on the idle bones and ended worse than the defaults (Fox Survey 24 bones,
-    // one round: erms 0.040 against 0.021, its joint error 8.5% against 4.7%).
+    // rounds then start from that rig and are judged against it (rounds taken from the early stop
+    // spend themselves on the idle bones: docs/encoder.md).
     const bool idle_first = o.restart_idle_bones && !idle_bones(f.skin, J).empty();
     if (idle_first || f.final_sq <= enough_sq)
       if (Status st = finish_refinement(); !st) return st;
@@ -315,7 +313,7 @@ Result<EncodeResult> encode(const MeshAnimation& input, const EncodeOptions& o, 
     // monotonically, as bones are added). A count's refinement stops as soon as it meets the
     // tolerance (its error never rises again, so the answer is known); only the count chosen is
     // refined on to the end, from where it stopped, which gives the rig a refinement run through
-    // would have given (horse-gallop at the default tolerance, 23 bones: refine 3.11 -> 2.03 s).
+    // would have given.
     const double stop_at_sq = squared_error_of(tolerance) * (1 - 1e-12);
     auto try_count = [&](int n) -> Result<Fit> {
       std::vector<uint32_t> labels = labels_after(clusters->hierarchy, T - size_t(n), T);

@@ -383,7 +383,7 @@ Status alternate_attached(const MeshAnimation& a, std::vector<uint32_t>& labels,
       sweep(a, skin, s, tree, J, tr, threads);
     }
     {
-      // The joints too (measured on horse-gallop 30 bones: erms 1.38 against 1.56 with them fixed).
+      // The joints too: fixed joints fit worse (docs/encoder.md).
       const std::vector<double> joints_before = s.joints;
       const std::vector<RigidTransform> before = tr;
       const double e0 = skinning_squared_error(a, skin, tr, J, threads);

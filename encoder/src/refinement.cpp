@@ -300,11 +300,8 @@ namespace {
 
 // Weight steps that would raise the error (with the new labels and with the old) in a row before
 // a loop without the support-keeping fallback gives up. Near convergence the next steps fail too,
-// each costing two weight solves: with 4, horse-gallop at 30 bones spent its last 4 of 31
-// iterations so, and the refine took 0.70 s against 0.58 s with 1, for erms 1.04019 against
-// 1.04007 after the polish; the eleven Dem Bones rows moved by under 0.02% (geometric mean of
-// erms over Dem Bones' 0.9614 against 0.9615). The retry with the old labels still runs: it
-// rescued 4 steps on those rows.
+// each costing two weight solves, for no measurable gain (docs/encoder.md). The retry with the old
+// labels still runs.
 constexpr int kMaxFailedWeightSteps = 1;
 
 // The weight half of a support step, after the transform step moved `tr` from `saved`: every
@@ -402,10 +399,8 @@ Result<int> alternate(const MeshAnimation& a, std::vector<uint32_t>& labels, siz
 }
 
 // A bone spreads one ring of vertices per growth pass (a vertex takes only what a neighbour
-// carried before the pass), and a pass costs about a sixth of a polish step. Measured on 2026-12-18
-// (20 polish steps): horse-gallop 30 bones erms 1.0146 with 1 pass, 1.0072 with 2, 1.0065 with 3,
-// 1.0062 with 5; the polish took 0.157 -> 0.177 s with 2. The eleven Dem Bones rows: geometric
-// mean of erms over Dem Bones' 0.9390 -> 0.9367, every row lower or equal.
+// carried before the pass), and a pass costs about a sixth of a polish step; past two the gain
+// is under 0.1% (docs/encoder.md).
 constexpr int kGrowthPassesPerPolishStep = 2;
 
 }  // namespace
@@ -496,10 +491,7 @@ Result<RefineReport> refine_rig(const MeshAnimation& a, std::vector<uint32_t>& l
     // second phase from whichever of that and the input state fits better. The loop without
     // locality never relabels the triangles, and the rule seeds each bone at its triangles: give
     // each triangle to the bone that now carries it most first, or a bone that moved in phase 1
-    // loses every weight away from where it started. Measured on 2026-12-18 (the eleven Dem Bones
-    // rows of docs/results.md, `--thorough`): the geometric mean of erms over Dem Bones' 0.889 ->
-    // 0.877, 10 rows at or below it against 9; horse-collapse 10 bones, a re-seeding trial's
-    // projection: squared error 1240 -> 393 (phase 1 ended at 86).
+    // loses every weight away from where it started.
     free_labels = relabel_triangles(a, free_skin, J, free_labels, threads);
     SkinWeights projected = solve_skin_weights(a, free_labels, J, free_tr, o.skinning, &free_skin, &edges);
     update_transforms(a, projected, J, free_tr, threads);

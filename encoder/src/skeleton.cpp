@@ -69,10 +69,7 @@ namespace {
 
 // ε, the floor under the pivot mismatch m (a fraction of the rest diagonal) in a shared edge's
 // weight α / (m² + ε²): bones that barely move against each other match at any point, and their
-// shared skin then decides. Measured on 2026-12-18 with 1e-3 (default rigs; true edges and joint
-// error, against the tree from shared skin alone): CesiumMan 9 of 11, 2.51% against 2.66%; Fox
-// Survey 10 of 16, 4.65% against 5.59%; Walk 15 of 16, 1.40% against 1.83%; Run 15 of 16, 1.34%
-// against 1.35%; cheburashka 5 of 7 against 4, 4.87% against 5.55%.
+// shared skin then decides.
 constexpr double kPivotMismatchFloor = 1e-3;
 
 // Per pair of bones that share a vertex (key min·J + max, sorted): Σ_i min(w_ia, w_ib) and that

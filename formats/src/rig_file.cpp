@@ -455,8 +455,6 @@ inline int32_t residual_from_sums(const uint8_t* sums, uint8_t& low, uint8_t& hi
 // carry the same bones: the parallelogram a + b − c when all three do, the mean of a and b when
 // those two do, else whichever of a and b does, else the previous vertex in storage order (which
 // is what the vertex codec's own difference takes). Skin weights vary smoothly over the mesh.
-// Measured on horse-gallop at 30 bones, 7-bit weights: 12,100 -> 10,810 B; the mean of every
-// earlier neighbour with the same bones gave 10,680 B but needs the mesh's adjacency at load.
 // `bones` and `weights` are in storage order (4 per slot), and `from` holds TraversalRecorder's
 // slots, each earlier than `slot`.
 template <class Bone, class Weight>
@@ -528,8 +526,8 @@ std::vector<uint8_t> encode_triangles(const Rig& rig, const RigQuantization& q) 
     return w.bytes;
   }
   // Triangle order carries no meaning, so reorder it for the index codec; vertex numbering stays
-  // the input's, so per-vertex data keep their correspondence without a permutation. Measured on
-  // horse-gallop: strip order 30,417 B, vertex-cache order 31,752 B, the input's order 59,625 B.
+  // the input's, so per-vertex data keep their correspondence without a permutation. Strip order
+  // coded smallest (docs/rig_file.md).
   std::vector<uint32_t> tris(rig.triangles.size());
   meshopt_optimizeVertexCacheStrip(tris.data(), rig.triangles.data(), tris.size(), V);
   meshopt_encodeIndexVersion(1);
@@ -1271,9 +1269,7 @@ Result<BudgetedRigFile> encode_rig_file_within_budget(const Rig& rig, const Mesh
 }
 
 RigQuantization quantization_level(int level) {
-  // position tolerance, rotation bits, translation tolerance, weight bits. Level 4 was the fixed
-  // default before the ladder; measured on horse-gallop at 30 bones, level 2 is the first within
-  // 2% (+1.87%, 83,997 B) and level 4 adds 1.20% (86,980 B).
+  // position tolerance, rotation bits, translation tolerance, weight bits; coarsest first.
   static constexpr struct {
     double position;
     int rotation;

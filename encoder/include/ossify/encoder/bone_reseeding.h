@@ -23,16 +23,12 @@ struct ReseedOptions {
   RefineOptions refine;          // the refinement after the rounds, when one was kept
   // Each round's own refinement runs at most this many iterations per phase (0: refine's own
   // cap): enough to tell whether a restart helps, and the full refinement finishes the last kept
-  // one. With --thorough --reseed 4, 10 kept every Dem Bones row at or below Dem Bones and cut
-  // the time by 19-37% on the horse rows (horse-collapse 10: 15.1 -> 9.5 s).
+  // one.
   int trial_iterations = 10;
   // Each round's refinement first settles without locality (RefineOptions::free_phase_iterations,
   // trial_iterations of them) when `refine` enforces it and is not thorough. A bone restarted on
   // a patch can otherwise only creep outwards a ring of vertices per iteration, and the round is
-  // judged before it has reached the part it fits. Measured on 2026-12-18 (the eleven Dem Bones
-  // rows of docs/results.md, geometric mean of erms over Dem Bones', rows at or below it): one
-  // round 0.896 -> 0.869, 9 rows either way; two rounds 0.877 -> 0.830, 10 -> 11 rows. It costs
-  // time: horse-gallop 30 bones with one round, encode() 0.75 -> 0.92 s (erms 0.889 -> 0.854).
+  // judged before it has reached the part it fits.
   bool free_phase_trials = true;
   // Restart only idle bones (idle_bones): the rounds end when none is left (or after max_rounds).
   bool idle_only = false;

@@ -27,8 +27,7 @@ inline constexpr int kMaxSearchBones = 64;
 // Peak bytes of the dense tables the skinning and the refinement keep for V vertices and J bones:
 // the transform step's 4x4 double moment and flag per ordered pair of bones (129 bytes per pair),
 // and the weight solve's 13 doubles per pair (105 bytes with its flags) beside every vertex's
-// products with every bone (8 bytes each), with some margin. Measured: 605 MB of peak resident
-// memory for horse-gallop at 2,000 bones, 129 bytes per pair above the rest.
+// products with every bone (8 bytes each), with some margin.
 double encoder_table_bytes(size_t vertex_count, size_t bone_count);
 
 struct EncodeOptions {
@@ -38,12 +37,7 @@ struct EncodeOptions {
   int max_influences = 4;
   int refine_iterations = 40; // per phase, support steps included; 0: the paper's pipeline alone
   // RefineOptions::support_steps: cheap steps that refit weights on each vertex's bones between
-  // two full weight steps. Off by default: on the eleven Dem Bones rows (before the polish), 2 (with --refine 60)
-  // lowers the geometric mean of erms over Dem Bones' from 0.985 to 0.954, and it lowered Fox's
-  // erms by 15-41% before idle bones were restarted, but the rigs' skeletons suffer (Fox Survey: 47% of the true edges
-  // against 60%; Fox Run: mean joint error 3.1% against 1.4%). Since the restarts, the defaults fit
-  // Fox closer than 2 support steps with 60 iterations (24 bones: Survey 0.021 against 0.032, Walk
-  // 0.161 against 0.164, Run 0.175 against 0.199).
+  // two full weight steps. 0: every step full.
   int support_steps = 0;
   bool enforce_locality = true;
   bool thorough_refine = false;  // RefineOptions::thorough
@@ -52,59 +46,41 @@ struct EncodeOptions {
   // when it fits better; then a full refinement). A rig with idle bones gets its idle restarts
   // (restart_idle_bones) first, from the finished refinement, and the rounds start from that. With
   // the bone-count search, every candidate count is re-seeded and judged by its re-seeded error.
-  // None runs with refine_iterations = 0. One round by default, measured on 2026-12-18
-  // (docs/encoder.md): horse-gallop 30 bones erms 1.007 -> 0.854, encode() 0.81 -> 0.92 s (issue
-  // 4's target: 1.0 in 1 s); on the eleven Dem Bones rows of docs/results.md the geometric mean
-  // of erms over Dem Bones' goes from 0.937 to 0.869, 9 rows at or below it against 8; CesiumMan
-  // 19 bones 0.246 -> 0.081, with 13 of 15 true edges and a mean joint error of 0.63% of the
-  // diagonal (12 of 14 and 0.81% without). Two rounds put all eleven rows at or below Dem Bones
-  // (0.830), but horse-gallop 30 bones then takes 1.2 s. 0 turns it off (CLI: --reseed 0).
+  // None runs with refine_iterations = 0, or once the rig is within its tolerance (the search's,
+  // else kNegligibleErms). 0 turns it off (CLI: --reseed 0).
   int reseed_rounds = 1;
   // After the refinement (and the re-seeding, if any), a rig with idle bones (weights summing to
   // less than one vertex's: the refinement can starve a bone whose neighbours fit its triangles
   // better) restarts them,
   // lightest first, on the worst-fitted patches, up to 4 rounds while one is idle (a restart can
   // starve another bone), keeping the rounds that fit better (reseed_bones with
-  // ReseedOptions::idle_only); rigs without idle bones are untouched. Measured on 2026-12-18, on
-  // Fox (erms, then the skeleton against the true one): Survey 24 bones 0.065 -> 0.021, true edges
-  // 47% -> 62%, mean joint error 8.2% -> 5.6%; Walk 24 bones 0.239 -> 0.161, 93% -> 94%, 2.8% ->
-  // 1.8%; Survey 20 bones 0.080 -> 0.024; Run 24 bones unchanged (4 rounds, none kept, +0.2 s).
-  // Since idle also means under a tenth of an average bone's share (idle_bones), CesiumMan at 19
-  // bones restarts 4 light bones: erms 0.395 -> 0.246 without re-seeding. None of the eleven Dem
-  // Bones rows or cheburashka has an idle bone. CLI: --keep-idle-bones.
+  // ReseedOptions::idle_only); rigs without idle bones, or within their tolerance, are untouched.
+  // Idle means under max(1, a tenth of an average bone's share) of weight (idle_bones).
+  // CLI: --keep-idle-bones.
   bool restart_idle_bones = true;
   // With re-seeding, the refinement before the rounds stops once its relative gain per iteration
   // falls below this, instead of RefineOptions::min_relative_improvement (1e-3): the rounds and the
   // full refinement after them carry the fit on; when no round is kept, or when the rig has idle
   // bones to restart first, the refinement goes on from where it stopped, to where it would have
-  // ended. Not with thorough_refine or
-  // support_steps, whose loops cannot be resumed exactly. horse-gallop 30 bones with one round: 11 + 10 + 8
-  // iterations and erms 0.910 at 2e-3, against 28 + 10 + 16 and 0.833 at 1e-3, which takes 0.4 s more;
-  // the eleven rows 0.917 at 2e-3, 0.915 at 1e-3.
+  // ended. Not with thorough_refine or support_steps, whose loops cannot be resumed exactly.
   double reseed_after_gain = 2e-3;
   // attach_joints() after the skeleton: every child's joint stays on its parent in every frame
   // (fixed bone lengths), at some cost in error. Off by default.
   bool attach_joints = false;
   // polish_rig() after the skeleton, up to this many iterations (stopping below 3e-4 relative
   // gain): steps of the transforms and of every vertex's weights on its bones, which keep the
-  // skeleton describing the rig, and the joints stay where the refined bones' motions put them
-  // (refitting the joints to the polished motion moved them off the true ones: Fox Survey 6.1% ->
-  // 8.6% of the diagonal, CesiumMan 2.3% -> 3.1%). On the eleven Dem Bones rows the geometric mean
-  // of erms over Dem Bones' falls from 0.985 to 0.961 with fixed bones (7 rows at or below it,
-  // against 4). 0 turns it off; it never runs with attach_joints (whose refit fixes the bone
-  // lengths) or with refine_iterations = 0.
+  // skeleton describing the rig, and the joints stay where the refined bones' motions put them.
+  // 0 turns it off; it never runs with attach_joints (whose refit fixes the bone lengths) or with
+  // refine_iterations = 0.
   int polish_iterations = 20;
   // In each polish step, two passes of grow_weights_from_neighbours up to max_influences (each pass
   // one more bone at most per vertex, refinement.cpp says why two): a vertex may take a
   // bone from a mesh neighbour that already shares a vertex with each of its bones. No bone is
   // lost and no new pair of bones comes to share a vertex, so locality and the skeleton hold.
-  // Measured on 2026-12-18 with one pass: horse-gallop 30 bones erms 1.040 -> 1.015 (20 iterations,
-  // +0.04-0.06 s; 1.003 with 40); the eleven rows 0.961 -> 0.939, 8 at or below Dem Bones against
-  // 7. With two: 1.007 and 0.937.
   bool polish_growth = true;
   // Encode three times and keep the fit with the lowest erms: the default schedule (one
   // re-seeding round), and these options with and without thorough_refine. Ties go to the
-  // earlier. Effort::kBest sets it with reseed_rounds = 2. Each fit alone varies by row (docs/encoder.md, "Effort").
+  // earlier. Effort::kBest sets it, with reseed_rounds = 2.
   bool best_of_schedules = false;
   bool stop_after_clustering = false;  // rig has bones and one rigid bone per triangle's vertices
   int threads = 0;

@@ -18,20 +18,11 @@ struct RefineOptions {
   // Support steps between two full weight steps. A support step refits each vertex's weights on
   // the bones it already has (refit_weights_on_support) after the transform step: about a third
   // of a full step's cost, and it lets transforms and weights settle before the next support
-  // search. On the eleven Dem Bones rows, 2 (with 60 iterations) gives a geometric mean of erms
-  // over Dem Bones' of 0.954 against 0.985 for full steps only (40 iterations), 7 rows at or
-  // below it against 4, at about the same time; but the bones fit the motion more and the
-  // skeleton less (EncodeOptions::support_steps), so 0, every step full, is the default.
+  // search. 0: every step full.
   int support_steps = 0;
   // The thorough schedule: with locality enforced, first settle the bones without it (phase 1
   // below); in both phases a failed weight step falls back to one that keeps every vertex's
-  // bones, and only the relative gain ends a phase. It fits better (measured 2026-12-18:
-  // horse-gallop 30 bones erms 0.893 against 1.007, CesiumMan 0.221 against 0.395, and the eleven
-  // Dem Bones rows of docs/results.md 9 at or below Dem Bones against 8), and the skeletons hold
-  // (CesiumMan 87% of the true edges against 82%), but it takes about twice the refinement
-  // (horse-gallop 30 bones: encode() 1.47 s against 0.98 s, over issue 4's 1 s), its spread
-  // weights store less well within the 2% quantization budget (61.7:1 against 64.6:1), and Fox
-  // Survey and Walk fit worse (erms 0.032 and 0.218 against 0.021 and 0.161), so it is off by default.
+  // bones, and only the relative gain ends a phase. About twice the refinement's time.
   bool thorough = false;
   // > 0, with locality enforced and not `thorough`: a first phase of at most this many iterations
   // without locality, as `thorough` has, then the usual loop (no fallback in either). Re-seeding
