@@ -72,7 +72,7 @@ for name, bones in order:
             ratios[r["effort"]].append(r["erms_float"] / peer[0])
             below[r["effort"]] += r["erms_float"] <= peer[0]
     print("| %s | %d | %d | %d | %s | %s | %s |" % (name, d["frames"], d["vertices"], bones,
-          "%.3g (%.3g)" % peer if peer else "-", cells[0], cells[1]))
+          "%g (%g)" % peer if peer else "-", cells[0], cells[1]))
 print()
 for effort in ("default", "best"):
     x = ratios[effort]
