@@ -1,12 +1,13 @@
 #!/usr/bin/env bash
-# Writes docs/results.md: one table of every dataset of OSSIFY_DATA_DIR (extracted into
-# BUILD/data) and the bundled CesiumMan, encoded with the defaults and with --effort best, each
+# Writes docs/results.md: one table of every dataset of OSSIFY_DATA_DIR (the archives extracted
+# into BUILD/data, the glTF files read in place) and the bundled CesiumMan, encoded with the defaults and with --effort best, each
 # stored with -o, against Dem Bones; with the date, the commit and the machine.
 # Usage: bench/encoder_table.sh [BUILD_DIR] > docs/results.md
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 build="${1:-$root/build/release}"
 data="$build/data"
+src="${OSSIFY_DATA_DIR:-$root/../shared/data}"  # the glTF datasets are read where they are
 bash "$root/scripts/extract_data.sh" "$data" "$root/../shared/data" >/dev/null
 ossify="$build/tools/ossify"
 work="$build/tables"
@@ -19,6 +20,9 @@ rows=(
   "pcow 10 $data/pcow" "pcow 24 $data/pcow" "pdance 10 $data/pdance" "pdance 24 $data/pdance" "crane 40 $data/crane"
   "cheburashka 11 $data/cheburashka-gt/poses --rest $data/cheburashka-gt/cheburashka.obj"
   "CesiumMan 19 $root/samples/data/CesiumMan.glb"
+  "Fox-Survey 24 $src/gltf-Fox/Fox.glb --clip Survey" "Fox-Walk 24 $src/gltf-Fox/Fox.glb --clip Walk"
+  "Fox-Run 24 $src/gltf-Fox/Fox.glb --clip Run" "MorphStressTest 10 $src/gltf-MorphStressTest/MorphStressTest.gltf"
+  "SimpleSkin 2 $src/gltf-SimpleSkin/SimpleSkin.gltf"
 )
 : > "$work/runs.jsonl"
 for row in "${rows[@]}"; do
