@@ -77,7 +77,7 @@ Fits fit_both(const MeshAnimation& a, int bones) {
 // most 20% above the fit without it. Below erms 0.5 (5e-4 of the diagonal, under anything
 // visible) the fit without locality reproduces the input and a ratio of two near-exact fits says
 // nothing; there the default has to stay under 0.2, where the locked fits ended at 0.12-2.4.
-void expect_not_locked(const MeshAnimation& a, int bones) {
+Fits expect_not_locked(const MeshAnimation& a, int bones) {
   const Fits f = fit_both(a, bones);
   std::printf("%s, %d bones: erms %.4f with locality, %.4f without (%.3f), stop %s\n", a.name.c_str(), bones, f.local, f.free,
               f.free > 0 ? f.local / f.free : 0.0, refine_stop_name(f.stop));
@@ -85,6 +85,17 @@ void expect_not_locked(const MeshAnimation& a, int bones) {
     EXPECT_LT(f.local, 0.2) << a.name << " at " << bones << " bones";
   else
     EXPECT_LE(f.local, 1.2 * f.free) << a.name << " at " << bones << " bones";
+  return f;
+}
+
+// Issue 26's second invariant: four more bones never fit more than 5% worse than `fits`' defaults.
+void expect_more_bones_no_worse(const MeshAnimation& a, int bones, const Fits& fits) {
+  EncodeOptions o;
+  o.bones = bones + 4;
+  auto more = encode(a, o);
+  ASSERT_TRUE(more) << more.message();
+  std::printf("%s: %d bones erms %.4f, %d bones %.4f\n", a.name.c_str(), bones, fits.local, bones + 4, more->metrics.erms);
+  EXPECT_LE(more->metrics.erms, 1.05 * fits.local) << a.name;
 }
 
 }  // namespace
@@ -221,51 +232,45 @@ TEST(PiecesData, HorseGallopInFortyPiecesIsNeverLocked) {
 
 // Issue 26's invariants on every dataset: the defaults end at most 20% above the same encode
 // without locality (not locked), and four more bones never fit more than 5% worse. One bone count
-// per dataset, where its Dem Bones row is (or, for the bundled CesiumMan and cheburashka, their
-// true bone counts). Measured with bridges (no dataset has more than one piece, so these are the
-// rows of docs/results.md): the closest to the 20% bound is horse-gallop 30 (0.854 against 0.718,
-// 1.19); every J + 4 fit was below its J fit.
-TEST(PiecesData, EveryDatasetIsNeitherLockedNorWorseWithMoreBones) {
-  struct Row {
-    const char* dataset;
-    const char* rest;  // a separate rest mesh under the dataset, or ""
-    const char* frames;  // the frames' folder under the dataset, or ""
-    int bones;
-  };
-  const Row rows[] = {{"horse-gallop", "", "", 30}, {"horse-collapse", "", "", 10}, {"cat-poses", "", "", 15},
-                      {"lion-poses", "", "", 10},   {"pcow", "", "", 10},           {"pdance", "", "", 10},
-                      {"crane", "", "", 40},        {"cheburashka-gt", "cheburashka.obj", "poses", 11}};
-  for (const Row& row : rows) {
-    OSSIFY_REQUIRE_DATA(dir, row.dataset, true);
-    LoadOptions lo;
-    if (*row.rest) lo.rest_obj = dir + "/" + row.rest;
-    auto a = load_mesh_animation(*row.frames ? dir + "/" + row.frames : dir, lo);
-    ASSERT_TRUE(a) << a.message();
-    a->name = row.dataset;
-    expect_not_locked(*a, row.bones);
-    EncodeOptions o;
-    o.bones = row.bones + 4;
-    auto more = encode(*a, o);
-    ASSERT_TRUE(more) << more.message();
-    o.bones = row.bones;
-    auto fewer = encode(*a, o);
-    ASSERT_TRUE(fewer) << fewer.message();
-    std::printf("%s: %d bones erms %.4f, %d bones %.4f\n", row.dataset, row.bones, fewer->metrics.erms, row.bones + 4,
-                more->metrics.erms);
-    EXPECT_LE(more->metrics.erms, 1.05 * fewer->metrics.erms) << row.dataset;
-  }
+// per dataset, where its Dem Bones row is (cheburashka: its true bone count); one test each, so
+// that they run side by side. Measured with bridges (no dataset has more than one piece, so these
+// are the rows of docs/results.md): the closest to the 20% bound is horse-gallop 30 (0.854 against
+// 0.718, 1.19); every J + 4 fit was below its J fit.
+struct DatasetRow {
+  const char* dataset;
+  const char* rest;    // a separate rest mesh under the dataset, or ""
+  const char* frames;  // the frames' folder under the dataset, or ""
+  int bones;
+};
+
+class DatasetInvariants : public ::testing::TestWithParam<DatasetRow> {};
+
+TEST_P(DatasetInvariants, NeitherLockedNorWorseWithMoreBones) {
+  const DatasetRow& row = GetParam();
+  OSSIFY_REQUIRE_DATA(dir, row.dataset, true);
+  LoadOptions lo;
+  if (*row.rest) lo.rest_obj = dir + "/" + row.rest;
+  auto a = load_mesh_animation(*row.frames ? dir + "/" + row.frames : dir, lo);
+  ASSERT_TRUE(a) << a.message();
+  a->name = row.dataset;
+  expect_more_bones_no_worse(*a, row.bones, expect_not_locked(*a, row.bones));
 }
 
+INSTANTIATE_TEST_SUITE_P(EveryDataset, DatasetInvariants,
+                         ::testing::Values(DatasetRow{"horse-gallop", "", "", 30}, DatasetRow{"horse-collapse", "", "", 10},
+                                           DatasetRow{"cat-poses", "", "", 15}, DatasetRow{"lion-poses", "", "", 10},
+                                           DatasetRow{"pcow", "", "", 10}, DatasetRow{"pdance", "", "", 10},
+                                           DatasetRow{"crane", "", "", 40},
+                                           DatasetRow{"cheburashka-gt", "cheburashka.obj", "poses", 11}),
+                         [](const ::testing::TestParamInfo<DatasetRow>& row_info) {
+                           std::string n = row_info.param.dataset;
+                           for (char& c : n)
+                             if (c == '-') c = '_';
+                           return n;
+                         });
+
 TEST(Pieces, TheBundledCesiumManIsNeitherLockedNorWorseWithMoreBones) {
-  auto a = load_mesh_animation(std::string(OSSIFY_SOURCE_DIR) + "/samples/data/CesiumMan.glb");
+  auto a = load_mesh_animation(test::bundled_cesium_man());
   ASSERT_TRUE(a) << a.message();
-  expect_not_locked(*a, 19);
-  EncodeOptions o;
-  o.bones = 23;
-  auto more = encode(*a, o);
-  ASSERT_TRUE(more) << more.message();
-  o.bones = 19;
-  auto fewer = encode(*a, o);
-  ASSERT_TRUE(fewer) << fewer.message();
-  EXPECT_LE(more->metrics.erms, 1.05 * fewer->metrics.erms);
+  expect_more_bones_no_worse(*a, 19, expect_not_locked(*a, 19));
 }
