@@ -136,6 +136,8 @@ TEST(Cli, EveryEffortPresetEncodes) {
   EXPECT_LE(best, usual);
   EXPECT_LE(best, erms("--reseed 2"));
   EXPECT_LE(best, erms("--reseed 2 --thorough"));
+  EXPECT_NE(run_cli("encode " + q(dir / "seq") + " --bones 2 --json --quiet --effort fast").out.find("\"effort\":\"fast\""),
+            std::string::npos);
   auto bad = run_cli("encode " + q(dir / "seq") + " --effort slow");
   EXPECT_EQ(bad.exit_code, 2);
   EXPECT_NE(bad.err.find("--effort takes fast, default or best, got 'slow'"), std::string::npos) << bad.err;

@@ -153,6 +153,7 @@ int run_encode(int argc, char** argv) {
         .field("quantization_level", quant_level)
         .field("erms_paper", result->paper_erms)
         .field("refine_iterations", result->refine.iterations)
+        .field("effort", args->get("--effort", "default"))
         .field("stop_reason", encoder::refine_stop_name(result->refine.stop))
         .field("pieces", result->pieces)
         .field("piece_bridges", result->piece_bridges)
