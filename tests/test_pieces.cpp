@@ -4,6 +4,8 @@
 #include <algorithm>
 #include <cmath>
 #include <numeric>
+#include <ostream>
+#include <string>
 
 #include <gtest/gtest.h>
 
@@ -242,6 +244,9 @@ struct DatasetRow {
   const char* frames;  // the frames' folder under the dataset, or ""
   int bones;
 };
+
+// How gtest names a row in test listings (and so in ctest's test names).
+void PrintTo(const DatasetRow& row, std::ostream* os) { *os << row.dataset << " at " << row.bones << " bones"; }
 
 class DatasetInvariants : public ::testing::TestWithParam<DatasetRow> {};
 
