@@ -1,8 +1,10 @@
 # ossify_rig: the data model and the .oss rig file codec. A game links it with the runtime, so its
-# only dependency is meshoptimizer.
+# only dependencies are meshoptimizer and zstd (the rig file's entropy stage).
+find_package(zstd REQUIRED)
 add_library(ossify_rig STATIC
   src/atomic_file.cpp
   src/crc32.cpp
+  src/entropy_stage.cpp
   src/mesh_animation.cpp
   src/metrics.cpp
   src/rig_file.cpp
@@ -14,7 +16,7 @@ add_library(ossify_rig STATIC
 target_include_directories(ossify_rig PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
   $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
-target_link_libraries(ossify_rig PUBLIC meshoptimizer::meshoptimizer)
+target_link_libraries(ossify_rig PUBLIC meshoptimizer::meshoptimizer PRIVATE zstd::libzstd_shared)
 ossify_set_warnings(ossify_rig)
 add_library(ossify::rig ALIAS ossify_rig)
 

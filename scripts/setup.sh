@@ -7,7 +7,7 @@ packages=(
   # toolchain
   g++ cmake make xz-utils git
   # libraries
-  libeigen3-dev libglm-dev libmeshoptimizer-dev libtinygltf-dev nlohmann-json3-dev libstb-dev
+  libeigen3-dev libglm-dev libmeshoptimizer-dev libtinygltf-dev nlohmann-json3-dev libstb-dev libzstd-dev
   # tests and benchmarks; clang + libclang-rt-14-dev for the libFuzzer target
   libgtest-dev libgmock-dev libbenchmark-dev clang libclang-rt-14-dev
   # OpenGL / EGL: headers, the GL vendor-neutral dispatch, and Mesa (llvmpipe) as the driver here

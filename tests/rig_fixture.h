@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <numeric>
 #include <string>
 #include <vector>
 
@@ -61,6 +62,47 @@ inline Rig chain_rig(int n = 12, int bones = 4, int frames = 6) {
   rig.source_name = "chain";
   rig.encoder_settings = "hand-built test rig";
   return rig;
+}
+
+// chain_rig as a glTF exporter would split it, in a scrambled vertex order: the rung at the
+// middle is split at a seam (its two vertices duplicated, same positions and skins, the
+// triangles past the seam using the copies), one more duplicate of a seam vertex carries another
+// skin and no triangle, one vertex is used by no triangle, and the vertex numbers are permuted.
+// Exercises the version-6 twins, skin copies and renumbering.
+inline Rig seamed_rig(int n = 8, int bones = 3, int frames = 3) {
+  const Rig chain = chain_rig(n, bones, frames);
+  Rig rig = chain;
+  const uint32_t V0 = uint32_t(chain.vertex_count()), m = uint32_t(n / 2);
+  auto duplicate = [&](uint32_t v) {
+    rig.rest_positions.insert(rig.rest_positions.end(), &chain.rest_positions[3 * v], &chain.rest_positions[3 * v + 3]);
+    rig.skin_bones.insert(rig.skin_bones.end(), &chain.skin_bones[4 * v], &chain.skin_bones[4 * v + 4]);
+    rig.skin_weights.insert(rig.skin_weights.end(), &chain.skin_weights[4 * v], &chain.skin_weights[4 * v + 4]);
+  };
+  duplicate(2 * m), duplicate(2 * m + 1);  // V0, V0 + 1: the seam's copies
+  for (size_t t = 6 * m; t < rig.triangles.size(); ++t)  // segments m and on: the far side
+    if (rig.triangles[t] == 2 * m || rig.triangles[t] == 2 * m + 1) rig.triangles[t] = V0 + (rig.triangles[t] - 2 * m);
+  duplicate(2 * m + 1);  // V0 + 2: a twin with its own skin
+  rig.skin_bones[4 * size_t(V0 + 2)] = uint16_t(bones - 1);
+  rig.skin_bones[4 * size_t(V0 + 2) + 1] = 0;
+  rig.skin_weights[4 * size_t(V0 + 2)] = 1.0f;
+  rig.skin_weights[4 * size_t(V0 + 2) + 1] = 0.0f;
+  rig.rest_positions.insert(rig.rest_positions.end(), {0.5f, 0.3f, 0.2f});  // V0 + 3: in no triangle
+  rig.skin_bones.insert(rig.skin_bones.end(), {0, 0, 0, 0});
+  rig.skin_weights.insert(rig.skin_weights.end(), {1.0f, 0.0f, 0.0f, 0.0f});
+  // Scramble: new number of v is (7 v + 3) mod V, a permutation when 7 does not divide V.
+  const uint32_t V = V0 + 4;
+  uint32_t mult = 7;
+  while (std::gcd(mult, V) != 1) mult += 2;
+  auto to = [&](uint32_t v) { return (mult * v + 3) % V; };
+  Rig out = rig;
+  for (uint32_t v = 0; v < V; ++v) {
+    std::copy_n(&rig.rest_positions[3 * v], 3, &out.rest_positions[3 * to(v)]);
+    std::copy_n(&rig.skin_bones[4 * v], 4, &out.skin_bones[4 * to(v)]);
+    std::copy_n(&rig.skin_weights[4 * v], 4, &out.skin_weights[4 * to(v)]);
+  }
+  for (uint32_t& v : out.triangles) v = to(v);
+  out.source_name = "seamed chain";
+  return out;
 }
 
 }  // namespace ossify::test

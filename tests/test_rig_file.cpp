@@ -2,6 +2,8 @@
 // rejection of truncated and corrupted files.
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -13,10 +15,12 @@
 #include "golden_rig_v3.h"
 #include "golden_rig_v4.h"
 #include "golden_rig_v5.h"
+#include "golden_rig_v6.h"
 #include "ossify/formats/atomic_file.h"
 #include "ossify/formats/crc32.h"
 #include "ossify/formats/rig_file.h"
 #include "ossify/formats/rig_reconstruction.h"
+#include "rig_bytes.h"
 #include "rig_fixture.h"
 #include "test_support.h"
 
@@ -189,16 +193,29 @@ TEST(RigFile, RejectsRigsThatCannotBeStored) {
 // The current version's bytes of a tiny rig, frozen. If this fails, the format changed: bump
 // kRigFileVersion, keep loading the older versions, and freeze the new bytes beside these.
 TEST(RigFileGolden, CurrentVersionBytesAreFrozen) {
-  static_assert(kRigFileVersion == 5, "freeze the new version's bytes in a golden_rig_vN.h");
+  static_assert(kRigFileVersion == 6, "freeze the new version's bytes in a golden_rig_vN.h");
   const Rig rig = test::chain_rig(4, 2, 2);
   auto bytes = encode_rig_file(rig);
   ASSERT_TRUE(bytes);
-  const std::vector<uint8_t> golden(std::begin(test::kGoldenRigV5), std::end(test::kGoldenRigV5));
+  const std::vector<uint8_t> golden(std::begin(test::kGoldenRigV6), std::end(test::kGoldenRigV6));
   if (std::getenv("OSSIFY_PRINT_GOLDEN")) {
     for (size_t n = 0; n < bytes->size(); ++n) std::printf("0x%02x,%s", (*bytes)[n], n % 16 == 15 ? "\n" : " ");
     std::printf("\n");
   }
-  EXPECT_EQ(*bytes, golden) << "the writer no longer produces the frozen version-5 bytes";
+  EXPECT_EQ(*bytes, golden) << "the writer no longer produces the frozen version-6 bytes";
+}
+
+// The same for a rig with version 6's twins, skin copies and a scrambled vertex order.
+TEST(RigFileGolden, CurrentVersionBytesOfASeamedRigAreFrozen) {
+  static_assert(kRigFileVersion == 6, "freeze the new version's bytes in a golden_rig_vN.h");
+  auto bytes = encode_rig_file(test::seamed_rig());
+  ASSERT_TRUE(bytes);
+  const std::vector<uint8_t> golden(std::begin(test::kGoldenRigV6Seamed), std::end(test::kGoldenRigV6Seamed));
+  if (std::getenv("OSSIFY_PRINT_GOLDEN")) {
+    for (size_t n = 0; n < bytes->size(); ++n) std::printf("0x%02x,%s", (*bytes)[n], n % 16 == 15 ? "\n" : " ");
+    std::printf("\n");
+  }
+  EXPECT_EQ(*bytes, golden) << "the writer no longer produces the frozen version-6 bytes of the seamed rig";
 }
 
 // Every version ever written still loads, and gives the rig it was written from.
@@ -222,19 +239,21 @@ TEST(RigFileGolden, VersionOneFileStillLoads) { expect_golden_loads(test::kGolde
 TEST(RigFileGolden, VersionTwoFileStillLoads) { expect_golden_loads(test::kGoldenRigV2, 2); }
 TEST(RigFileGolden, VersionThreeFileStillLoads) { expect_golden_loads(test::kGoldenRigV3, 3); }
 TEST(RigFileGolden, VersionFourFileStillLoads) { expect_golden_loads(test::kGoldenRigV4, 4); }
-TEST(RigFileGolden, VersionFiveFileLoads) { expect_golden_loads(test::kGoldenRigV5, 5); }
+TEST(RigFileGolden, VersionFiveFileStillLoads) { expect_golden_loads(test::kGoldenRigV5, 5); }
+TEST(RigFileGolden, VersionSixFileLoads) { expect_golden_loads(test::kGoldenRigV6, 6); }
 
 TEST(RigFileBadBytes, EveryTruncationIsRejected) {
-  for (bool lossless : {false, true}) {
-    RigQuantization q;
-    q.lossless = lossless;
-    auto bytes = encode_rig_file(test::chain_rig(), q);
-    ASSERT_TRUE(bytes);
-    for (size_t n = 0; n < bytes->size(); ++n) {
-      auto r = load_rig(std::span(bytes->data(), n));
-      ASSERT_FALSE(r) << "a file cut to " << n << " of " << bytes->size() << " bytes loaded";
+  for (const Rig& rig : {test::chain_rig(), test::seamed_rig()})
+    for (bool lossless : {false, true}) {
+      RigQuantization q;
+      q.lossless = lossless;
+      auto bytes = encode_rig_file(rig, q);
+      ASSERT_TRUE(bytes);
+      for (size_t n = 0; n < bytes->size(); ++n) {
+        auto r = load_rig(std::span(bytes->data(), n));
+        ASSERT_FALSE(r) << rig.source_name << ": a file cut to " << n << " of " << bytes->size() << " bytes loaded";
+      }
     }
-  }
   auto bytes = encode_rig_file(test::chain_rig());
   auto r = load_rig(std::span(bytes->data(), bytes->size() - 1));
   EXPECT_NE(r.message().find("truncated"), std::string::npos) << r.message();
@@ -282,6 +301,169 @@ TEST(RigFileBadBytes, CorruptedPayloadFailsItsSectionChecksum) {
     auto r = load_rig(b);
     ASSERT_FALSE(r) << "payload byte " << n;
     EXPECT_NE(r.message().find("checksum"), std::string::npos) << r.message();
+  }
+}
+
+// A section cut short behind a valid checksum (the decoders see the truncation, not the CRC):
+// every length of every section is rejected, and the reason names the section.
+TEST(RigFileBadBytes, EveryTruncatedSectionBehindAValidChecksumIsRejectedWithItsName) {
+  const char* tags[] = {"META", "VPOS", "TRIS", "SKIN", "SKEL", "TRAK"};
+  for (int weight_bits : {8, 12})
+    for (bool lossless : {false, true}) {
+      RigQuantization q;
+      q.weight_bits = weight_bits;
+      q.lossless = lossless;
+      auto bytes = encode_rig_file(test::seamed_rig(), q);
+      ASSERT_TRUE(bytes);
+      const auto sections = test::sections_of(*bytes);
+      ASSERT_EQ(sections.size(), 6u);
+      for (size_t s = 1; s < sections.size(); ++s)
+        for (size_t n = 0; n < sections[s].size(); ++n) {
+          auto cut = sections;
+          cut[s].resize(n);
+          auto r = load_rig(test::with_sections(*bytes, cut));
+          ASSERT_FALSE(r) << tags[s] << " cut to " << n << " of " << sections[s].size() << " bytes loaded";
+          EXPECT_NE(r.message().find(std::string("section ") + tags[s]), std::string::npos) << r.message();
+        }
+    }
+}
+
+// Any byte of any section changed behind a valid checksum: the loader gives a valid rig or an
+// error that names a section (or, for a lossless file's floats, what makes the decoded rig
+// invalid); it never crashes and never returns a rig that fails validation.
+TEST(RigFileBadBytes, EveryCorruptedByteBehindAValidChecksumGivesAValidRigOrAReason) {
+  for (bool lossless : {false, true}) {
+    RigQuantization q;
+    q.lossless = lossless;
+    auto bytes = encode_rig_file(test::seamed_rig(), q);
+    ASSERT_TRUE(bytes);
+    size_t rejected = 0, tried = 0;
+    for (size_t n = 24 + 16 * 6; n < bytes->size(); ++n)
+      for (uint8_t flip : {uint8_t(0x01), uint8_t(0x80), uint8_t(0xff)}) {
+        std::vector<uint8_t> b = *bytes;
+        b[n] ^= flip;
+        test::reseal(b);
+        auto r = load_rig(b);
+        ++tried;
+        if (r) {
+          EXPECT_TRUE(validate_rig(*r)) << "byte " << n << " ^ " << int(flip);
+          continue;
+        }
+        ++rejected;
+        EXPECT_TRUE(r.message().find("section ") != std::string::npos || r.message().find("decoded rig is invalid: ") == 0)
+            << "byte " << n << ": " << r.message();
+      }
+    EXPECT_GT(rejected, tried / 4) << "the decoders check what they read";
+  }
+}
+
+// Version 6's own checks, each reached by a well-formed stream of wrong content (coding 5: the
+// bytes as they are), with the reason each gives.
+TEST(RigFileBadBytes, VersionSixStreamsOfWrongContentAreRejectedWithAReason) {
+  const Rig rig = test::seamed_rig();
+  const size_t V = rig.vertex_count();
+  auto bytes = encode_rig_file(rig);
+  ASSERT_TRUE(bytes);
+  const auto sections = test::sections_of(*bytes);
+  ASSERT_EQ(sections.size(), 6u);
+  enum { kVpos = 1, kTris = 2, kSkin = 3, kSkel = 4 };
+  auto expect_rejected = [&](size_t section, std::vector<uint8_t> replacement, const std::string& reason) {
+    auto changed = sections;
+    changed[section] = std::move(replacement);
+    auto r = load_rig(test::with_sections(*bytes, changed));
+    ASSERT_FALSE(r) << reason;
+    EXPECT_NE(r.message().find(reason), std::string::npos) << r.message();
+  };
+  auto splice = [](const std::vector<uint8_t>& section, const test::StreamAt& at, const std::vector<uint8_t>& stream) {
+    std::vector<uint8_t> out(section.begin(), section.begin() + std::ptrdiff_t(at.offset));
+    out.insert(out.end(), stream.begin(), stream.end());
+    out.insert(out.end(), section.begin() + std::ptrdiff_t(at.offset + 5 + at.size), section.end());
+    return out;
+  };
+  // TRIS: mode 2, the index stream, then the renumbering's selectors and differences.
+  const auto& tris = sections[kTris];
+  ASSERT_EQ(tris[0], 2);
+  const size_t index_end = 6 + test::get_u32(tris, 2);
+  const auto renumbering = test::streams_at(tris, index_end, 2);
+  ASSERT_EQ(renumbering.size(), 2u);
+  expect_rejected(kTris, splice(tris, renumbering[0], test::stored_stream(std::vector<uint8_t>(V, 200))), "names no neighbour");
+  expect_rejected(kTris, splice(tris, renumbering[1], test::stored_stream(std::vector<uint8_t>(4 * V, 0))),
+                  "does not name every vertex exactly once");
+  std::vector<uint8_t> bad_index = tris;
+  bad_index[1] = 7;
+  expect_rejected(kTris, bad_index, "unknown index coding 7");
+  // VPOS: mode 4, the twins, then the residuals.
+  const auto& vpos = sections[kVpos];
+  ASSERT_EQ(vpos[0], 4);
+  const auto twins = test::streams_at(vpos, 1, 2);
+  ASSERT_EQ(twins.size(), 2u);
+  std::vector<uint8_t> far_twin(4 * V, 0);
+  far_twin[0] = 1;  // slot 0 has nothing before it
+  expect_rejected(kVpos, splice(vpos, twins[0], test::stored_stream(far_twin)), "twin points before the first vertex");
+  std::vector<uint8_t> bad_coding = vpos;
+  bad_coding[twins[0].offset] = 9;
+  expect_rejected(kVpos, bad_coding, "unknown stream coding 9");
+  std::vector<uint8_t> short_stored = vpos;  // a stored stream must hold exactly its elements
+  short_stored = splice(vpos, twins[0], test::stored_stream(std::vector<uint8_t>(4 * V - 4, 0)));
+  expect_rejected(kVpos, short_stored, "expected");
+  // SKIN: the width, then one copy flag per twin (three twins in the seamed rig, two copies).
+  const auto& skin = sections[kSkin];
+  const auto copies = test::streams_at(skin, 1, 1);
+  ASSERT_EQ(copies.size(), 1u);
+  ASSERT_EQ(copies[0].coding, 5) << "three flags are stored as they are";
+  ASSERT_EQ(copies[0].size, 3u);
+  std::vector<uint8_t> flags(skin.begin() + std::ptrdiff_t(copies[0].offset + 5), skin.begin() + std::ptrdiff_t(copies[0].offset + 8));
+  EXPECT_EQ(flags, (std::vector<uint8_t>{1, 1, 0})) << "the seam's copies share their twins' skin, the third does not";
+  expect_rejected(kSkin, splice(skin, copies[0], test::stored_stream(std::vector<uint8_t>{1, 2, 0})), "copy flag");
+  // SKEL: the coding byte.
+  std::vector<uint8_t> skel = sections[kSkel];
+  skel[0] = 3;
+  expect_rejected(kSkel, skel, "unknown coding 3");
+}
+
+// What version 6 adds keeps every vertex where the input had it: the renumbering gives back the
+// input's vertex order, twins their exact shared position, and copies their twin's skin.
+TEST(RigFile, SeamedRigKeepsItsVertexOrderTwinsAndSkins) {
+  const Rig rig = test::seamed_rig();
+  for (int weight_bits : {8, 12}) {
+    RigQuantization q;
+    q.weight_bits = weight_bits;
+    auto bytes = encode_rig_file(rig, q);
+    ASSERT_TRUE(bytes) << bytes.message();
+    auto back = load_rig(*bytes);
+    ASSERT_TRUE(back) << back.message();
+    auto info = inspect_rig_file(*bytes);
+    ASSERT_TRUE(info);
+    ASSERT_EQ(back->vertex_count(), rig.vertex_count());
+    for (size_t n = 0; n < rig.rest_positions.size(); ++n)
+      EXPECT_LE(std::fabs(back->rest_positions[n] - rig.rest_positions[n]), 0.5f * info->position_step * 1.0001f) << n;
+    // The triangles as the input has them, up to order and rotation.
+    auto canonical = [](std::vector<uint32_t> t) {
+      std::vector<std::array<uint32_t, 3>> out;
+      for (size_t n = 0; n + 2 < t.size(); n += 3) {
+        std::array<uint32_t, 3> a{t[n], t[n + 1], t[n + 2]};
+        std::rotate(a.begin(), std::min_element(a.begin(), a.end()), a.end());
+        out.push_back(a);
+      }
+      std::sort(out.begin(), out.end());
+      return out;
+    };
+    EXPECT_EQ(canonical(back->triangles), canonical(rig.triangles));
+    // Vertices at one input position load at one position, with one skin where the input's agree.
+    const size_t V = rig.vertex_count();
+    size_t pairs = 0;
+    for (size_t a = 0; a < V; ++a)
+      for (size_t b = a + 1; b < V; ++b) {
+        if (!std::equal(&rig.rest_positions[3 * a], &rig.rest_positions[3 * a + 3], &rig.rest_positions[3 * b])) continue;
+        ++pairs;
+        EXPECT_TRUE(std::equal(&back->rest_positions[3 * a], &back->rest_positions[3 * a + 3], &back->rest_positions[3 * b]));
+        const bool same_skin = std::equal(&rig.skin_bones[4 * a], &rig.skin_bones[4 * a + 4], &rig.skin_bones[4 * b]) &&
+                               std::equal(&rig.skin_weights[4 * a], &rig.skin_weights[4 * a + 4], &rig.skin_weights[4 * b]);
+        const bool back_same = std::equal(&back->skin_bones[4 * a], &back->skin_bones[4 * a + 4], &back->skin_bones[4 * b]) &&
+                               std::equal(&back->skin_weights[4 * a], &back->skin_weights[4 * a + 4], &back->skin_weights[4 * b]);
+        EXPECT_EQ(back_same, same_skin) << "vertices " << a << " and " << b;
+      }
+    EXPECT_EQ(pairs, 4u) << "the seam's two pairs, and the third copy with each of its two twins";
   }
 }
 

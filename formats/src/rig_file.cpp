@@ -1,15 +1,19 @@
 #include "ossify/formats/rig_file.h"
 
 #include <meshoptimizer.h>
+#include <zstd.h>
 
 #include <algorithm>
 #include <array>
 #include <cmath>
 #include <cstring>
+#include <functional>
 #include <limits>
 #include <numeric>
 #include <type_traits>
+#include <unordered_map>
 
+#include "entropy_stage.h"
 #include "ossify/formats/atomic_file.h"
 #include "ossify/formats/crc32.h"
 #include "ossify/formats/mesh_animation.h"
@@ -74,7 +78,9 @@ class Writer {
 
 class Reader {
  public:
-  Reader(std::span<const uint8_t> b, const char* section) : b_(b), section_(section) {}
+  // `staged`: the file's streams went through the entropy stage (version 6 on).
+  Reader(std::span<const uint8_t> b, const char* section, bool staged = false) : b_(b), section_(section), staged_(staged) {}
+  bool staged() const { return staged_; }
   bool failed() const { return !error_.empty(); }
   const std::string& error() const { return error_; }
   bool at_end() const { return pos_ == b_.size(); }
@@ -107,29 +113,45 @@ class Reader {
     auto s = take(n, what);
     return std::string(s.begin(), s.end());
   }
+  // detail::check_stream on the stream that starts here.
+  bool check_staged_stream(size_t count, size_t element_size, const char* what) {
+    if (failed()) return false;
+    std::string why;
+    if (!detail::check_stream(b_, pos_, count, element_size, what, why)) {
+      fail(why);
+      return false;
+    }
+    return true;
+  }
+  // One entropy-stage stream (detail::get_stream) into `out`.
+  bool staged_stream(std::span<uint8_t> out, size_t count, size_t element_size, const char* what,
+                     std::vector<uint8_t>& scratch) {
+    if (failed()) return false;
+    std::string why;
+    if (!detail::get_stream(b_, pos_, out, count, element_size, what, scratch, why)) {
+      fail(why);
+      return false;
+    }
+    return true;
+  }
 
  private:
   std::span<const uint8_t> b_;
   size_t pos_ = 0;
   const char* section_;
+  bool staged_ = false;
   std::string error_;
 };
 
 // ---- meshoptimizer streams, each prefixed by its encoded size ----
 
-void put_vertex_stream(Writer& w, const void* data, size_t count, size_t element_size) {
-  meshopt_encodeVertexVersion(0);  // the only version meshoptimizer 0.18 writes and every decoder reads
-  std::vector<uint8_t> buf(meshopt_encodeVertexBufferBound(count, element_size));
-  const size_t n = meshopt_encodeVertexBuffer(buf.data(), buf.size(), data, count, element_size);
-  w.u32(uint32_t(n));
-  w.raw(buf.data(), n);
-}
-
-size_t vertex_stream_size(const void* data, size_t count, size_t element_size) {
-  Writer w;
-  put_vertex_stream(w, data, count, element_size);
-  return w.bytes.size();
-}
+// What the section writers share: the zstd level of the entropy stage (version 6), and a tally of
+// the bytes each section would take without it (every stream as the vertex codec alone), for
+// reports.
+struct StreamSink {
+  int level = detail::kFinalZstdLevel;
+  size_t without_stage = 0;
+};
 
 // The vertex codec spends at least 2 bits per 16 bytes of output, so a stream can never decode to
 // more than 64 times its size (plus a block's slack); anything claiming more is corrupt, and is
@@ -138,8 +160,25 @@ bool plausible_expansion(size_t encoded, size_t count, size_t element_size) {
   return count <= (size_t(1) << 40) / element_size && count * element_size <= 64 * encoded + 65536;
 }
 
+// One stream through the entropy stage (detail::put_stream); `sink.without_stage` grows by the
+// bytes it would take as the vertex codec alone.
+void put_stream(Writer& w, StreamSink& sink, const void* data, size_t count, size_t element_size) {
+  sink.without_stage += detail::put_stream(w.bytes, data, count, element_size, sink.level);
+}
+
+std::vector<uint8_t>& stage_scratch() {
+  thread_local std::vector<uint8_t> s;
+  return s;
+}
+
 template <class T>
 bool get_vertex_stream(Reader& r, std::vector<T>& out, size_t count, size_t element_size, const char* what) {
+  if (r.staged()) {
+    if (!r.check_staged_stream(count, element_size, what)) return false;
+    out.resize(count * element_size / sizeof(T));
+    return r.staged_stream(std::span(reinterpret_cast<uint8_t*>(out.data()), count * element_size), count, element_size,
+                           what, stage_scratch());
+  }
   const uint32_t n = r.u32(what);
   auto s = r.take(n, what);
   if (r.failed()) return false;
@@ -488,13 +527,21 @@ inline void predict_weights(size_t slot, const uint32_t from[3], const Bone* bon
 
 // ---- section encoders ----
 
+// Version 6 (mode 4): a twin is a vertex whose quantized position equals that of an earlier
+// vertex in storage order (the first such, its twin). Meshes split their vertices at UV seams
+// and hard edges, so twins are common in game meshes (CesiumMan: 935 of 3,273) and absent from
+// welded ones. The file stores, for each slot, 0 or its distance back to its twin, and no
+// position residual for a twin; SKIN may then copy the twin's skin too. `twins` receives that
+// distance per slot.
 std::vector<uint8_t> encode_positions(const Rig& rig, const RigQuantization& q, const PositionGrid& g,
-                                      std::span<const uint32_t> decoded_triangles) {
+                                      std::span<const uint32_t> decoded_triangles, StreamSink& sink,
+                                      std::vector<uint32_t>& twins) {
   Writer w;
   const size_t V = rig.vertex_count();
+  twins.assign(V, 0);
   if (q.lossless) {
     w.u8(0);  // float32, index order
-    put_vertex_stream(w, rig.rest_positions.data(), V, 12);
+    put_stream(w, sink, rig.rest_positions.data(), V, 12);
     return w.bytes;
   }
   std::vector<int32_t> qi(3 * V);
@@ -504,38 +551,132 @@ std::vector<uint8_t> encode_positions(const Rig& rig, const RigQuantization& q, 
     qi[n] = int32_t(std::clamp(v, 0.0, maxq));
   }
   // Residuals of the parallelogram prediction, in traversal order; zigzag keeps them small.
-  std::vector<uint16_t> residuals(4 * V, 0);
+  std::vector<uint16_t> residuals;
+  residuals.reserve(4 * V);
+  std::unordered_map<uint64_t, uint32_t> first_slot;
   std::vector<uint8_t> seen;
-  size_t n = 0;
+  uint32_t slot = 0;
   traverse_predict(decoded_triangles, V, qi, seen, [&](uint32_t x, const int32_t pred[3], const uint32_t*) {
-    for (int d = 0; d < 3; ++d) residuals[4 * n + size_t(d)] = zigzag16(qi[3 * x + size_t(d)] - pred[d]);
-    ++n;
+    const uint64_t key = uint64_t(qi[3 * x]) | uint64_t(qi[3 * x + 1]) << 16 | uint64_t(qi[3 * x + 2]) << 32;
+    const auto [it, fresh] = first_slot.try_emplace(key, slot);
+    if (!fresh) {
+      twins[slot++] = slot - it->second;
+      return;
+    }
+    for (int d = 0; d < 3; ++d) residuals.push_back(zigzag16(qi[3 * x + size_t(d)] - pred[d]));
+    residuals.push_back(0);
+    ++slot;
   });
   running_byte_sums(residuals);
-  w.u8(3);  // quantized, parallelogram residuals in traversal order, as running byte sums
-  put_vertex_stream(w, residuals.data(), V, 8);
+  w.u8(4);  // twins, then parallelogram residuals of the others in traversal order, as running byte sums
+  put_stream(w, sink, twins.data(), V, 4);
+  put_stream(w, sink, residuals.data(), residuals.size() / 4, 8);
   return w.bytes;
 }
 
-std::vector<uint8_t> encode_triangles(const Rig& rig, const RigQuantization& q) {
+uint32_t zigzag32(int32_t d) { return (uint32_t(d) << 1) ^ uint32_t(d >> 31); }
+int32_t unzigzag32(uint32_t z) { return int32_t((z >> 1) ^ (0u - (z & 1))); }
+
+// An index-codec stream, possibly through one zstd frame: [u8 0 | 1][u32 n][n bytes].
+void put_index_stream(Writer& w, StreamSink& sink, const std::vector<uint8_t>& codec) {
+  const std::vector<uint8_t> packed = detail::zstd_pack(codec, sink.level);
+  const bool zstd = !packed.empty() && packed.size() < codec.size();
+  const std::vector<uint8_t>& stored = zstd ? packed : codec;
+  w.u8(zstd ? 1 : 0);
+  w.u32(uint32_t(stored.size()));
+  w.raw(stored.data(), stored.size());
+  sink.without_stage += 5 + codec.size();
+}
+
+// For each vertex s of the renumbered triangles (numbers in order of first appearance), its
+// neighbours with smaller numbers (those a decoder knows when it reaches s), largest first,
+// without repeats: neighbours[offsets[s] + k] for k < counts[s]. Every (tris) index must be < V.
+void earlier_neighbours(std::span<const uint32_t> tris, size_t V, std::vector<uint32_t>& offsets, std::vector<uint32_t>& counts,
+                        std::vector<uint32_t>& neighbours) {
+  offsets.assign(V + 1, 0);
+  const uint32_t* const t = tris.data();
+  const size_t n = tris.size() - tris.size() % 3;
+  for (size_t i = 0; i < n; i += 3) {
+    ++offsets[std::max(t[i], t[i + 1]) + 1];
+    ++offsets[std::max(t[i + 1], t[i + 2]) + 1];
+    ++offsets[std::max(t[i + 2], t[i]) + 1];
+  }
+  for (size_t v = 0; v < V; ++v) offsets[v + 1] += offsets[v];
+  neighbours.resize(offsets[V]);
+  counts.assign(V, 0);
+  uint32_t* const list = neighbours.data();
+  auto add = [&](uint32_t a, uint32_t b) {
+    const uint32_t hi = std::max(a, b), lo = std::min(a, b);
+    uint32_t* l = list + offsets[hi];
+    uint32_t c = counts[hi], k = 0;
+    while (k < c && l[k] > lo) ++k;  // lists are short: a vertex's earlier neighbours
+    if (k < c && l[k] == lo) return;
+    for (uint32_t m = c; m > k; --m) l[m] = l[m - 1];
+    l[k] = lo;
+    counts[hi] = c + 1;
+  };
+  for (size_t i = 0; i < n; i += 3) {
+    add(t[i], t[i + 1]);
+    add(t[i + 1], t[i + 2]);
+    add(t[i + 2], t[i]);
+  }
+}
+
+// Version 6, mode 2. The triangles in strip order, with the vertices renumbered in order of first
+// appearance (then the unused ones, in index order), through the index codec and zstd; then the
+// renumbering. A vertex's input index is coded against the input index of one of its earlier
+// neighbours (earlier_neighbours, at most the first 255; the previous vertex when it has none):
+// a selector byte names the one nearest to it, and a zigzagged difference gives the rest. Input
+// orders keep some locality, which the nearest neighbour finds (horse-gallop: 6.8 KB against 8.3
+// KB for differences from the previous vertex). The loader gives back the input's numbering, so
+// every per-vertex array keeps the input's order (what a game that skins its own vertex buffer
+// needs); the renumbering is the price of that order, and docs/rig_file.md gives it in bytes.
+constexpr uint32_t kMaxPredictors = 255;
+std::vector<uint8_t> encode_triangles(const Rig& rig, const RigQuantization& q, StreamSink& sink) {
   Writer w;
   const size_t T = rig.triangle_count(), V = rig.vertex_count();
   if (q.lossless) {
     w.u8(0);  // raw, in order
-    put_vertex_stream(w, rig.triangles.data(), T, 12);
+    put_stream(w, sink, rig.triangles.data(), T, 12);
     return w.bytes;
   }
-  // Triangle order carries no meaning, so reorder it for the index codec; vertex numbering stays
-  // the input's, so per-vertex data keep their correspondence without a permutation. Strip order
-  // coded smallest (docs/rig_file.md).
   std::vector<uint32_t> tris(rig.triangles.size());
   meshopt_optimizeVertexCacheStrip(tris.data(), rig.triangles.data(), tris.size(), V);
+  std::vector<uint32_t> number(V, kNoVertex), order;
+  order.reserve(V);
+  for (uint32_t& x : tris) {
+    if (number[x] == kNoVertex) number[x] = uint32_t(order.size()), order.push_back(x);
+    x = number[x];
+  }
+  for (uint32_t x = 0; x < V; ++x)
+    if (number[x] == kNoVertex) number[x] = uint32_t(order.size()), order.push_back(x);
   meshopt_encodeIndexVersion(1);
   std::vector<uint8_t> buf(meshopt_encodeIndexBufferBound(tris.size(), V));
-  const size_t n = meshopt_encodeIndexBuffer(buf.data(), buf.size(), tris.data(), tris.size());
-  w.u8(1);  // index codec
-  w.u32(uint32_t(n));
-  w.raw(buf.data(), n);
+  buf.resize(meshopt_encodeIndexBuffer(buf.data(), buf.size(), tris.data(), tris.size()));
+  w.u8(2);  // renumbered, index codec, renumbering
+  put_index_stream(w, sink, buf);
+  std::vector<uint32_t> offsets, counts, neighbours;
+  earlier_neighbours(tris, V, offsets, counts, neighbours);
+  std::vector<uint8_t> selectors(V, 0);
+  std::vector<uint32_t> deltas(V);
+  for (size_t s = 0; s < V; ++s) {
+    const uint32_t n = std::min(counts[s], kMaxPredictors);
+    uint32_t pred = s ? order[s - 1] : 0u;
+    if (n > 0) {
+      uint32_t best = 0;
+      auto distance = [&](uint32_t k) {
+        const uint32_t d = order[s] - order[neighbours[offsets[s] + k]];
+        return std::min(d, 0u - d);
+      };
+      for (uint32_t k = 1; k < n; ++k)
+        if (distance(k) < distance(best)) best = k;
+      selectors[s] = uint8_t(best);
+      pred = order[neighbours[offsets[s] + best]];
+    }
+    deltas[s] = zigzag32(int32_t(order[s] - pred));
+  }
+  put_stream(w, sink, selectors.data(), V, 1);
+  put_stream(w, sink, deltas.data(), V, 4);
   return w.bytes;
 }
 
@@ -603,13 +744,14 @@ SkinBasis skin_basis(const Rig& rig) {
 }
 
 std::vector<uint8_t> encode_skin(const Rig& rig, const RigQuantization& q, std::span<const uint32_t> order,
-                                 std::span<const uint32_t> from, const SkinBasis& basis) {
+                                 std::span<const uint32_t> from, std::span<const uint32_t> twins, const SkinBasis& basis,
+                                 StreamSink& sink) {
   Writer w;
   const size_t V = rig.vertex_count(), J = rig.bone_count();
   if (q.lossless) {
     w.u8(2);
-    put_vertex_stream(w, rig.skin_bones.data(), V, 8);
-    put_vertex_stream(w, rig.skin_weights.data(), V, 16);
+    put_stream(w, sink, rig.skin_bones.data(), V, 8);
+    put_stream(w, sink, rig.skin_weights.data(), V, 16);
     return w.bytes;
   }
   const int width = J <= 255 ? 1 : 2;
@@ -670,47 +812,82 @@ std::vector<uint8_t> encode_skin(const Rig& rig, const RigQuantization& q, std::
       if (s + 1 < m) weights[4 * slot + size_t(s)] = uint16_t(qs[size_t(s)]);  // the last one is implied
     }
   }
-  w.u8(uint8_t(width));
-  if (width == 1)
-    put_vertex_stream(w, bones8.data(), V, 4);
-  else
-    put_vertex_stream(w, bones16.data(), V, 8);
-  // Version 5: each weight as its residual from predict_weights, stored as running sums (as the
-  // positions are) so that the codec's own difference gives the residual back.
-  std::vector<int32_t> residual(3 * V);
+  // Version 6: a twin (encode_positions) whose bones and weights equal its twin's is a copy; the
+  // section lists, for each twin in slot order, whether it is one, and stores nothing else of it.
+  std::vector<uint8_t> copies;
+  std::vector<uint8_t> stored(V, 1);
   for (size_t slot = 0; slot < V; ++slot) {
+    if (!twins[slot]) continue;
+    const size_t t = slot - twins[slot];
+    const bool same = (width == 1 ? std::equal(&bones8[4 * slot], &bones8[4 * slot + 4], &bones8[4 * t])
+                                  : std::equal(&bones16[4 * slot], &bones16[4 * slot + 4], &bones16[4 * t])) &&
+                      std::equal(&weights[4 * slot], &weights[4 * slot + 4], &weights[4 * t]);
+    copies.push_back(same ? 1 : 0);
+    stored[slot] = !same;
+  }
+  w.u8(uint8_t(width));
+  put_stream(w, sink, copies.data(), copies.size(), 1);
+  std::vector<uint8_t> kept8;
+  std::vector<uint16_t> kept16;
+  for (size_t slot = 0; slot < V; ++slot) {
+    if (!stored[slot]) continue;
+    if (width == 1)
+      kept8.insert(kept8.end(), &bones8[4 * slot], &bones8[4 * slot + 4]);
+    else
+      kept16.insert(kept16.end(), &bones16[4 * slot], &bones16[4 * slot + 4]);
+  }
+  if (width == 1)
+    put_stream(w, sink, kept8.data(), kept8.size() / 4, 4);
+  else
+    put_stream(w, sink, kept16.data(), kept16.size() / 4, 8);
+  // Version 5: each weight as its residual from predict_weights, stored as running sums (as the
+  // positions are) so that the codec's own difference gives the residual back. Copies take part
+  // in later predictions but store no residual.
+  std::vector<int32_t> residual;
+  residual.reserve(3 * V);
+  for (size_t slot = 0; slot < V; ++slot) {
+    if (!stored[slot]) continue;
     int32_t pred[3];
     if (width == 1)
       predict_weights(slot, &from[3 * slot], bones8.data(), weights.data(), pred);
     else
       predict_weights(slot, &from[3 * slot], bones16.data(), weights.data(), pred);
-    for (size_t d = 0; d < 3; ++d) residual[3 * slot + d] = int32_t(weights[4 * slot + d]) - pred[d];
+    for (size_t d = 0; d < 3; ++d) residual.push_back(int32_t(weights[4 * slot + d]) - pred[d]);
   }
+  const size_t n = residual.size() / 3;
   if (q.weight_bits <= 8) {
     // Version 4 on: one byte per weight when they fit. The codec still spends 2 bits per 16
     // vertices on each all-zero byte column (horse-gallop at 30 bones, 7 bits: 12,851 -> 12,323 B).
-    std::vector<uint8_t> narrow(4 * V, 0);
+    std::vector<uint8_t> narrow(4 * n, 0);
     uint8_t sum[3] = {0, 0, 0};
-    for (size_t slot = 0; slot < V; ++slot)
-      for (size_t d = 0; d < 3; ++d) narrow[4 * slot + d] = sum[d] = uint8_t(sum[d] + uint8_t(residual[3 * slot + d]));
-    put_vertex_stream(w, narrow.data(), V, 4);
+    for (size_t e = 0; e < n; ++e)
+      for (size_t d = 0; d < 3; ++d) narrow[4 * e + d] = sum[d] = uint8_t(sum[d] + uint8_t(residual[3 * e + d]));
+    put_stream(w, sink, narrow.data(), n, 4);
   } else {
-    std::vector<uint16_t> lanes(4 * V, 0);
-    for (size_t slot = 0; slot < V; ++slot)
-      for (size_t d = 0; d < 3; ++d) lanes[4 * slot + d] = zigzag16(residual[3 * slot + d]);
+    std::vector<uint16_t> lanes(4 * n, 0);
+    for (size_t e = 0; e < n; ++e)
+      for (size_t d = 0; d < 3; ++d) lanes[4 * e + d] = zigzag16(residual[3 * e + d]);
     running_byte_sums(lanes);
-    put_vertex_stream(w, lanes.data(), V, 8);
+    put_stream(w, sink, lanes.data(), n, 8);
   }
   return w.bytes;
 }
 
-std::vector<uint8_t> encode_skeleton(const Rig& rig) {
+// Version 6: a coding byte first, 0 for the section as version 5 stores it, 1 for one zstd frame of
+// those bytes (bone names repeat prefixes).
+std::vector<uint8_t> encode_skeleton(const Rig& rig, StreamSink& sink) {
   Writer w;
   w.u32(uint32_t(rig.bone_count()));
   for (int32_t p : rig.parents) w.i32(p);
   for (float v : rig.joints) w.f32(v);
   for (size_t j = 0; j < rig.bone_count(); ++j) w.str(j < rig.bone_names.size() ? rig.bone_names[j] : std::string());
-  return w.bytes;
+  sink.without_stage += 1 + w.bytes.size();
+  std::vector<uint8_t> packed = detail::zstd_pack(w.bytes, sink.level);
+  Writer out;
+  const bool zstd = !packed.empty() && packed.size() < w.bytes.size() && 64 * packed.size() + 65536 >= w.bytes.size();
+  out.u8(zstd ? 1 : 0);
+  out.raw(zstd ? packed.data() : w.bytes.data(), zstd ? packed.size() : w.bytes.size());
+  return out.bytes;
 }
 
 // Quantized local tracks, with error compensation: each bone's local transform is taken relative
@@ -761,13 +938,14 @@ std::vector<T> reorder(const std::vector<T>& frame_major, size_t F, size_t J, si
   return out;
 }
 
-std::vector<uint8_t> encode_tracks(const Rig& rig, const RigQuantization& q, float translation_step, bool& frame_major) {
+std::vector<uint8_t> encode_tracks(const Rig& rig, const RigQuantization& q, float translation_step, bool& frame_major,
+                                   StreamSink& sink) {
   const size_t J = rig.bone_count(), F = rig.frame_count();
   Writer w;
   if (q.lossless) {
     frame_major = true;  // global tracks exactly as in the rig
-    put_vertex_stream(w, rig.rotations.data(), F * J, 16);
-    put_vertex_stream(w, rig.translations.data(), F * J, 12);
+    put_stream(w, sink, rig.rotations.data(), F * J, 16);
+    put_stream(w, sink, rig.translations.data(), F * J, 12);
     return w.bytes;
   }
   const QuantizedTracks t = quantize_tracks(rig, q, translation_step);
@@ -777,13 +955,16 @@ std::vector<uint8_t> encode_tracks(const Rig& rig, const RigQuantization& q, flo
   for (bool fm : {false, true}) {
     const auto r = reorder(t.rotations, F, J, 4, fm);
     const auto tr = reorder(t.translations, F, J, 3, fm);
-    const size_t n = vertex_stream_size(r.data(), F * J, 8) + vertex_stream_size(tr.data(), F * J, 12);
-    if (n < best) best = n, frame_major = fm;
+    Writer trial;
+    StreamSink trial_sink{sink.level};
+    put_stream(trial, trial_sink, r.data(), F * J, 8);
+    put_stream(trial, trial_sink, tr.data(), F * J, 12);
+    if (trial.bytes.size() < best) best = trial.bytes.size(), frame_major = fm;
   }
   const auto r = reorder(t.rotations, F, J, 4, frame_major);
   const auto tr = reorder(t.translations, F, J, 3, frame_major);
-  put_vertex_stream(w, r.data(), F * J, 8);
-  put_vertex_stream(w, tr.data(), F * J, 12);
+  put_stream(w, sink, r.data(), F * J, 8);
+  put_stream(w, sink, tr.data(), F * J, 12);
   return w.bytes;
 }
 
@@ -802,6 +983,10 @@ struct DecodeScratch {
   std::vector<uint32_t> order;  // the positions' traversal order, for the skin (version 3)
   std::vector<uint32_t> from;   // and where each prediction came from, for the weights (version 5)
   std::vector<uint32_t> slot_of;
+  std::vector<uint32_t> renumbering, offsets, counts, neighbours;  // TRIS mode 2 (version 6)
+  std::vector<uint32_t> twins;  // VPOS mode 4 (version 6), per storage slot; all 0 before
+  std::vector<uint8_t> copies, copy_flags;  // SKIN (version 6)
+  std::vector<uint8_t> selectors;
 };
 DecodeScratch& scratch() {
   thread_local DecodeScratch s;
@@ -809,16 +994,30 @@ DecodeScratch& scratch() {
 }
 
 Status decode_positions(std::span<const uint8_t> bytes, const Meta& m, Rig& rig) {
-  Reader r(bytes, "VPOS");
+  Reader r(bytes, "VPOS", m.version >= 6);
   // Version 1 has no mode byte: float32 when lossless, else quantized in index order.
   const uint8_t mode = m.version >= 2 ? r.u8("mode") : ((m.flags & kFlagLossless) ? 0 : 2);
   if (r.failed()) return Error{r.error()};
   if ((mode == 0) != bool(m.flags & kFlagLossless)) return Error{"section VPOS: mode " + std::to_string(mode) + " contradicts META"};
   if (mode == 0) {
     if (!get_vertex_stream(r, rig.rest_positions, m.V, 12, "rest positions")) return Error{r.error()};
-  } else if (mode == 1 || mode == 2 || (mode == 3 && m.version >= 4)) {
+  } else if (mode == 1 || mode == 2 || (mode == 3 && m.version >= 4) || (mode == 4 && m.version >= 6)) {
+    // Mode 4: the twins (encode_positions) first; a twin stores no residual.
+    std::vector<uint32_t>& twins = scratch().twins;
+    size_t stored = m.V;
+    if (mode == 4) {
+      if (!get_vertex_stream(r, twins, m.V, 4, "twins")) return Error{r.error()};
+      uint32_t bad = 0;
+      for (size_t slot = 0; slot < twins.size(); ++slot) {
+        bad |= uint32_t(twins[slot] > slot);
+        stored -= twins[slot] != 0;
+      }
+      if (bad) return Error{"section VPOS: a twin points before the first vertex"};
+    } else {
+      twins.assign(m.V, 0);
+    }
     std::vector<uint16_t>& qp = scratch().positions;
-    if (!get_vertex_stream(r, qp, m.V, 8, "rest positions")) return Error{r.error()};
+    if (!get_vertex_stream(r, qp, stored, 8, "rest positions")) return Error{r.error()};
     rig.rest_positions.resize(3 * size_t(m.V));
     const int32_t maxq = int32_t((1u << m.grid.bits) - 1);
     if (mode == 2) {
@@ -832,7 +1031,7 @@ Status decode_positions(std::span<const uint8_t> bytes, const Meta& m, Rig& rig)
       qi.resize(3 * size_t(m.V));
       int32_t* const out = qi.data();
       const uint16_t* residual = qp.data();
-      const bool sums = mode == 3;
+      const bool sums = mode >= 3;
       uint8_t low[3] = {0, 0, 0}, high[3] = {0, 0, 0};
       bool bad = false;
       std::vector<uint32_t>& order = scratch().order;
@@ -840,8 +1039,15 @@ Status decode_positions(std::span<const uint8_t> bytes, const Meta& m, Rig& rig)
       scratch().from.resize(3 * size_t(m.V));
       scratch().slot_of.resize(m.V);
       TraversalRecorder record{order.data(), scratch().from.data(), scratch().slot_of.data()};
+      const uint32_t* const twin = twins.data();
       traverse_predict(rig.triangles, m.V, qi, scratch().seen, [&](uint32_t x, const int32_t pred[3], const uint32_t f[3]) {
+        const uint32_t slot = record.next;
         record(x, f);
+        if (twin[slot]) {  // an earlier slot, so already decoded
+          const uint32_t y = order[slot - twin[slot]];
+          for (int d = 0; d < 3; ++d) out[3 * x + size_t(d)] = out[3 * y + size_t(d)];
+          return;
+        }
         for (int d = 0; d < 3; ++d) {
           const int32_t rd = sums ? residual_from_sums(reinterpret_cast<const uint8_t*>(residual + d), low[d], high[d])
                                   : unzigzag16(residual[d]);
@@ -864,12 +1070,65 @@ Status decode_positions(std::span<const uint8_t> bytes, const Meta& m, Rig& rig)
   return {};
 }
 
+// TRIS mode 2 (encode_triangles): the renumbered triangles, then the renumbering, which must name
+// every vertex exactly once.
+Status decode_renumbered_triangles(Reader& r, const Meta& m, Rig& rig) {
+  const uint8_t coding = r.u8("index coding");
+  const uint32_t stored_size = r.u32("index stream size");
+  auto stored = r.take(stored_size, "index stream");
+  if (r.failed()) return Error{r.error()};
+  if (coding > 1) return Error{"section TRIS: unknown index coding " + std::to_string(coding)};
+  std::span<const uint8_t> codec = stored;
+  if (coding == 1) {
+    const unsigned long long size = ZSTD_getFrameContentSize(stored.data(), stored.size());
+    if (size == ZSTD_CONTENTSIZE_ERROR || size == ZSTD_CONTENTSIZE_UNKNOWN || size > 64 * uint64_t(stored_size) + 65536)
+      return Error{"section TRIS: the index stream is not a zstd frame of a plausible size"};
+    std::vector<uint8_t>& unpacked = stage_scratch();
+    unpacked.resize(size_t(size));
+    std::string why;
+    if (!detail::zstd_unpack(stored, unpacked, why)) return Error{"section TRIS: index stream: " + why};
+    codec = unpacked;
+  }
+  if (m.T > codec.size())  // the index codec spends at least one byte per triangle
+    return Error{"section TRIS: " + std::to_string(codec.size()) + " bytes cannot hold " + std::to_string(m.T) + " triangles"};
+  rig.triangles.resize(3 * size_t(m.T));
+  if (meshopt_decodeIndexBuffer(rig.triangles.data(), rig.triangles.size(), 4, codec.data(), codec.size()) != 0)
+    return Error{"section TRIS: the index codec rejected the data"};
+  const size_t V = m.V;
+  uint32_t out_of_range = 0;
+  for (uint32_t v : rig.triangles) out_of_range |= uint32_t(v >= V);
+  if (out_of_range) return Error{"section TRIS: a renumbered vertex index is out of range"};
+  std::vector<uint8_t>& selectors = scratch().selectors;
+  std::vector<uint32_t>& original = scratch().renumbering;
+  if (!get_vertex_stream(r, selectors, V, 1, "renumbering selectors") || !get_vertex_stream(r, original, V, 4, "renumbering"))
+    return Error{r.error()};
+  std::vector<uint32_t>& offsets = scratch().offsets;
+  std::vector<uint32_t>& counts = scratch().counts;
+  std::vector<uint32_t>& neighbours = scratch().neighbours;
+  earlier_neighbours(rig.triangles, V, offsets, counts, neighbours);
+  std::vector<uint8_t>& named = scratch().seen;
+  named.assign(V, 0);
+  for (size_t s = 0; s < V; ++s) {
+    const uint32_t n = std::min(counts[s], kMaxPredictors), k = selectors[s];
+    if (k >= std::max(n, 1u)) return Error{"section TRIS: renumbering selector " + std::to_string(k) + " names no neighbour"};
+    const uint32_t pred = n > 0 ? original[neighbours[offsets[s] + k]] : s ? original[s - 1] : 0u;
+    const uint32_t x = pred + uint32_t(unzigzag32(original[s]));
+    if (x >= V || named[x]) return Error{"section TRIS: the renumbering does not name every vertex exactly once"};
+    named[x] = 1;
+    original[s] = x;
+  }
+  for (uint32_t& v : rig.triangles) v = original[v];
+  return {};
+}
+
 Status decode_triangles(std::span<const uint8_t> bytes, const Meta& m, Rig& rig) {
-  Reader r(bytes, "TRIS");
+  Reader r(bytes, "TRIS", m.version >= 6);
   const uint8_t mode = r.u8("mode");
   if (r.failed()) return Error{r.error()};
   if (mode == 0) {
     if (!get_vertex_stream(r, rig.triangles, m.T, 12, "triangles")) return Error{r.error()};
+  } else if (mode == 2 && m.version >= 6) {
+    if (Status st = decode_renumbered_triangles(r, m, rig); !st) return st;
   } else if (mode == 1) {
     const uint32_t n = r.u32("index stream size");
     auto s = r.take(n, "index stream");
@@ -896,7 +1155,7 @@ Status decode_triangles(std::span<const uint8_t> bytes, const Meta& m, Rig& rig)
 }
 
 Status decode_skin(std::span<const uint8_t> bytes, const Meta& m, Rig& rig) {
-  Reader r(bytes, "SKIN");
+  Reader r(bytes, "SKIN", m.version >= 6);
   const uint8_t width = r.u8("index width");
   if (r.failed()) return Error{r.error()};
   const size_t V = m.V;
@@ -913,18 +1172,65 @@ Status decode_skin(std::span<const uint8_t> bytes, const Meta& m, Rig& rig) {
   std::vector<uint8_t>& b8 = scratch().bones8;
   std::vector<uint16_t>& b16 = scratch().bones16;
   std::vector<uint16_t>& q = scratch().weights;
-  const bool ok = width == 1 ? get_vertex_stream(r, b8, V, 4, "bone indices") : get_vertex_stream(r, b16, V, 8, "bone indices");
+  // Version 6: which twins (VPOS) are copies of their twin's skin; the streams skip them.
+  std::vector<uint8_t>& copy = scratch().copies;
+  const std::vector<uint32_t>& twins = scratch().twins;
+  size_t kept = V;
+  if (m.version >= 6) {
+    if (twins.size() != V) return Error{"section SKIN: the positions named no twins"};
+    size_t D = 0;
+    for (uint32_t t : twins) D += t != 0;
+    std::vector<uint8_t>& flags = scratch().copy_flags;
+    if (!get_vertex_stream(r, flags, D, 1, "copies")) return Error{r.error()};
+    copy.assign(V, 0);
+    for (size_t slot = 0, k = 0; slot < V; ++slot) {
+      if (!twins[slot]) continue;
+      const uint8_t f = flags[k++];
+      if (f > 1) return Error{"section SKIN: a copy flag is neither 0 nor 1"};
+      copy[slot] = f;
+      kept -= f;
+    }
+  } else {
+    copy.assign(V, 0);
+  }
+  // Streams of `kept` elements, spread to their slots from the back (a slot is never before its
+  // element); the copies are filled in below.
+  auto spread = [&](auto& buf, size_t per) {
+    buf.resize(per * V);
+    for (size_t slot = V, e = kept; e > 0 && slot-- > 0;)
+      if (!copy[slot]) {
+        --e;
+        for (size_t c = per; c-- > 0;) buf[per * slot + c] = buf[per * e + c];
+      }
+  };
+  const bool ok = width == 1 ? get_vertex_stream(r, b8, kept, 4, "bone indices") : get_vertex_stream(r, b16, kept, 8, "bone indices");
   if (!ok) return Error{r.error()};
   const bool narrow_weights = m.version >= 4 && m.weight_bits <= 8;
   std::vector<uint8_t>& narrow = scratch().weights8;
   if (narrow_weights) {
-    if (!get_vertex_stream(r, narrow, V, 4, "weights")) return Error{r.error()};
-    q.resize(4 * V);
-    for (size_t n = 0; n < 4 * V; ++n) q[n] = narrow[n];
-  } else if (!get_vertex_stream(r, q, V, 8, "weights")) {
+    if (!get_vertex_stream(r, narrow, kept, 4, "weights")) return Error{r.error()};
+  } else if (!get_vertex_stream(r, q, kept, 8, "weights")) {
     return Error{r.error()};
   }
   if (!r.at_end()) return Error{"section SKIN: unexpected bytes after the weights"};
+  if (kept != V) {
+    width == 1 ? spread(b8, 4) : spread(b16, 4);
+    narrow_weights ? spread(narrow, 4) : spread(q, 4);
+    for (size_t slot = 0; slot < V; ++slot) {
+      if (!copy[slot]) continue;
+      const size_t t = slot - twins[slot];
+      for (size_t c = 0; c < 4; ++c) {
+        if (width == 1)
+          b8[4 * slot + c] = b8[4 * t + c];
+        else
+          b16[4 * slot + c] = b16[4 * t + c];
+      }
+    }
+  }
+  if (narrow_weights) {
+    q.resize(4 * V);
+    for (size_t n = 0; n < 4 * V; ++n) q[n] = narrow[n];
+  }
   const uint32_t sentinel = width == 1 ? 0xffu : 0xffffu, max_q = (1u << m.weight_bits) - 1;
   // unorm16 of every stored level, once per load rather than a 64-bit division per weight.
   std::vector<uint16_t>& lut = scratch().unorm16;
@@ -947,6 +1253,10 @@ Status decode_skin(std::span<const uint8_t> bytes, const Meta& m, Rig& rig) {
     const uint32_t* from = scratch().from.data();
     uint8_t low[3] = {0, 0, 0}, high[3] = {0, 0, 0};
     for (size_t i = 0; i < V; ++i) {
+      if (copy[i]) {  // its twin is earlier, so already undone
+        std::copy_n(&q[4 * (i - twins[i])], 4, &q[4 * i]);
+        continue;
+      }
       int32_t pred[3];
       if (width == 1)
         predict_weights(i, from + 3 * i, b8.data(), q.data(), pred);
@@ -994,7 +1304,25 @@ Status decode_skin(std::span<const uint8_t> bytes, const Meta& m, Rig& rig) {
   return {};
 }
 
-Status decode_skeleton(std::span<const uint8_t> bytes, const Meta& m, Rig& rig) {
+Status decode_skeleton(std::span<const uint8_t> section, const Meta& m, Rig& rig) {
+  std::span<const uint8_t> bytes = section;
+  if (m.version >= 6) {  // a coding byte: 0 plain, 1 one zstd frame of the plain bytes
+    if (section.empty()) return Error{"section SKEL: truncated coding byte"};
+    const uint8_t coding = section[0];
+    bytes = section.subspan(1);
+    if (coding == 1) {
+      const unsigned long long size = ZSTD_getFrameContentSize(bytes.data(), bytes.size());
+      if (size == ZSTD_CONTENTSIZE_ERROR || size == ZSTD_CONTENTSIZE_UNKNOWN || size > 64 * uint64_t(bytes.size()) + 65536)
+        return Error{"section SKEL: not a zstd frame of a plausible size"};
+      std::vector<uint8_t>& unpacked = stage_scratch();
+      unpacked.resize(size_t(size));
+      std::string why;
+      if (!detail::zstd_unpack(bytes, unpacked, why)) return Error{"section SKEL: " + why};
+      bytes = unpacked;
+    } else if (coding != 0) {
+      return Error{"section SKEL: unknown coding " + std::to_string(coding)};
+    }
+  }
   Reader r(bytes, "SKEL");
   const uint32_t J = r.u32("bone count");
   if (r.failed()) return Error{r.error()};
@@ -1018,7 +1346,7 @@ Status decode_skeleton(std::span<const uint8_t> bytes, const Meta& m, Rig& rig) 
 }
 
 Status decode_tracks(std::span<const uint8_t> bytes, const Meta& m, Rig& rig) {
-  Reader r(bytes, "TRAK");
+  Reader r(bytes, "TRAK", m.version >= 6);
   const size_t J = m.J, F = m.F;
   if (F > std::numeric_limits<size_t>::max() / 64 / std::max<size_t>(J, 1)) return Error{"section TRAK: too many frames"};
   const size_t N = F * J;
@@ -1112,6 +1440,7 @@ namespace {
 struct EncodeCache {
   bool lossless = false;
   std::vector<uint8_t> triangles;            // the TRIS section
+  size_t triangles_without_stage = 0;        // its size without the entropy stage
   std::vector<uint32_t> storage_order;       // the skin's vertex order
   std::vector<uint32_t> storage_from;        // TraversalRecorder's `from` slots (3 per vertex)
   std::vector<uint32_t> decoded_triangles;   // as the loader decodes them: the positions' traversal
@@ -1124,7 +1453,9 @@ Result<EncodeCache> encode_cache(const Rig& rig, bool lossless) {
   c.lossless = lossless;
   RigQuantization q;
   q.lossless = lossless;
-  c.triangles = encode_triangles(rig, q);
+  StreamSink sink;  // the triangles are stored once, at the final level
+  c.triangles = encode_triangles(rig, q, sink);
+  c.triangles_without_stage = sink.without_stage;
   // The positions are predicted along the triangles exactly as the loader will decode them.
   Meta m;
   m.version = kRigFileVersion;
@@ -1145,7 +1476,11 @@ Result<EncodeCache> encode_cache(const Rig& rig, bool lossless) {
   return c;
 }
 
-Result<std::vector<uint8_t>> encode_with_cache(const Rig& rig, const RigQuantization& q, const EncodeCache& cache) {
+// `level`: the entropy stage's zstd level. `without_stage`, when given, receives each section's
+// size without the stage (file order).
+Result<std::vector<uint8_t>> encode_with_cache(const Rig& rig, const RigQuantization& q, const EncodeCache& cache,
+                                               int level = detail::kFinalZstdLevel,
+                                               std::array<size_t, kSectionCount>* without_stage = nullptr) {
   if (q.lossless != cache.lossless) return Error{"internal: the encode cache is for the other mode"};
   if (!q.lossless) {
     if (!(q.position_tolerance > 0) || !(q.translation_tolerance > 0)) return Error{"quantization tolerances must be positive"};
@@ -1172,11 +1507,15 @@ Result<std::vector<uint8_t>> encode_with_cache(const Rig& rig, const RigQuantiza
   }
   bool frame_major = true;
   std::array<std::vector<uint8_t>, kSectionCount> sections;
+  std::array<StreamSink, kSectionCount> sinks;
+  for (auto& sink : sinks) sink.level = level;
   sections[kTris] = cache.triangles;
-  sections[kVpos] = encode_positions(rig, q, grid, cache.decoded_triangles);
-  sections[kSkin] = encode_skin(rig, q, cache.storage_order, cache.storage_from, cache.skin);
-  sections[kSkel] = encode_skeleton(rig);
-  sections[kTrak] = encode_tracks(rig, q, translation_step, frame_major);
+  sinks[kTris].without_stage = cache.triangles_without_stage;
+  std::vector<uint32_t> twins;
+  sections[kVpos] = encode_positions(rig, q, grid, cache.decoded_triangles, sinks[kVpos], twins);
+  sections[kSkin] = encode_skin(rig, q, cache.storage_order, cache.storage_from, twins, cache.skin, sinks[kSkin]);
+  sections[kSkel] = encode_skeleton(rig, sinks[kSkel]);
+  sections[kTrak] = encode_tracks(rig, q, translation_step, frame_major, sinks[kTrak]);
   {
     Writer w;
     w.u32((q.lossless ? kFlagLossless : 0) | (frame_major && !q.lossless ? kFlagFrameMajor : 0));
@@ -1195,7 +1534,10 @@ Result<std::vector<uint8_t>> encode_with_cache(const Rig& rig, const RigQuantiza
     w.str(rig.source_name);
     w.str(rig.encoder_settings);
     sections[kMeta] = std::move(w.bytes);
+    sinks[kMeta].without_stage = sections[kMeta].size();
   }
+  if (without_stage)
+    for (size_t i = 0; i < kSectionCount; ++i) (*without_stage)[i] = sinks[i].without_stage;
   size_t total = kHeaderBytes + kTableEntryBytes * kSectionCount;
   for (auto& s : sections) total += s.size();
   if (total > 0xffffffffu) return Error{"the rig file would exceed 4 GiB"};
@@ -1233,7 +1575,7 @@ namespace {
 // Encodes `rig` with out.quantization, loads the bytes back as the runtime would, and measures
 // them against `animation`: out.bytes and out.stored.
 Status store_and_measure(const Rig& rig, const MeshAnimation& animation, const EncodeCache& cache, BudgetedRigFile& out) {
-  auto bytes = encode_with_cache(rig, out.quantization, cache);
+  auto bytes = encode_with_cache(rig, out.quantization, cache, detail::kSearchZstdLevel);
   if (!bytes) return bytes.error();
   auto stored = load_rig(*bytes);
   if (!stored) return Error{"the encoded rig does not load back: " + stored.message()};
@@ -1241,6 +1583,20 @@ Status store_and_measure(const Rig& rig, const MeshAnimation& animation, const E
   if (!e) return e.error();
   out.bytes = std::move(*bytes);
   out.stored = *e;
+  return {};
+}
+
+// The searches compare files at the search level; this writes the one kept at the final level
+// (the same rig, bit for bit, in fewer bytes) and records its section sizes.
+Status finish(const Rig& rig, const EncodeCache& cache, BudgetedRigFile& out) {
+  std::array<size_t, kSectionCount> without{};
+  auto bytes = encode_with_cache(rig, out.quantization, cache, detail::kFinalZstdLevel, &without);
+  if (!bytes) return bytes.error();
+  out.bytes = std::move(*bytes);
+  auto info = inspect_rig_file(out.bytes);
+  if (!info) return Error{"internal: " + info.message()};
+  out.sections.clear();
+  for (size_t s = 0; s < kSectionCount; ++s) out.sections.push_back({info->sections[s].tag, info->sections[s].bytes, without[s]});
   return {};
 }
 
@@ -1259,7 +1615,10 @@ Result<BudgetedRigFile> encode_rig_file_within_budget(const Rig& rig, const Mesh
     if (Status st = store_and_measure(rig, animation, *cache, out); !st) return Error{st.message()};
     RigQuantization& q = out.quantization;
     const bool at_limit = q.rotation_bits >= 16 && q.weight_bits >= 16 && q.position_tolerance < 1e-7;
-    if (q.lossless || out.stored.erms <= (1 + budget) * out.float_erms || out.tightenings >= 6 || at_limit) return out;
+    if (q.lossless || out.stored.erms <= (1 + budget) * out.float_erms || out.tightenings >= 6 || at_limit) {
+      if (Status st = finish(rig, *cache, out); !st) return Error{st.message()};
+      return out;
+    }
     q.position_tolerance /= 2;
     q.translation_tolerance /= 2;
     q.rotation_bits = std::min(16, q.rotation_bits + 1);
@@ -1299,7 +1658,10 @@ Result<LadderRigFile> encode_rig_file_smallest_within_budget(const Rig& rig, con
     if (Status st = store_and_measure(rig, animation, *cache, out); !st) return Error{st.message()};
     if (out.stored.erms <= limit) break;
   }
-  if (!(out.stored.erms <= limit)) return out;
+  if (!(out.stored.erms <= limit)) {
+    if (Status st = finish(rig, *cache, out); !st) return Error{st.message()};
+    return out;
+  }
   // The ladder moves every quantity together; the level below may fail the budget for one of
   // them only: try it with each quantity in turn taken from the passing level.
   if (out.level > 0) {
@@ -1342,6 +1704,7 @@ Result<LadderRigFile> encode_rig_file_smallest_within_budget(const Rig& rig, con
       }
     }
   }
+  if (Status st = finish(rig, *cache, out); !st) return Error{st.message()};
   return out;
 }
 
@@ -1371,6 +1734,7 @@ Status load_rig_into(std::span<const uint8_t> bytes, Rig& rig) {
   auto parsed = parse_container(bytes);
   if (!parsed) return parsed.error();
   scratch().order.clear();  // filled by this load's positions, if they are in traversal order
+  scratch().twins.clear();  // and the twins, by version 6's
   const Meta& m = parsed->meta;
   rig.fps = m.fps;
   rig.source_name = m.source_name;

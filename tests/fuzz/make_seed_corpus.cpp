@@ -1,5 +1,5 @@
 // Writes the fuzzers' seed corpora. `make_seed_corpus DIR`: the rig loader's (test rigs in every
-// mode, and the frozen v1-v3 files). `make_seed_corpus --inputs DIR`: the input readers' (a small
+// mode, and the frozen v1-v6 files). `make_seed_corpus --inputs DIR`: the input readers' (a small
 // animated strip as OBJ, PC2, MDD, .glb and .gltf, and a triangle under each glTF sampler, each behind
 // fuzz_input_readers' selector byte).
 // `make_seed_corpus --encoder DIR`: the encoder's (pseudo-random animations at the largest sizes
@@ -12,6 +12,9 @@
 #include "../golden_rig_v1.h"
 #include "../golden_rig_v2.h"
 #include "../golden_rig_v3.h"
+#include "../golden_rig_v4.h"
+#include "../golden_rig_v5.h"
+#include "../golden_rig_v6.h"
 #include "../gltf_sampler_fixture.h"
 #include "../rig_fixture.h"
 #include "ossify/formats/atomic_file.h"
@@ -111,6 +114,10 @@ int main(int argc, char** argv) {
   put(ossify::test::kGoldenRigV1);
   put(ossify::test::kGoldenRigV2);
   put(ossify::test::kGoldenRigV3);
+  put(ossify::test::kGoldenRigV4);
+  put(ossify::test::kGoldenRigV5);
+  put(ossify::test::kGoldenRigV6);
+  put(ossify::test::kGoldenRigV6Seamed);
   for (bool lossless : {false, true})
     for (auto [v, j, f] : {std::tuple<int, int, int>{4, 2, 2}, {12, 4, 6}, {30, 300, 3}}) {
       ossify::RigQuantization q;
@@ -122,6 +129,17 @@ int main(int argc, char** argv) {
       }
       put(*bytes);
     }
+  // Version 6's twins, skin copies and renumbering, at the default quantization and at 12-bit weights.
+  for (int weight_bits : {8, 12}) {
+    ossify::RigQuantization q;
+    q.weight_bits = weight_bits;
+    auto bytes = ossify::encode_rig_file(ossify::test::seamed_rig(), q);
+    if (!bytes) {
+      std::fprintf(stderr, "%s\n", bytes.message().c_str());
+      return 1;
+    }
+    put(*bytes);
+  }
   std::printf("%d seeds in %s\n", n, dir.c_str());
   return 0;
 }

@@ -9,7 +9,7 @@
 // Sections: META (counts, fps, quantization, names), VPOS (rest positions), TRIS (triangles), SKIN
 // (up to 4 bone indices and unorm16 weights per vertex), SKEL (parents, joints, names), TRAK (one
 // track per bone, local to its parent). Quantized streams go through meshoptimizer's vertex codec
-// v0 and the triangles through its index codec.
+// v0 and the triangles through its index codec, then (version 6) through zstd where that is smaller.
 #pragma once
 
 #include <cstddef>
@@ -31,7 +31,10 @@ namespace ossify {
 // Version 4 stores the position residuals as running byte sums (VPOS mode 3), and weights of at
 // most 8 bits in one byte each.
 // Version 5 predicts each vertex's weights from the vertices its position was predicted from.
-inline constexpr uint32_t kRigFileVersion = 5;
+// Version 6 adds the entropy stage (each stream in the smallest of five codings, zstd among them),
+// renumbers the vertices for the triangles and stores the renumbering (TRIS mode 2), and may
+// store SKEL as one zstd frame.
+inline constexpr uint32_t kRigFileVersion = 6;
 inline constexpr uint32_t kRigFileOldestVersion = 1;
 
 // How a rig is quantized on its way into the file. Tolerances are relative to d, the diagonal of the
@@ -86,8 +89,17 @@ Result<std::vector<uint8_t>> encode_rig_file(const Rig& rig, const RigQuantizati
 // `animation`; while the stored rig's erms exceeds (1 + budget) times the float rig's, every
 // setting is tightened (tolerances halved, bits + 1) and the rig encoded again, at most 6 times.
 // Lossless `start` is returned as is. Fails when the rig does not match the animation.
+// One section's size as stored, and as it would be without the entropy stage (every stream
+// through meshoptimizer's codecs alone, SKEL plain): what the stage saves, section by section.
+struct RigSectionSize {
+  std::string tag;  // four characters, in file order
+  size_t bytes = 0;
+  size_t without_entropy_stage = 0;
+};
+
 struct BudgetedRigFile {
   std::vector<uint8_t> bytes;
+  std::vector<RigSectionSize> sections;  // of `bytes`
   RigQuantization quantization;  // the settings that met the budget (or the tightest tried)
   double float_erms = 0;
   ErrorMetrics stored;  // of the file, loaded back, against the animation

@@ -1,0 +1,191 @@
+#include "entropy_stage.h"
+
+#include <meshoptimizer.h>
+#include <zstd.h>
+
+#include <cstring>
+#include <memory>
+
+namespace ossify::detail {
+namespace {
+
+// No stream may claim to decode to more than 64 times its stored size (plus a block's slack). The
+// vertex codec cannot exceed that (it spends at least 2 bits per 16 output bytes), so it bounds
+// what a corrupt file can make the loader allocate; the writer skips any coding that would exceed
+// it, so every file it writes passes.
+bool plausible(size_t stored, size_t decoded) { return decoded <= 64 * stored + 65536; }
+
+void append_u32(std::vector<uint8_t>& out, uint32_t v) {
+  for (int i = 0; i < 4; ++i) out.push_back(uint8_t(v >> (8 * i)));
+}
+
+std::vector<uint8_t> vertex_codec(const void* data, size_t count, size_t element_size) {
+  meshopt_encodeVertexVersion(0);  // the only version meshoptimizer 0.18 writes and every decoder reads
+  std::vector<uint8_t> buf(meshopt_encodeVertexBufferBound(count, element_size));
+  buf.resize(meshopt_encodeVertexBuffer(buf.data(), buf.size(), data, count, element_size));
+  return buf;
+}
+
+// Byte planes of the elements (coding 4), or of their bytewise differences from the previous
+// element (coding 2).
+std::vector<uint8_t> to_planes(const uint8_t* data, size_t count, size_t es, bool delta) {
+  std::vector<uint8_t> planes(count * es);
+  for (size_t b = 0; b < es; ++b) {
+    uint8_t* plane = planes.data() + b * count;
+    uint8_t prev = 0;
+    for (size_t i = 0; i < count; ++i) {
+      const uint8_t v = data[i * es + b];
+      plane[i] = delta ? uint8_t(v - prev) : v;
+      prev = v;
+    }
+  }
+  return planes;
+}
+
+void from_planes(const uint8_t* planes, size_t count, size_t es, bool delta, uint8_t* out) {
+  for (size_t b = 0; b < es; ++b) {
+    const uint8_t* plane = planes + b * count;
+    uint8_t sum = 0;
+    for (size_t i = 0; i < count; ++i) {
+      sum = delta ? uint8_t(sum + plane[i]) : plane[i];
+      out[i * es + b] = sum;
+    }
+  }
+}
+
+struct DCtxDeleter {
+  void operator()(ZSTD_DCtx* c) const { ZSTD_freeDCtx(c); }
+};
+struct CCtxDeleter {
+  void operator()(ZSTD_CCtx* c) const { ZSTD_freeCCtx(c); }
+};
+
+}  // namespace
+
+std::vector<uint8_t> zstd_pack(std::span<const uint8_t> data, int level) {
+  thread_local std::unique_ptr<ZSTD_CCtx, CCtxDeleter> ctx(ZSTD_createCCtx());
+  std::vector<uint8_t> out(ZSTD_compressBound(data.size()));
+  const size_t n = ZSTD_compressCCtx(ctx.get(), out.data(), out.size(), data.data(), data.size(), level);
+  if (ZSTD_isError(n)) return {};  // only on allocation failure; the caller then keeps another coding
+  out.resize(n);
+  return out;
+}
+
+bool zstd_unpack(std::span<const uint8_t> frame, std::span<uint8_t> out, std::string& error) {
+  const unsigned long long content = ZSTD_getFrameContentSize(frame.data(), frame.size());
+  if (content == ZSTD_CONTENTSIZE_ERROR || content == ZSTD_CONTENTSIZE_UNKNOWN) {
+    error = "not a zstd frame with its content size";
+    return false;
+  }
+  if (content != out.size()) {
+    error = "the zstd frame holds " + std::to_string(content) + " bytes, " + std::to_string(out.size()) + " expected";
+    return false;
+  }
+  if (ZSTD_findFrameCompressedSize(frame.data(), frame.size()) != frame.size()) {
+    error = "the zstd frame does not end where the stream does";
+    return false;
+  }
+  thread_local std::unique_ptr<ZSTD_DCtx, DCtxDeleter> ctx(ZSTD_createDCtx());
+  if (!ctx) {
+    error = "out of memory for the zstd decoder";
+    return false;
+  }
+  const size_t n = ZSTD_decompressDCtx(ctx.get(), out.data(), out.size(), frame.data(), frame.size());
+  if (ZSTD_isError(n) || n != out.size()) {
+    error = std::string("zstd rejected the frame: ") + (ZSTD_isError(n) ? ZSTD_getErrorName(n) : "short output");
+    return false;
+  }
+  return true;
+}
+
+size_t put_stream(std::vector<uint8_t>& out, const void* data, size_t count, size_t element_size, int level) {
+  const auto* bytes = static_cast<const uint8_t*>(data);
+  const size_t S = count * element_size;
+  const bool codec = element_size % 4 == 0 && element_size <= 256;
+  const std::vector<uint8_t> vc = codec ? vertex_codec(data, count, element_size) : std::vector<uint8_t>();
+  uint8_t best_coding = codec ? kCodingVertexCodec : kCodingStored;
+  std::vector<uint8_t> best = codec ? vc : std::vector<uint8_t>(bytes, bytes + S);
+  const size_t without_stage = 5 + best.size();
+  auto consider = [&](uint8_t coding, std::vector<uint8_t> stored, size_t decoded) {
+    if (!stored.empty() && stored.size() < best.size() && plausible(stored.size(), decoded))
+      best_coding = coding, best = std::move(stored);
+  };
+  if (S > 0) {
+    if (codec) consider(kCodingVertexCodecZstd, zstd_pack(vc, level), vc.size());
+    consider(kCodingDeltaPlanesZstd, zstd_pack(to_planes(bytes, count, element_size, true), level), S);
+    consider(kCodingRawZstd, zstd_pack(std::span(bytes, S), level), S);
+    if (element_size > 1) consider(kCodingPlanesZstd, zstd_pack(to_planes(bytes, count, element_size, false), level), S);
+  }
+  out.push_back(best_coding);
+  append_u32(out, uint32_t(best.size()));
+  out.insert(out.end(), best.begin(), best.end());
+  return without_stage;
+}
+
+bool check_stream(std::span<const uint8_t> in, size_t pos, size_t count, size_t element_size, const char* what,
+                  std::string& error) {
+  if (pos > in.size() || in.size() - pos < 5) {
+    error = std::string(what) + ": truncated stream header";
+    return false;
+  }
+  uint32_t n;
+  std::memcpy(&n, in.data() + pos + 1, 4);
+  if (element_size == 0 || count > (size_t(1) << 40) / element_size || !plausible(n, count * element_size)) {
+    error = std::string(what) + ": " + std::to_string(n) + " bytes cannot hold " + std::to_string(count) + " elements";
+    return false;
+  }
+  return true;
+}
+
+bool get_stream(std::span<const uint8_t> in, size_t& pos, std::span<uint8_t> out, size_t count, size_t element_size,
+                const char* what, std::vector<uint8_t>& scratch, std::string& error) {
+  auto fail = [&](const std::string& why) {
+    error = std::string(what) + ": " + why;
+    return false;
+  };
+  if (pos > in.size() || in.size() - pos < 5) return fail("truncated stream header");
+  const uint8_t coding = in[pos];
+  uint32_t n;
+  std::memcpy(&n, in.data() + pos + 1, 4);  // little-endian hosts only, as the rest of the format
+  pos += 5;
+  if (n > in.size() - pos) return fail("truncated stream");
+  const std::span<const uint8_t> stored = in.subspan(pos, n);
+  pos += n;
+  const size_t S = count * element_size;
+  if (coding >= kCodingCount) return fail("unknown stream coding " + std::to_string(coding));
+  if (element_size == 0 || count > (size_t(1) << 40) / element_size || out.size() != S || !plausible(n, S))
+    return fail(std::to_string(n) + " bytes cannot hold " + std::to_string(count) + " elements");
+  std::string why;
+  switch (coding) {
+    case kCodingStored:
+      if (n != S) return fail("a stored stream of " + std::to_string(n) + " bytes, " + std::to_string(S) + " expected");
+      std::memcpy(out.data(), stored.data(), S);
+      return true;
+    case kCodingVertexCodec:
+      if (element_size % 4 != 0 || element_size > 256) return fail("the vertex codec cannot hold these elements");
+      if (meshopt_decodeVertexBuffer(out.data(), count, element_size, stored.data(), stored.size()) != 0)
+        return fail("the vertex codec rejected the data");
+      return true;
+    case kCodingVertexCodecZstd: {
+      if (element_size % 4 != 0 || element_size > 256) return fail("the vertex codec cannot hold these elements");
+      const unsigned long long m = ZSTD_getFrameContentSize(stored.data(), stored.size());
+      if (m == ZSTD_CONTENTSIZE_ERROR || m == ZSTD_CONTENTSIZE_UNKNOWN) return fail("not a zstd frame with its content size");
+      if (!plausible(n, size_t(m)) || !plausible(size_t(m), S)) return fail("the zstd frame claims an implausible size");
+      scratch.resize(size_t(m));
+      if (!zstd_unpack(stored, scratch, why)) return fail(why);
+      if (meshopt_decodeVertexBuffer(out.data(), count, element_size, scratch.data(), scratch.size()) != 0)
+        return fail("the vertex codec rejected the data");
+      return true;
+    }
+    case kCodingRawZstd:
+      if (!zstd_unpack(stored, out, why)) return fail(why);
+      return true;
+    default:  // the two plane codings
+      scratch.resize(S);
+      if (!zstd_unpack(stored, scratch, why)) return fail(why);
+      from_planes(scratch.data(), count, element_size, coding == kCodingDeltaPlanesZstd, out.data());
+      return true;
+  }
+}
+
+}  // namespace ossify::detail
