@@ -111,6 +111,7 @@ int run_encode(int argc, char** argv) {
   BaselineReport baseline;
   double write_s = 0;
   int tightenings = 0, quant_level = -1;
+  std::vector<RigSectionSize> sections;
   if (!output.empty()) {
     auto tw = std::chrono::steady_clock::now();
     Result<BudgetedRigFile> file = Error{"unset"};
@@ -126,6 +127,7 @@ int run_encode(int argc, char** argv) {
     write_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - tw).count();
     m = file->stored;  // the written bytes, loaded back and measured by the budget search
     tightenings = file->tightenings;
+    sections = file->sections;
     size = size_metrics(file->bytes.size(), anim->frame_count(), anim->vertex_count(), anim->triangle_count());
     auto b = vertex_animation_baseline(*anim);
     if (b) baseline = *b;
@@ -182,6 +184,12 @@ int run_encode(int argc, char** argv) {
         .field("total", load_s + result->time.total + write_s)
         .end_object();
     j.field("threads", threads);
+    if (!output.empty()) {
+      j.key("sections").begin_object();
+      for (const RigSectionSize& s : sections)
+        j.key(s.tag).begin_object().field("bytes", s.bytes).field("without_entropy_stage", s.without_entropy_stage).end_object();
+      j.end_object();
+    }
     if (!output.empty())
       j.key("baseline").begin_object()
           .field("bytes", baseline.bytes)
@@ -189,6 +197,8 @@ int run_encode(int argc, char** argv) {
           .field("erms", baseline.erms)
           .field("frame_by_frame_bytes", baseline.frame_by_frame_bytes)
           .field("delta_bytes", baseline.delta_bytes)
+          .field("entropy_stage_bytes", baseline.entropy_stage_bytes)
+          .field("entropy_stage_ratio", baseline.entropy_stage_ratio)
           .end_object();
     if (searched) j.field("tolerance", tolerance).field("tolerance_met", tolerance_met);
     if (!result->tolerance_search.empty()) {
@@ -203,8 +213,9 @@ int run_encode(int argc, char** argv) {
                 rig.bone_count(), m.erms, result->paper_erms, m.kg, m.rms, m.max_err);
     if (!output.empty())
       std::printf("  wrote %s: %zu bytes, ratio %.1f:1, %.3f bits per vertex per frame (float rig erms %.4f); "
-                  "16-bit vertex animation: %zu bytes, %.2f:1\n",
-                  output.c_str(), size.file_bytes, size.ratio, size.bpvf, result->metrics.erms, baseline.bytes, baseline.ratio);
+                  "16-bit vertex animation: %zu bytes, %.2f:1 (%zu bytes, %.2f:1 through zstd)\n",
+                  output.c_str(), size.file_bytes, size.ratio, size.bpvf, result->metrics.erms, baseline.bytes, baseline.ratio,
+                  baseline.entropy_stage_bytes, baseline.entropy_stage_ratio);
     std::printf("  time: load %.3f s, clustering %.3f s, skinning %.3f s, refine %.3f s (%d iterations), skeleton %.4f s\n",
                 load_s, result->time.clustering, result->time.skinning, result->time.refine, result->refine.iterations,
                 result->time.skeleton);

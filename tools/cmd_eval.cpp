@@ -133,6 +133,8 @@ int run_eval(int argc, char** argv) {
         .field("ratio", baseline->ratio)
         .field("erms", baseline->erms)
         .field("bits", baseline->bits)
+        .field("entropy_stage_bytes", baseline->entropy_stage_bytes)
+        .field("entropy_stage_ratio", baseline->entropy_stage_ratio)
         .end_object();
     j.key("time_s").begin_object().field("load", load_s).field("skin", skin_s).field("per_frame", skin_s / double(F)).end_object();
     j.end_object();
@@ -140,9 +142,11 @@ int run_eval(int argc, char** argv) {
   } else {
     std::printf("%s on %s (%s): erms %.4f, kg %.4f, rms %.6g, max_err %.6g over %zu frames\n", rig_path.c_str(),
                 input.c_str(), backend.c_str(), m.erms, m.kg, m.rms, m.max_err, F);
-    std::printf("  %zu bytes, ratio %.1f:1, %.3f bpvf; 16-bit vertex animation: %zu bytes, %.2f:1, erms %.4f (the rig is %.1fx smaller)\n",
+    std::printf("  %zu bytes, ratio %.1f:1, %.3f bpvf; 16-bit vertex animation: %zu bytes, %.2f:1, erms %.4f (the rig is %.1fx smaller);"
+                " through zstd: %zu bytes, %.2f:1 (%.1fx)\n",
                 size.file_bytes, size.ratio, size.bpvf, baseline->bytes, baseline->ratio, baseline->erms,
-                double(baseline->bytes) / double(size.file_bytes));
+                double(baseline->bytes) / double(size.file_bytes), baseline->entropy_stage_bytes, baseline->entropy_stage_ratio,
+                double(baseline->entropy_stage_bytes) / double(size.file_bytes));
   }
   return 0;
 }

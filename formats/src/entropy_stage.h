@@ -39,7 +39,7 @@ enum StreamCoding : uint8_t {
 
 // zstd levels: the writer's search compares files at kSearchZstdLevel and writes the one it keeps
 // at kFinalZstdLevel (the stage is lossless, so the choice of level never changes what loads).
-inline constexpr int kSearchZstdLevel = 6;
+inline constexpr int kSearchZstdLevel = 3;
 inline constexpr int kFinalZstdLevel = 19;
 
 // One zstd frame of `data` at `level`.

@@ -7,15 +7,24 @@
 #include <limits>
 #include <vector>
 
+#include "entropy_stage.h"
 #include "ossify/formats/metrics.h"
 
 namespace ossify {
 namespace {
 
-size_t vertex_codec_bytes(const void* data, size_t count, size_t element_size, std::vector<uint8_t>& scratch) {
+// The baseline's streams are the largest anything here compresses (1.4 MB on horse-gallop), so
+// its stage runs at the writer's search level; docs/rig_file.md compares it with level 19.
+constexpr int kBaselineZstdLevel = detail::kSearchZstdLevel;
+
+// Appends the vertex codec's output to `stream` and returns its size.
+size_t vertex_codec_bytes(const void* data, size_t count, size_t element_size, std::vector<uint8_t>& scratch,
+                          std::vector<uint8_t>& stream) {
   meshopt_encodeVertexVersion(0);
   scratch.resize(meshopt_encodeVertexBufferBound(count, element_size));
-  return meshopt_encodeVertexBuffer(scratch.data(), scratch.size(), data, count, element_size);
+  const size_t n = meshopt_encodeVertexBuffer(scratch.data(), scratch.size(), data, count, element_size);
+  stream.insert(stream.end(), scratch.begin(), scratch.begin() + std::ptrdiff_t(n));
+  return n;
 }
 
 }  // namespace
@@ -32,6 +41,8 @@ Result<BaselineReport> vertex_animation_baseline(const MeshAnimation& a, int bit
   meshopt_encodeIndexVersion(1);
   std::vector<uint8_t> scratch(meshopt_encodeIndexBufferBound(tris.size(), V));
   r.triangle_bytes = meshopt_encodeIndexBuffer(scratch.data(), scratch.size(), tris.data(), tris.size());
+  const size_t triangles_staged =
+      std::min(r.triangle_bytes, detail::zstd_pack(std::span(scratch.data(), r.triangle_bytes), kBaselineZstdLevel).size());
 
   float lo[3], hi[3];
   for (int c = 0; c < 3; ++c) lo[c] = std::numeric_limits<float>::max(), hi[c] = -lo[c];
@@ -45,6 +56,7 @@ Result<BaselineReport> vertex_animation_baseline(const MeshAnimation& a, int bit
   std::vector<uint16_t> q(4 * V, 0), prev(4 * V, 0), delta(4 * V, 0);
   std::vector<float> recon(3 * V);
   r.frame_by_frame_bytes = r.delta_bytes = r.triangle_bytes;
+  std::vector<uint8_t> frame_by_frame, deltas;  // every frame's codec output, for the entropy stage
   for (size_t k = 0; k < F; ++k) {
     const auto f = a.frame(k);
     for (size_t i = 0; i < V; ++i)
@@ -58,12 +70,19 @@ Result<BaselineReport> vertex_animation_baseline(const MeshAnimation& a, int bit
         delta[4 * i + c] = uint16_t((uint16_t(d) << 1) ^ uint16_t(d >> 15));
       }
     acc.add_frame(f, recon);
-    r.frame_by_frame_bytes += vertex_codec_bytes(q.data(), V, 8, scratch);
-    r.delta_bytes += vertex_codec_bytes(k == 0 ? q.data() : delta.data(), V, 8, scratch);
+    r.frame_by_frame_bytes += vertex_codec_bytes(q.data(), V, 8, scratch, frame_by_frame);
+    r.delta_bytes += vertex_codec_bytes(k == 0 ? q.data() : delta.data(), V, 8, scratch, deltas);
     prev.swap(q);
   }
   r.bytes = std::min(r.frame_by_frame_bytes, r.delta_bytes);
   r.ratio = size_metrics(r.bytes, F, V, a.triangle_count()).ratio;
+  // The rig file's entropy stage on the same streams: one zstd frame over each layout's frames.
+  auto staged = [&](const std::vector<uint8_t>& stream) {
+    const size_t z = detail::zstd_pack(stream, kBaselineZstdLevel).size();
+    return triangles_staged + (z > 0 ? std::min(z, stream.size()) : stream.size());
+  };
+  r.entropy_stage_bytes = std::min(staged(frame_by_frame), staged(deltas));
+  r.entropy_stage_ratio = size_metrics(r.entropy_stage_bytes, F, V, a.triangle_count()).ratio;
   r.erms = acc.result().erms;
   return r;
 }
