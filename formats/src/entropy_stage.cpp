@@ -130,6 +130,10 @@ bool check_stream(std::span<const uint8_t> in, size_t pos, size_t count, size_t 
   }
   uint32_t n;
   std::memcpy(&n, in.data() + pos + 1, 4);
+  if (n > in.size() - pos - 5) {
+    error = std::string(what) + ": truncated stream";
+    return false;
+  }
   if (element_size == 0 || count > (size_t(1) << 40) / element_size || !plausible(n, count * element_size)) {
     error = std::string(what) + ": " + std::to_string(n) + " bytes cannot hold " + std::to_string(count) + " elements";
     return false;
@@ -159,7 +163,7 @@ bool get_stream(std::span<const uint8_t> in, size_t& pos, std::span<uint8_t> out
   switch (coding) {
     case kCodingStored:
       if (n != S) return fail("a stored stream of " + std::to_string(n) + " bytes, " + std::to_string(S) + " expected");
-      std::memcpy(out.data(), stored.data(), S);
+      if (S > 0) std::memcpy(out.data(), stored.data(), S);
       return true;
     case kCodingVertexCodec:
       if (element_size % 4 != 0 || element_size > 256) return fail("the vertex codec cannot hold these elements");

@@ -1013,11 +1013,10 @@ Status decode_positions(std::span<const uint8_t> bytes, const Meta& m, Rig& rig)
         stored -= twins[slot] != 0;
       }
       if (bad) return Error{"section VPOS: a twin points before the first vertex"};
-    } else {
-      twins.assign(m.V, 0);
     }
     std::vector<uint16_t>& qp = scratch().positions;
     if (!get_vertex_stream(r, qp, stored, 8, "rest positions")) return Error{r.error()};
+    if (mode != 4) twins.assign(m.V, 0);  // only now: the stream has shown that V is plausible
     rig.rest_positions.resize(3 * size_t(m.V));
     const int32_t maxq = int32_t((1u << m.grid.bits) - 1);
     if (mode == 2) {
