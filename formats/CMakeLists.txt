@@ -3,6 +3,7 @@
 find_package(zstd REQUIRED)
 add_library(ossify_rig STATIC
   src/atomic_file.cpp
+  src/clip.cpp
   src/crc32.cpp
   src/entropy_stage.cpp
   src/mesh_animation.cpp

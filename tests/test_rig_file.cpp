@@ -16,6 +16,7 @@
 #include "golden_rig_v4.h"
 #include "golden_rig_v5.h"
 #include "golden_rig_v6.h"
+#include "golden_rig_v7.h"
 #include "ossify/formats/atomic_file.h"
 #include "ossify/formats/crc32.h"
 #include "ossify/formats/rig_file.h"
@@ -193,29 +194,29 @@ TEST(RigFile, RejectsRigsThatCannotBeStored) {
 // The current version's bytes of a tiny rig, frozen. If this fails, the format changed: bump
 // kRigFileVersion, keep loading the older versions, and freeze the new bytes beside these.
 TEST(RigFileGolden, CurrentVersionBytesAreFrozen) {
-  static_assert(kRigFileVersion == 6, "freeze the new version's bytes in a golden_rig_vN.h");
+  static_assert(kRigFileVersion == 7, "freeze the new version's bytes in a golden_rig_vN.h");
   const Rig rig = test::chain_rig(4, 2, 2);
   auto bytes = encode_rig_file(rig);
   ASSERT_TRUE(bytes);
-  const std::vector<uint8_t> golden(std::begin(test::kGoldenRigV6), std::end(test::kGoldenRigV6));
+  const std::vector<uint8_t> golden(std::begin(test::kGoldenRigV7), std::end(test::kGoldenRigV7));
   if (std::getenv("OSSIFY_PRINT_GOLDEN")) {
     for (size_t n = 0; n < bytes->size(); ++n) std::printf("0x%02x,%s", (*bytes)[n], n % 16 == 15 ? "\n" : " ");
     std::printf("\n");
   }
-  EXPECT_EQ(*bytes, golden) << "the writer no longer produces the frozen version-6 bytes";
+  EXPECT_EQ(*bytes, golden) << "the writer no longer produces the frozen version-7 bytes";
 }
 
 // The same for a rig with version 6's twins, skin copies and a scrambled vertex order.
 TEST(RigFileGolden, CurrentVersionBytesOfASeamedRigAreFrozen) {
-  static_assert(kRigFileVersion == 6, "freeze the new version's bytes in a golden_rig_vN.h");
+  static_assert(kRigFileVersion == 7, "freeze the new version's bytes in a golden_rig_vN.h");
   auto bytes = encode_rig_file(test::seamed_rig());
   ASSERT_TRUE(bytes);
-  const std::vector<uint8_t> golden(std::begin(test::kGoldenRigV6Seamed), std::end(test::kGoldenRigV6Seamed));
+  const std::vector<uint8_t> golden(std::begin(test::kGoldenRigV7Seamed), std::end(test::kGoldenRigV7Seamed));
   if (std::getenv("OSSIFY_PRINT_GOLDEN")) {
     for (size_t n = 0; n < bytes->size(); ++n) std::printf("0x%02x,%s", (*bytes)[n], n % 16 == 15 ? "\n" : " ");
     std::printf("\n");
   }
-  EXPECT_EQ(*bytes, golden) << "the writer no longer produces the frozen version-6 bytes of the seamed rig";
+  EXPECT_EQ(*bytes, golden) << "the writer no longer produces the frozen version-7 bytes of the seamed rig";
 }
 
 // Every version ever written still loads, and gives the rig it was written from.
@@ -240,7 +241,20 @@ TEST(RigFileGolden, VersionTwoFileStillLoads) { expect_golden_loads(test::kGolde
 TEST(RigFileGolden, VersionThreeFileStillLoads) { expect_golden_loads(test::kGoldenRigV3, 3); }
 TEST(RigFileGolden, VersionFourFileStillLoads) { expect_golden_loads(test::kGoldenRigV4, 4); }
 TEST(RigFileGolden, VersionFiveFileStillLoads) { expect_golden_loads(test::kGoldenRigV5, 5); }
-TEST(RigFileGolden, VersionSixFileLoads) { expect_golden_loads(test::kGoldenRigV6, 6); }
+TEST(RigFileGolden, VersionSixFileStillLoads) { expect_golden_loads(test::kGoldenRigV6, 6); }
+TEST(RigFileGolden, VersionSevenFileLoads) { expect_golden_loads(test::kGoldenRigV7, 7); }
+
+// The seamed rig's version-6 file still loads to the rig it was written from.
+TEST(RigFileGolden, VersionSixSeamedFileStillLoads) {
+  auto rig = load_rig(test::kGoldenRigV6Seamed);
+  ASSERT_TRUE(rig) << rig.message();
+  const Rig expected = test::seamed_rig();
+  ASSERT_EQ(rig->vertex_count(), expected.vertex_count());
+  for (size_t n = 0; n < expected.rest_positions.size(); ++n) EXPECT_NEAR(rig->rest_positions[n], expected.rest_positions[n], 1e-3);
+  for (size_t n = 0; n < expected.skin_weights.size(); ++n) EXPECT_NEAR(rig->skin_weights[n], expected.skin_weights[n], 5e-3);
+  EXPECT_EQ(rig->clip_list().size(), 1u);
+  EXPECT_EQ(rig->clip_list()[0].name, "seamed chain") << "an old file is one clip named after its source";
+}
 
 TEST(RigFileBadBytes, EveryTruncationIsRejected) {
   for (const Rig& rig : {test::chain_rig(), test::seamed_rig()})
@@ -268,10 +282,10 @@ TEST(RigFileBadBytes, TrailingDataWrongVersionAndBadMagicAreRejectedWithAReason)
   ASSERT_FALSE(r);
   EXPECT_NE(r.message().find("trailing"), std::string::npos) << r.message();
   b = *bytes;
-  b[4] = 7;  // version 7
+  b[4] = 8;  // version 8
   r = load_rig(b);
   ASSERT_FALSE(r);
-  EXPECT_NE(r.message().find("version 7"), std::string::npos) << r.message();
+  EXPECT_NE(r.message().find("version 8"), std::string::npos) << r.message();
   b = *bytes;
   b[0] = 'X';
   r = load_rig(b);

@@ -29,9 +29,10 @@ class Args {
           name = s.substr(0, eq), inline_value = s.substr(eq + 1), has_inline = true;
         }
         if (with_value.count(name)) {
-          if (has_inline) { a.values_[name] = inline_value; continue; }
-          if (n + 1 >= argc) { error = name + " needs a value"; return std::nullopt; }
-          a.values_[name] = argv[++n];
+          if (!has_inline && n + 1 >= argc) { error = name + " needs a value"; return std::nullopt; }
+          const std::string value = has_inline ? inline_value : std::string(argv[++n]);
+          a.values_[name] = value;
+          a.all_values_[name].push_back(value);
         } else if (switches.count(name) && !has_inline) {
           a.switches_.insert(name);
         } else {
@@ -46,6 +47,11 @@ class Args {
   }
 
   const std::vector<std::string>& positional() const { return positional_; }
+  // Every value an option was given, in order (get() returns the last).
+  std::vector<std::string> get_all(const std::string& name) const {
+    auto it = all_values_.find(name);
+    return it == all_values_.end() ? std::vector<std::string>{} : it->second;
+  }
   bool has(const std::string& name) const { return values_.count(name) || switches_.count(name); }
   std::string get(const std::string& name, const std::string& fallback = "") const {
     auto it = values_.find(name);
@@ -80,6 +86,7 @@ class Args {
   }
   std::vector<std::string> positional_;
   std::map<std::string, std::string> values_;
+  std::map<std::string, std::vector<std::string>> all_values_;
   std::set<std::string> switches_;
 };
 

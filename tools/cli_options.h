@@ -36,7 +36,7 @@ namespace detail {
 inline std::vector<OptionSpec> with_input(std::vector<OptionSpec> own) {
   own.insert(own.end(), {{"--rest", "REST.obj", "the rest mesh: triangles for a .pc2/.mdd, or a separate bind pose for OBJ frames"},
                          {"--fps", "F", "frames per second a glTF animation is baked at (default 30)"},
-                         {"--clip", "NAME|INDEX", "the glTF animation to bake (default the first)"},
+                         {"--clip", "NAME|INDEX|all", "the glTF animation to bake (default the first); give it again for more clips, or all"},
                          {"--weld", nullptr, "merge coincident input vertices first (glTF meshes split them at seams)"}});
   return own;
 }
@@ -58,7 +58,7 @@ inline const std::vector<CommandSpec>& command_specs() {
        with_output_flags(with_input({}))},
       {"convert", "INPUT -o (X.pc2 | X.mdd | DIR/)", "write a mesh animation as a point cache or as a folder of OBJ frames",
        with_output_flags(with_input({{"-o", "PATH", "the output: a .pc2 or .mdd file, or a folder (ending in /) for OBJ frames"}}))},
-      {"encode", "INPUT", "fit a skeletal rig (bones, weights, hierarchy, joints) to a mesh animation and report its error",
+      {"encode", "INPUT...", "fit a skeletal rig (bones, weights, hierarchy, joints) to a mesh animation and report its error",
        with_output_flags(with_input({
            {"--bones", "N", "exactly N bones"},
            {"--tolerance", "E", "the fewest bones (up to 64) whose rig reaches erms E (default 1.5, without --bones)"},
@@ -87,6 +87,11 @@ inline const std::vector<CommandSpec>& command_specs() {
        {"--refine", "--no-locality", "--thorough", "--reseed", "--support-steps", "--polish", "--polish-keep-bones",
         "--keep-idle-bones", "--joint-regularization", "--stop-after", "--position-tolerance", "--rotation-bits",
         "--translation-tolerance", "--weight-bits"}},
+      {"add-clip", "RIG.oss INPUT... -o OUT.oss", "add clips to a finished rig: fit their bone motion with its mesh, skin and skeleton held",
+       with_output_flags(with_input({
+           {"-o", "OUT.oss", "the rig file with the new clips after its own"},
+           {"--threads", "N", "worker threads (default: every core)"},
+       }))},
       {"eval", "OUT.oss INPUT", "skin a rig over the input's frames and report its error, ratio and speed",
        with_output_flags(with_input({
            {"--gpu", nullptr, "skin on the GPU only (an error where EGL or GL 4.3 is missing)"},

@@ -6,6 +6,7 @@
 #include "ossify/encoder/encode.h"
 #include "ossify/formats/atomic_file.h"
 #include "ossify/formats/rig_file.h"
+#include "ossify/formats/rig_reconstruction.h"
 #include "ossify/formats/vertex_animation_baseline.h"
 #include "progress_bar.h"
 
@@ -14,8 +15,8 @@ namespace ossify::cli {
 int run_encode(int argc, char** argv) {
   auto args = parse_or_report("encode", argc, argv);
   if (!args) return 2;
-  if (args->positional().size() != 1) {
-    std::fprintf(stderr, "ossify encode: expected one INPUT\n");
+  if (args->positional().empty()) {
+    std::fprintf(stderr, "ossify encode: expected an INPUT (or several, one clip each)\n");
     return 2;
   }
   if (args->has("--bones") && args->has("--tolerance")) {
@@ -75,7 +76,7 @@ int run_encode(int argc, char** argv) {
   ProgressBar bar(args->has("--quiet"));
   auto progress = [&](std::string_view s, double f) { return bar.update(s, f); };
   auto t0 = std::chrono::steady_clock::now();
-  auto anim = load_mesh_animation(input, load_options(*args), progress);
+  auto anim = load_clips(args->positional(), load_options(*args), args->get_all("--clip"), progress);
   const double load_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   if (!anim) return fail("encode", anim.message());
   auto result = encoder::encode(*anim, eo, progress);
@@ -112,6 +113,7 @@ int run_encode(int argc, char** argv) {
   double write_s = 0;
   int tightenings = 0, quant_level = -1;
   std::vector<RigSectionSize> sections;
+  Rig stored_rig;  // the written file, loaded back, for the per-clip figures
   if (!output.empty()) {
     auto tw = std::chrono::steady_clock::now();
     Result<BudgetedRigFile> file = Error{"unset"};
@@ -128,6 +130,7 @@ int run_encode(int argc, char** argv) {
     m = file->stored;  // the written bytes, loaded back and measured by the budget search
     tightenings = file->tightenings;
     sections = file->sections;
+    if (auto back = load_rig(file->bytes)) stored_rig = std::move(*back);
     size = size_metrics(file->bytes.size(), anim->frame_count(), anim->vertex_count(), anim->triangle_count());
     auto b = vertex_animation_baseline(*anim);
     if (b) baseline = *b;
@@ -200,6 +203,19 @@ int run_encode(int argc, char** argv) {
           .field("entropy_stage_bytes", baseline.entropy_stage_bytes)
           .field("entropy_stage_ratio", baseline.entropy_stage_ratio)
           .end_object();
+    {
+      // Each clip's own figures, of the stored file when there is one.
+      const Rig& measured = output.empty() ? rig : stored_rig;
+      const std::vector<Clip> clips = measured.clip_list();
+      auto per_clip = clip_errors(measured, *anim);
+      j.key("clips").begin_array();
+      for (size_t c = 0; c < clips.size(); ++c) {
+        j.begin_object().field("name", clips[c].name).field("frames", clips[c].frame_count).field("fps", clips[c].fps);
+        if (per_clip) j.field("erms", (*per_clip)[c].erms).field("kg", (*per_clip)[c].kg).field("max_err", (*per_clip)[c].max_err);
+        j.end_object();
+      }
+      j.end_array();
+    }
     if (searched) j.field("tolerance", tolerance).field("tolerance_met", tolerance_met);
     if (!result->tolerance_search.empty()) {
       j.key("tolerance_search").begin_array();

@@ -14,6 +14,7 @@ namespace ossify::cli {
 int run_info(int argc, char** argv);
 int run_convert(int argc, char** argv);
 int run_encode(int argc, char** argv);
+int run_add_clip(int argc, char** argv);
 int run_eval(int argc, char** argv);
 int run_export(int argc, char** argv);
 int run_render(int argc, char** argv);

@@ -30,6 +30,7 @@ int main(int argc, char** argv) {
     if (command == "info") return ossify::cli::run_info(argc, argv);
     if (command == "convert") return ossify::cli::run_convert(argc, argv);
     if (command == "encode") return ossify::cli::run_encode(argc, argv);
+    if (command == "add-clip") return ossify::cli::run_add_clip(argc, argv);
     if (command == "eval") return ossify::cli::run_eval(argc, argv);
     if (command == "export") return ossify::cli::run_export(argc, argv);
     if (command == "render") return ossify::cli::run_render(argc, argv);

@@ -404,6 +404,8 @@ Result<EncodeResult> encode(const MeshAnimation& input, const EncodeOptions& o, 
   rig.rest_positions = input.rest;
   rig.triangles = input.triangles;
   rig.fps = a.fps;
+  rig.clips = a.clips;
+  if (!rig.clips.empty()) rig.fps = rig.clips[0].fps;
   rig.source_name = a.name;
   {
     char settings[256], extra[128] = "";

@@ -405,6 +405,47 @@ constexpr int kGrowthPassesPerPolishStep = 2;
 
 }  // namespace
 
+Result<TransformFit> fit_transforms(const MeshAnimation& a, const SkinWeights& skin, size_t J, int max_sweeps,
+                                    double min_relative_improvement, int threads) {
+  const size_t V = a.vertex_count(), F = a.frame_count();
+  if (skin.bones.size() != 4 * V || skin.weights.size() != 4 * V) return Error{"the skin does not match the animation's vertices"};
+  for (uint16_t j : skin.bones)
+    if (j >= J) return Error{"the skin names bone " + std::to_string(j) + " of " + std::to_string(J)};
+  TransformFit out;
+  out.transforms.assign(F * J, RigidTransform{});
+  // The start: each bone's rigid fit to the vertices it carries, weighted by their weights.
+  detail::parallel_for(F, threads, [&](size_t kb, size_t ke) {
+    std::vector<RigidRecord> rec(J);
+    for (size_t k = kb; k < ke; ++k) {
+      std::fill(rec.begin(), rec.end(), RigidRecord{});
+      const auto f = a.frame(k);
+      for (size_t i = 0; i < V; ++i)
+        for (int s = 0; s < 4; ++s) {
+          const double w = skin.weights[4 * i + size_t(s)];
+          if (w <= 0) continue;
+          RigidRecord& r = rec[skin.bones[4 * i + size_t(s)]];
+          const double p0[3] = {a.rest[3 * i], a.rest[3 * i + 1], a.rest[3 * i + 2]};
+          const double pk[3] = {f[3 * i], f[3 * i + 1], f[3 * i + 2]};
+          r.area += w;
+          for (int c = 0; c < 3; ++c) r.p0[c] += w * p0[c], r.pk[c] += w * pk[c];
+          for (int x = 0; x < 3; ++x)
+            for (int y = 0; y < 3; ++y) r.m[3 * x + y] += w * p0[x] * pk[y];
+        }
+      for (size_t j = 0; j < J; ++j) out.transforms[k * J + j] = rigid_transform(rec[j]);
+    }
+  }, 1);
+  out.squared_error.push_back(skinning_squared_error(a, skin, out.transforms, J, threads));
+  for (int sweep = 0; sweep < max_sweeps; ++sweep) {
+    update_transforms(a, skin, J, out.transforms, threads);
+    const double e = skinning_squared_error(a, skin, out.transforms, J, threads);
+    const double prev = out.squared_error.back();
+    out.squared_error.push_back(e);
+    ++out.sweeps;
+    if (!(prev - e > min_relative_improvement * prev)) break;
+  }
+  return out;
+}
+
 const char* refine_stop_name(RefineStop stop) {
   switch (stop) {
     case RefineStop::kNotRun: return "not_run";

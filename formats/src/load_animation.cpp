@@ -51,4 +51,70 @@ Result<MeshAnimation> load_mesh_animation(const std::string& input, const LoadOp
   return anim;
 }
 
+Result<MeshAnimation> load_clips(const std::vector<std::string>& inputs, const LoadOptions& options,
+                                 const std::vector<std::string>& clips, const ProgressFn& progress) {
+  if (inputs.empty()) return Error{"no input"};
+  const bool single = inputs.size() == 1 && clips.size() <= 1 && (clips.empty() || clips[0] != "all");
+  if (single) {
+    LoadOptions o = options;
+    if (!clips.empty()) o.clip = clips[0];
+    return load_mesh_animation(inputs[0], o, progress);
+  }
+  LoadOptions part_options = options;
+  part_options.weld = false;  // once, on the joined frames
+  std::vector<MeshAnimation> parts;
+  bool one_gltf = inputs.size() == 1;
+  for (const std::string& input : inputs) {
+    const std::string ext = lower_extension(input);
+    const bool gltf = ext == ".gltf" || ext == ".glb";
+    one_gltf = one_gltf && gltf;
+    std::vector<std::string> names;  // the glTF animations to bake, "" for the default
+    if (gltf && !clips.empty()) {
+      for (const std::string& c : clips) {
+        if (c != "all") {
+          names.push_back(c);
+          continue;
+        }
+        auto all = list_gltf_clips(input);
+        if (!all) return all.error();
+        if (all->empty()) return Error{input + ": --clip all, but the file has no animations"};
+        names.insert(names.end(), all->begin(), all->end());
+      }
+    } else {
+      names.push_back(options.clip);
+    }
+    for (const std::string& name : names) {
+      LoadOptions o = part_options;
+      o.clip = name;
+      auto part = load_mesh_animation(input, o, progress);
+      if (!part) return part.error();
+      if (part->clips.empty()) {
+        std::string clip_name = fs::path(input).stem().string();
+        if (gltf) {
+          auto listed = list_gltf_clips(input);
+          // The baked clip's own name: the one asked for, by name or index, else the first.
+          if (listed && !listed->empty()) {
+            size_t at = 0;
+            for (size_t n = 0; n < listed->size(); ++n)
+              if ((*listed)[n] == name || std::to_string(n) == name) {
+                at = n;
+                break;
+              }
+            clip_name = (*listed)[at].empty() ? "animation " + std::to_string(at) : (*listed)[at];
+          }
+        }
+        part->clips = {Clip{clip_name, part->fps, 0, part->frame_count()}};
+      }
+      parts.push_back(std::move(*part));
+    }
+  }
+  const std::string stem = fs::path(inputs[0]).stem().string();
+  auto joined = join_clips(std::move(parts));
+  if (!joined) return joined.error();
+  if (one_gltf) joined->name = stem;
+  joined->fps = joined->clips[0].fps;
+  if (options.weld) return std::move(weld_coincident_vertices(*joined).animation);
+  return joined;
+}
+
 }  // namespace ossify

@@ -261,7 +261,65 @@ struct Meta {
   int rotation_bits = 0, weight_bits = 0;
   float translation_step = 0;
   std::string source_name, encoder_settings;
+  std::vector<Clip> clips;  // version 7; empty before (one clip of every frame)
 };
+
+// Version 7 ends META with the clip table: a u32 count (at least 1), then per clip its name, fps
+// (f32) and frame count (u32); the clips lie back to back over the F frames.
+void put_clip_table(Writer& w, const std::vector<Clip>& clips) {
+  w.u32(uint32_t(clips.size()));
+  for (const Clip& c : clips) {
+    w.str(c.name);
+    w.f32(c.fps);
+    w.u32(uint32_t(c.frame_count));
+  }
+}
+
+// META as parse_meta reads it (version 7). A lossless file states no quantization (zeros).
+std::vector<uint8_t> meta_bytes(const Meta& m) {
+  Writer w;
+  const bool lossless = m.flags & kFlagLossless;
+  w.u32(m.flags);
+  w.u32(m.V), w.u32(m.T), w.u32(m.J), w.u32(m.F);
+  w.f32(m.fps);
+  for (float o : m.grid.origin) w.f32(lossless ? 0.0f : o);
+  w.f32(lossless ? 0.0f : m.grid.step);
+  w.u8(uint8_t(lossless ? 0 : m.grid.bits));
+  w.u8(uint8_t(lossless ? 0 : m.rotation_bits));
+  w.u8(uint8_t(lossless ? 0 : m.weight_bits));
+  w.u8(0);
+  w.f32(m.translation_step);
+  w.str(m.source_name);
+  w.str(m.encoder_settings);
+  put_clip_table(w, m.clips);
+  return std::move(w.bytes);
+}
+
+// The container around `sections` (file order): header, table with checksums, the sections.
+Result<std::vector<uint8_t>> assemble(const std::array<std::vector<uint8_t>, kSectionCount>& sections) {
+  size_t total = kHeaderBytes + kTableEntryBytes * kSectionCount;
+  for (auto& s : sections) total += s.size();
+  if (total > 0xffffffffu) return Error{"the rig file would exceed 4 GiB"};
+  Writer w;
+  w.raw(kMagic, 4);
+  w.u32(kRigFileVersion);
+  w.u64(total);
+  w.u32(kSectionCount);
+  w.u32(0);  // header checksum, patched below
+  size_t offset = kHeaderBytes + kTableEntryBytes * kSectionCount;
+  for (size_t s = 0; s < kSectionCount; ++s) {
+    w.u32(tag_value(kTags[s]));
+    w.u32(uint32_t(offset));
+    w.u32(uint32_t(sections[s].size()));
+    w.u32(crc32(sections[s]));
+    offset += sections[s].size();
+  }
+  uint32_t crc = crc32(std::span(w.bytes).subspan(0, 20));
+  crc = crc32(std::span(w.bytes).subspan(kHeaderBytes), crc);
+  for (int i = 0; i < 4; ++i) w.bytes[20 + size_t(i)] = uint8_t(crc >> (8 * i));
+  for (auto& s : sections) w.raw(s.data(), s.size());
+  return std::move(w.bytes);
+}
 
 struct Parsed {
   uint32_t version = 0;
@@ -286,8 +344,25 @@ Status parse_meta(std::span<const uint8_t> bytes, Meta& m) {
   m.translation_step = r.f32("translation step");
   m.source_name = r.str("source name");
   m.encoder_settings = r.str("encoder settings");
+  if (m.version >= 7) {
+    const uint32_t count = r.u32("clip count");
+    if (r.failed()) return Error{r.error()};
+    if (count == 0) return Error{"section META: no clips"};
+    if (count > bytes.size()) return Error{"section META: " + std::to_string(count) + " clips cannot fit"};
+    m.clips.resize(count);
+    size_t first = 0;
+    for (Clip& c : m.clips) {
+      c.name = r.str("clip name");
+      c.fps = r.f32("clip fps");
+      c.frame_count = r.u32("clip frame count");
+      c.first_frame = first;
+      first += c.frame_count;
+    }
+  }
   if (r.failed()) return Error{r.error()};
-  if (!r.at_end()) return Error{"section META: unexpected bytes after the encoder settings"};
+  if (!r.at_end()) return Error{"section META: unexpected bytes after the clip table"};
+  if (Status st = check_clips(m.clips, m.F); !st) return Error{"section META: " + st.message()};
+  if (!m.clips.empty() && m.clips[0].fps != m.fps) return Error{"section META: the first clip's fps is not the file's"};
   if (m.flags & ~kKnownFlags) return Error{"section META: unknown flags " + std::to_string(m.flags)};
   if (reserved != 0) return Error{"section META: reserved byte is not zero"};
   if (m.V == 0 || m.T == 0 || m.J == 0 || m.F == 0)
@@ -348,8 +423,8 @@ Result<Parsed> parse_container(std::span<const uint8_t> b) {
     expected_offset = size_t(offset) + size;
   }
   if (expected_offset != b.size()) return Error{"trailing data after the last section"};
-  if (Status st = parse_meta(p.sections[kMeta], p.meta); !st) return Error{st.message()};
   p.meta.version = p.version;
+  if (Status st = parse_meta(p.sections[kMeta], p.meta); !st) return Error{st.message()};
   return p;
 }
 
@@ -560,7 +635,8 @@ std::vector<uint8_t> encode_positions(const Rig& rig, const RigQuantization& q, 
     const uint64_t key = uint64_t(qi[3 * x]) | uint64_t(qi[3 * x + 1]) << 16 | uint64_t(qi[3 * x + 2]) << 32;
     const auto [it, fresh] = first_slot.try_emplace(key, slot);
     if (!fresh) {
-      twins[slot++] = slot - it->second;
+      twins[slot] = slot - it->second;
+      ++slot;
       return;
     }
     for (int d = 0; d < 3; ++d) residuals.push_back(zigzag16(qi[3 * x + size_t(d)] - pred[d]));
@@ -938,33 +1014,48 @@ std::vector<T> reorder(const std::vector<T>& frame_major, size_t F, size_t J, si
   return out;
 }
 
-std::vector<uint8_t> encode_tracks(const Rig& rig, const RigQuantization& q, float translation_step, bool& frame_major,
-                                   StreamSink& sink) {
-  const size_t J = rig.bone_count(), F = rig.frame_count();
+// One clip's quantized tracks, frames [k0, k0 + n) of `t`: a layout byte (0 track-major, 1
+// frame-major; the writer measures both and keeps the smaller: track-major keeps a bone's frames
+// adjacent, frame-major sibling bones), then the rotations and translations (version 7).
+void put_clip_tracks(Writer& w, StreamSink& sink, const QuantizedTracks& t, size_t k0, size_t n, size_t J) {
+  const std::vector<int16_t> rot(t.rotations.begin() + std::ptrdiff_t(4 * k0 * J), t.rotations.begin() + std::ptrdiff_t(4 * (k0 + n) * J));
+  const std::vector<int32_t> trans(t.translations.begin() + std::ptrdiff_t(3 * k0 * J),
+                                   t.translations.begin() + std::ptrdiff_t(3 * (k0 + n) * J));
+  size_t best = std::numeric_limits<size_t>::max();
+  bool frame_major = true;
+  for (bool fm : {false, true}) {
+    const auto r = reorder(rot, n, J, 4, fm);
+    const auto tr = reorder(trans, n, J, 3, fm);
+    Writer trial;
+    StreamSink trial_sink{sink.level};
+    put_stream(trial, trial_sink, r.data(), n * J, 8);
+    put_stream(trial, trial_sink, tr.data(), n * J, 12);
+    if (trial.bytes.size() < best) best = trial.bytes.size(), frame_major = fm;
+  }
+  w.u8(frame_major ? 1 : 0);
+  const auto r = reorder(rot, n, J, 4, frame_major);
+  const auto tr = reorder(trans, n, J, 3, frame_major);
+  put_stream(w, sink, r.data(), n * J, 8);
+  put_stream(w, sink, tr.data(), n * J, 12);
+}
+
+// Version 7: the clips' tracks one after another, each on its own (put_clip_tracks; lossless: the
+// layout byte 1, then the global tracks as float32), so that a clip added later leaves the bytes
+// of the others as they are.
+std::vector<uint8_t> encode_tracks(const Rig& rig, const RigQuantization& q, float translation_step, StreamSink& sink) {
+  const size_t J = rig.bone_count();
   Writer w;
+  const std::vector<Clip> clips = rig.clip_list();
   if (q.lossless) {
-    frame_major = true;  // global tracks exactly as in the rig
-    put_stream(w, sink, rig.rotations.data(), F * J, 16);
-    put_stream(w, sink, rig.translations.data(), F * J, 12);
+    for (const Clip& c : clips) {
+      w.u8(1);
+      put_stream(w, sink, &rig.rotations[4 * c.first_frame * J], c.frame_count * J, 16);
+      put_stream(w, sink, &rig.translations[3 * c.first_frame * J], c.frame_count * J, 12);
+    }
     return w.bytes;
   }
   const QuantizedTracks t = quantize_tracks(rig, q, translation_step);
-  // Both layouts, keep the smaller: track-major keeps a bone's frames adjacent (smooth motion,
-  // small deltas); frame-major keeps sibling bones adjacent. Which wins depends on the clip.
-  size_t best = std::numeric_limits<size_t>::max();
-  for (bool fm : {false, true}) {
-    const auto r = reorder(t.rotations, F, J, 4, fm);
-    const auto tr = reorder(t.translations, F, J, 3, fm);
-    Writer trial;
-    StreamSink trial_sink{sink.level};
-    put_stream(trial, trial_sink, r.data(), F * J, 8);
-    put_stream(trial, trial_sink, tr.data(), F * J, 12);
-    if (trial.bytes.size() < best) best = trial.bytes.size(), frame_major = fm;
-  }
-  const auto r = reorder(t.rotations, F, J, 4, frame_major);
-  const auto tr = reorder(t.translations, F, J, 3, frame_major);
-  put_stream(w, sink, r.data(), F * J, 8);
-  put_stream(w, sink, tr.data(), F * J, 12);
+  for (const Clip& c : clips) put_clip_tracks(w, sink, t, c.first_frame, c.frame_count, J);
   return w.bytes;
 }
 
@@ -1344,23 +1435,67 @@ Status decode_skeleton(std::span<const uint8_t> section, const Meta& m, Rig& rig
   return {};
 }
 
+// Version 7's per-clip tracks (encode_tracks) into frame-major `qr` (F·J × 4) and `qt` (× 3), or,
+// lossless, into the rig's global tracks.
+Status decode_clip_tracks(Reader& r, const Meta& m, Rig& rig, std::vector<int16_t>& qr, std::vector<int32_t>& qt) {
+  const size_t J = m.J;
+  const bool lossless = m.flags & kFlagLossless;
+  std::vector<int16_t> clip_r;
+  std::vector<int32_t> clip_t;
+  std::vector<float> clip_fr, clip_ft;
+  for (size_t c = 0; c < m.clips.size(); ++c) {
+    const Clip& clip = m.clips[c];
+    const size_t n = clip.frame_count, k0 = clip.first_frame;
+    const uint8_t layout = r.u8("clip track layout");
+    if (r.failed()) return Error{r.error()};
+    if (layout > 1 || (lossless && layout != 1))
+      return Error{"section TRAK: clip " + std::to_string(c) + " has track layout " + std::to_string(layout)};
+    if (lossless) {
+      if (!get_vertex_stream(r, clip_fr, n * J, 16, "rotations") || !get_vertex_stream(r, clip_ft, n * J, 12, "translations"))
+        return Error{r.error()};
+      if (c == 0) rig.rotations.resize(4 * m.F * J), rig.translations.resize(3 * m.F * J);
+      std::copy(clip_fr.begin(), clip_fr.end(), rig.rotations.begin() + std::ptrdiff_t(4 * k0 * J));
+      std::copy(clip_ft.begin(), clip_ft.end(), rig.translations.begin() + std::ptrdiff_t(3 * k0 * J));
+      continue;
+    }
+    if (!get_vertex_stream(r, clip_r, n * J, 8, "rotations") || !get_vertex_stream(r, clip_t, n * J, 12, "translations"))
+      return Error{r.error()};
+    if (c == 0) qr.resize(4 * m.F * J), qt.resize(3 * m.F * J);
+    for (size_t k = 0; k < n; ++k)
+      for (size_t j = 0; j < J; ++j) {
+        const size_t e = layout ? k * J + j : j * n + k, out = (k0 + k) * J + j;
+        std::copy_n(&clip_r[4 * e], 4, &qr[4 * out]);
+        std::copy_n(&clip_t[3 * e], 3, &qt[3 * out]);
+      }
+  }
+  return {};
+}
+
 Status decode_tracks(std::span<const uint8_t> bytes, const Meta& m, Rig& rig) {
   Reader r(bytes, "TRAK", m.version >= 6);
   const size_t J = m.J, F = m.F;
   if (F > std::numeric_limits<size_t>::max() / 64 / std::max<size_t>(J, 1)) return Error{"section TRAK: too many frames"};
   const size_t N = F * J;
+  std::vector<int16_t>& qr = scratch().rotations;
+  std::vector<int32_t>& qt = scratch().translations;
+  if (m.version >= 7) {
+    if (Status st = decode_clip_tracks(r, m, rig, qr, qt); !st) return st;
+    if (!r.at_end()) return Error{"section TRAK: unexpected bytes after the last clip"};
+  }
   if (m.flags & kFlagLossless) {
-    if (!get_vertex_stream(r, rig.rotations, N, 16, "rotations") || !get_vertex_stream(r, rig.translations, N, 12, "translations"))
-      return Error{r.error()};
-    if (!r.at_end()) return Error{"section TRAK: unexpected bytes after the translations"};
+    if (m.version < 7) {
+      if (!get_vertex_stream(r, rig.rotations, N, 16, "rotations") || !get_vertex_stream(r, rig.translations, N, 12, "translations"))
+        return Error{r.error()};
+      if (!r.at_end()) return Error{"section TRAK: unexpected bytes after the translations"};
+    }
   } else {
-    std::vector<int16_t>& qr = scratch().rotations;
-    std::vector<int32_t>& qt = scratch().translations;
-    if (!get_vertex_stream(r, qr, N, 8, "rotations") || !get_vertex_stream(r, qt, N, 12, "translations"))
-      return Error{r.error()};
-    if (!r.at_end()) return Error{"section TRAK: unexpected bytes after the translations"};
+    if (m.version < 7) {
+      if (!get_vertex_stream(r, qr, N, 8, "rotations") || !get_vertex_stream(r, qt, N, 12, "translations"))
+        return Error{r.error()};
+      if (!r.at_end()) return Error{"section TRAK: unexpected bytes after the translations"};
+    }
     meshopt_decodeFilterQuat(qr.data(), N, 8);
-    const bool fm = m.flags & kFlagFrameMajor;
+    const bool fm = m.version >= 7 || (m.flags & kFlagFrameMajor);
     rig.rotations.resize(4 * N);
     rig.translations.resize(3 * N);
     std::vector<float>& l_rot = scratch().l_rot;
@@ -1407,6 +1542,8 @@ Status validate_rig(const Rig& rig) {
   if (F == 0 || rig.rotations.size() != 4 * F * J || rig.translations.size() != 3 * F * J)
     return Error{"the tracks do not hold whole frames of every bone"};
   if (!(std::isfinite(rig.fps) && rig.fps > 0)) return Error{"fps is not a positive number"};
+  if (Status st = check_clips(rig.clips, rig.frame_count()); !st) return st;
+  if (!rig.clips.empty() && rig.clips[0].fps != rig.fps) return Error{"fps is not the first clip's"};
   for (size_t j = 0; j < J; ++j)
     if (rig.parents[j] < -1 || rig.parents[j] >= int32_t(j))
       return Error{"bone " + std::to_string(j) + " has parent " + std::to_string(rig.parents[j]) + " (parents must come first)"};
@@ -1504,7 +1641,6 @@ Result<std::vector<uint8_t>> encode_with_cache(const Rig& rig, const RigQuantiza
     if (!(step > 0)) step = 1.0;
     translation_step = float(step);
   }
-  bool frame_major = true;
   std::array<std::vector<uint8_t>, kSectionCount> sections;
   std::array<StreamSink, kSectionCount> sinks;
   for (auto& sink : sinks) sink.level = level;
@@ -1514,51 +1650,26 @@ Result<std::vector<uint8_t>> encode_with_cache(const Rig& rig, const RigQuantiza
   sections[kVpos] = encode_positions(rig, q, grid, cache.decoded_triangles, sinks[kVpos], twins);
   sections[kSkin] = encode_skin(rig, q, cache.storage_order, cache.storage_from, twins, cache.skin, sinks[kSkin]);
   sections[kSkel] = encode_skeleton(rig, sinks[kSkel]);
-  sections[kTrak] = encode_tracks(rig, q, translation_step, frame_major, sinks[kTrak]);
-  {
-    Writer w;
-    w.u32((q.lossless ? kFlagLossless : 0) | (frame_major && !q.lossless ? kFlagFrameMajor : 0));
-    w.u32(uint32_t(rig.vertex_count()));
-    w.u32(uint32_t(rig.triangle_count()));
-    w.u32(uint32_t(rig.bone_count()));
-    w.u32(uint32_t(rig.frame_count()));
-    w.f32(rig.fps);
-    for (float o : grid.origin) w.f32(q.lossless ? 0.0f : o);
-    w.f32(q.lossless ? 0.0f : grid.step);
-    w.u8(uint8_t(q.lossless ? 0 : grid.bits));
-    w.u8(uint8_t(q.lossless ? 0 : q.rotation_bits));
-    w.u8(uint8_t(q.lossless ? 0 : q.weight_bits));
-    w.u8(0);
-    w.f32(translation_step);
-    w.str(rig.source_name);
-    w.str(rig.encoder_settings);
-    sections[kMeta] = std::move(w.bytes);
-    sinks[kMeta].without_stage = sections[kMeta].size();
+  sections[kTrak] = encode_tracks(rig, q, translation_step, sinks[kTrak]);
+  Meta m;
+  m.flags = q.lossless ? kFlagLossless : 0;  // version 7: each clip states its own track layout
+  m.V = uint32_t(rig.vertex_count()), m.T = uint32_t(rig.triangle_count());
+  m.J = uint32_t(rig.bone_count()), m.F = uint32_t(rig.frame_count());
+  m.fps = rig.fps;
+  if (!q.lossless) {
+    m.grid = grid;
+    m.rotation_bits = q.rotation_bits, m.weight_bits = q.weight_bits;
+  } else {
+    m.grid.step = 0, m.grid.bits = 0;
   }
+  m.translation_step = translation_step;
+  m.source_name = rig.source_name, m.encoder_settings = rig.encoder_settings;
+  m.clips = rig.clip_list();
+  sections[kMeta] = meta_bytes(m);
+  sinks[kMeta].without_stage = sections[kMeta].size();
   if (without_stage)
     for (size_t i = 0; i < kSectionCount; ++i) (*without_stage)[i] = sinks[i].without_stage;
-  size_t total = kHeaderBytes + kTableEntryBytes * kSectionCount;
-  for (auto& s : sections) total += s.size();
-  if (total > 0xffffffffu) return Error{"the rig file would exceed 4 GiB"};
-  Writer w;
-  w.raw(kMagic, 4);
-  w.u32(kRigFileVersion);
-  w.u64(total);
-  w.u32(kSectionCount);
-  w.u32(0);  // header checksum, patched below
-  size_t offset = kHeaderBytes + kTableEntryBytes * kSectionCount;
-  for (size_t s = 0; s < kSectionCount; ++s) {
-    w.u32(tag_value(kTags[s]));
-    w.u32(uint32_t(offset));
-    w.u32(uint32_t(sections[s].size()));
-    w.u32(crc32(sections[s]));
-    offset += sections[s].size();
-  }
-  uint32_t crc = crc32(std::span(w.bytes).subspan(0, 20));
-  crc = crc32(std::span(w.bytes).subspan(kHeaderBytes), crc);
-  for (int i = 0; i < 4; ++i) w.bytes[20 + size_t(i)] = uint8_t(crc >> (8 * i));
-  for (auto& s : sections) w.raw(s.data(), s.size());
-  return std::move(w.bytes);
+  return assemble(sections);
 }
 
 }  // namespace
@@ -1726,6 +1837,7 @@ Result<RigFileInfo> inspect_rig_file(std::span<const uint8_t> bytes) {
     info.weight_bits = m.weight_bits;
     info.tracks_frame_major = m.flags & kFlagFrameMajor;
   }
+  info.clips = clip_table(m.clips, m.source_name, m.fps, m.F);
   return info;
 }
 
@@ -1736,6 +1848,7 @@ Status load_rig_into(std::span<const uint8_t> bytes, Rig& rig) {
   scratch().twins.clear();  // and the twins, by version 6's
   const Meta& m = parsed->meta;
   rig.fps = m.fps;
+  rig.clips = m.clips;
   rig.source_name = m.source_name;
   rig.encoder_settings = m.encoder_settings;
   // The skeleton first (the tracks need parents and joints to rebuild the global form), the
@@ -1750,6 +1863,83 @@ Status load_rig_into(std::span<const uint8_t> bytes, Rig& rig) {
   if (m.flags & kFlagLossless)
     if (Status st = validate_rig(rig); !st) return Error{"decoded rig is invalid: " + st.message()};
   return {};
+}
+
+Result<std::vector<uint8_t>> add_clips_to_rig_file(std::span<const uint8_t> file, std::span<const Clip> clips,
+                                                   std::span<const float> rotations, std::span<const float> translations) {
+  auto parsed = parse_container(file);
+  if (!parsed) return parsed.error();
+  if (parsed->version < 7) {
+    // Rewrite it in version 7 with the quantization it states, then add to that.
+    auto rig = load_rig(file);
+    if (!rig) return rig.error();
+    const Meta& m = parsed->meta;
+    RigQuantization q;
+    q.lossless = m.flags & kFlagLossless;
+    if (!q.lossless) {
+      const double d = bounding_box_diagonal(rig->rest_positions);
+      q.position_tolerance = m.grid.step / (2 * d), q.translation_tolerance = m.translation_step / (2 * d);
+      q.rotation_bits = m.rotation_bits, q.weight_bits = m.weight_bits;
+    }
+    auto rewritten = encode_rig_file(*rig, q);
+    if (!rewritten) return rewritten.error();
+    return add_clips_to_rig_file(*rewritten, clips, rotations, translations);
+  }
+  Meta m = parsed->meta;
+  const size_t J = m.J;
+  size_t frames = 0;
+  for (size_t c = 0; c < clips.size(); ++c) {
+    if (clips[c].first_frame != frames) return Error{"the new clips do not lie back to back from frame 0"};
+    frames += clips[c].frame_count;
+  }
+  if (clips.empty() || rotations.size() != 4 * frames * J || translations.size() != 3 * frames * J)
+    return Error{"the new clips' tracks are not " + std::to_string(frames) + " frames of " + std::to_string(J) + " bones"};
+  if (frames > 0xffffffffu - m.F) return Error{"too many frames"};
+  // The tracks need the file's skeleton (parents, joints) to become local.
+  Rig added;
+  if (Status st = decode_skeleton(parsed->sections[kSkel], m, added); !st) return Error{st.message()};
+  added.rotations.assign(rotations.begin(), rotations.end());
+  added.translations.assign(translations.begin(), translations.end());
+  for (size_t n = 0; n < frames * J; ++n) normalize4(&added.rotations[4 * n]);
+  if (!finite_all(added.rotations) || !finite_all(added.translations)) return Error{"a new track is not finite"};
+  StreamSink sink;
+  Writer trak;
+  trak.raw(parsed->sections[kTrak].data(), parsed->sections[kTrak].size());
+  if (m.flags & kFlagLossless) {
+    for (const Clip& c : clips) {
+      trak.u8(1);
+      put_stream(trak, sink, &added.rotations[4 * c.first_frame * J], c.frame_count * J, 16);
+      put_stream(trak, sink, &added.translations[3 * c.first_frame * J], c.frame_count * J, 12);
+    }
+  } else {
+    // The file's translation step must hold the new clips' local translations.
+    std::vector<float> l_rot(4 * J), l_trans(3 * J);
+    double max_abs = 0;
+    for (size_t k = 0; k < frames; ++k) {
+      global_to_local<float>(added.parents, added.joints, std::span(&added.rotations[4 * k * J], 4 * J),
+                             std::span(&added.translations[3 * k * J], 3 * J), l_rot, l_trans);
+      for (float v : l_trans) max_abs = std::max(max_abs, double(std::fabs(v)));
+    }
+    if (max_abs / m.translation_step > 2147483647.0 / 2)
+      return Error{"a new clip moves a bone farther than the file's translation step can store"};
+    RigQuantization q;
+    q.rotation_bits = m.rotation_bits;
+    const QuantizedTracks t = quantize_tracks(added, q, m.translation_step);
+    for (const Clip& c : clips) put_clip_tracks(trak, sink, t, c.first_frame, c.frame_count, J);
+  }
+  for (Clip c : clips) {
+    c.first_frame += m.F;
+    m.clips.push_back(std::move(c));
+  }
+  m.F += uint32_t(frames);
+  std::array<std::vector<uint8_t>, kSectionCount> sections;
+  for (size_t s = 0; s < kSectionCount; ++s) sections[s].assign(parsed->sections[s].begin(), parsed->sections[s].end());
+  sections[kMeta] = meta_bytes(m);
+  sections[kTrak] = std::move(trak.bytes);
+  auto out = assemble(sections);
+  if (!out) return out.error();
+  if (auto check = load_rig(*out); !check) return Error{"internal: the file with the new clips does not load: " + check.message()};
+  return out;
 }
 
 Result<Rig> load_rig(std::span<const uint8_t> bytes) {

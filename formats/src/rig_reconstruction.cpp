@@ -40,4 +40,28 @@ Result<ErrorMetrics> rig_error(const Rig& rig, const MeshAnimation& animation) {
   return acc.result();
 }
 
+Result<std::vector<ErrorMetrics>> clip_errors(const Rig& rig, const MeshAnimation& animation, size_t first_clip) {
+  if (rig.vertex_count() != animation.vertex_count())
+    return Error{"the rig has " + std::to_string(rig.vertex_count()) + " vertices, the animation " +
+                 std::to_string(animation.vertex_count())};
+  const std::vector<Clip> clips = rig.clip_list();
+  if (first_clip >= clips.size()) return Error{"the rig has no clip " + std::to_string(first_clip)};
+  const size_t offset = clips[first_clip].first_frame;
+  if (rig.frame_count() - offset != animation.frame_count())
+    return Error{"the rig's clips from " + std::to_string(first_clip) + " have " + std::to_string(rig.frame_count() - offset) +
+                 " frames, the animation " + std::to_string(animation.frame_count())};
+  const double d = bounding_box_diagonal(rig.rest_positions);
+  std::vector<float> recon(rig.rest_positions.size());
+  std::vector<ErrorMetrics> out;
+  for (size_t c = first_clip; c < clips.size(); ++c) {
+    ErrorAccumulator acc(rig.vertex_count(), d);
+    for (size_t k = clips[c].first_frame; k < clips[c].first_frame + clips[c].frame_count; ++k) {
+      reconstruct_frame(rig, k, recon);
+      acc.add_frame(animation.frame(k - offset), recon);
+    }
+    out.push_back(acc.result());
+  }
+  return out;
+}
+
 }  // namespace ossify

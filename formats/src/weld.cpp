@@ -47,6 +47,7 @@ WeldResult weld_coincident_vertices(const MeshAnimation& a) {
   const size_t W = r.welded_to_original.size();
   MeshAnimation& w = r.animation;
   w.fps = a.fps;
+  w.clips = a.clips;
   w.name = a.name;
   w.rest_is_separate = a.rest_is_separate;
   w.rest.resize(W * 3);

@@ -1,5 +1,5 @@
 // Writes the fuzzers' seed corpora. `make_seed_corpus DIR`: the rig loader's (test rigs in every
-// mode, and the frozen v1-v6 files). `make_seed_corpus --inputs DIR`: the input readers' (a small
+// mode, and the frozen v1-v7 files). `make_seed_corpus --inputs DIR`: the input readers' (a small
 // animated strip as OBJ, PC2, MDD, .glb and .gltf, and a triangle under each glTF sampler, each behind
 // fuzz_input_readers' selector byte).
 // `make_seed_corpus --encoder DIR`: the encoder's (pseudo-random animations at the largest sizes
@@ -15,6 +15,7 @@
 #include "../golden_rig_v4.h"
 #include "../golden_rig_v5.h"
 #include "../golden_rig_v6.h"
+#include "../golden_rig_v7.h"
 #include "../gltf_sampler_fixture.h"
 #include "../rig_fixture.h"
 #include "ossify/formats/atomic_file.h"
@@ -118,6 +119,8 @@ int main(int argc, char** argv) {
   put(ossify::test::kGoldenRigV5);
   put(ossify::test::kGoldenRigV6);
   put(ossify::test::kGoldenRigV6Seamed);
+  put(ossify::test::kGoldenRigV7);
+  put(ossify::test::kGoldenRigV7Seamed);
   for (bool lossless : {false, true})
     for (auto [v, j, f] : {std::tuple<int, int, int>{4, 2, 2}, {12, 4, 6}, {30, 300, 3}}) {
       ossify::RigQuantization q;

@@ -2,6 +2,7 @@
 #pragma once
 
 #include <string>
+#include <vector>
 
 #include "ossify/formats/mesh_animation.h"
 #include "ossify/formats/progress.h"
@@ -19,5 +20,14 @@ struct LoadOptions {
 // Dispatches on the input: a folder of .obj frames, a .pc2, a .mdd, a .gltf or a .glb.
 Result<MeshAnimation> load_mesh_animation(const std::string& input, const LoadOptions& options = {},
                                           const ProgressFn& progress = {});
+
+// A character's clips: every input, one clip each, and for a glTF input every animation that
+// `clips` names (each --clip: a name or an index; "all": every animation in the file; none:
+// options.clip, else the first), joined by join_clips over the first clip's rest mesh (or
+// options.rest_obj). A clip is named after its glTF animation, else after its input. Welding
+// (options.weld) runs once, on the joined frames, so every clip shares one welded mesh. One input
+// and one clip give exactly what load_mesh_animation does. Errors name the input.
+Result<MeshAnimation> load_clips(const std::vector<std::string>& inputs, const LoadOptions& options,
+                                 const std::vector<std::string>& clips = {}, const ProgressFn& progress = {});
 
 }  // namespace ossify

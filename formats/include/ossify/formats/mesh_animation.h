@@ -8,6 +8,9 @@
 #include <string>
 #include <vector>
 
+#include "ossify/formats/clip.h"
+#include "ossify/formats/result.h"
+
 namespace ossify {
 
 // The skeleton an input was authored with, when the input carries one (glTF skins). It is the ground
@@ -30,6 +33,8 @@ struct MeshAnimation {
   // copy of frame 0. Metrics are measured over `frames` either way.
   bool rest_is_separate = false;
   ReferenceSkeleton reference;      // empty unless the input had a skeleton
+  // Several animations of one mesh, back to back (check_clips); empty: one clip of every frame.
+  std::vector<Clip> clips;
 
   size_t vertex_count() const { return rest.size() / 3; }
   size_t frame_count() const { return vertex_count() == 0 ? 0 : frames.size() / rest.size(); }
@@ -40,7 +45,18 @@ struct MeshAnimation {
     return {frames.data() + k * rest.size(), rest.size()};
   }
   std::span<float> frame(size_t k) { return {frames.data() + k * rest.size(), rest.size()}; }
+  // `clips`, or the one clip of every frame (named `name`, at `fps`).
+  std::vector<Clip> clip_list() const { return clip_table(clips, name, fps, frame_count()); }
 };
+
+// Whether two triangle lists hold the same triangles, in any order and rotation.
+bool same_triangles(std::span<const uint32_t> a, std::span<const uint32_t> b);
+
+// One animation of several clips: each part becomes one clip (named after the part, at its fps,
+// or its own clips where it has them), all over the first part's rest mesh and reference
+// skeleton. Parts must have the same vertex count and the same triangles (as sets of vertex
+// triples, in any order and rotation); the error names the part by its `name`. Consumes `parts`.
+Result<MeshAnimation> join_clips(std::vector<MeshAnimation> parts);
 
 // The axis-aligned bounding box of V x 3 positions, into lo and hi (3 each); +inf and −inf for
 // an empty set.

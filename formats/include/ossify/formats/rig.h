@@ -8,6 +8,8 @@
 #include <string>
 #include <vector>
 
+#include "ossify/formats/clip.h"
+
 namespace ossify {
 
 inline constexpr int kMaxInfluences = 4;
@@ -31,7 +33,10 @@ struct Rig {
   std::vector<float> rotations;       // F x J x 4, frame-major
   std::vector<float> translations;    // F x J x 3, frame-major
 
-  float fps = 30.0f;
+  float fps = 30.0f;             // of the first clip
+  // The clips, back to back over the F frames (check_clips); empty: one clip of every frame,
+  // named source_name, at fps. Each clip plays on its own: nothing interpolates across a boundary.
+  std::vector<Clip> clips;
   std::string source_name;       // the input the rig was encoded from (its file or folder name)
   std::string encoder_settings;  // free text, for example "bones=30 refine=40 max_influences=4"
 
@@ -39,6 +44,8 @@ struct Rig {
   size_t triangle_count() const { return triangles.size() / 3; }
   size_t bone_count() const { return parents.size(); }
   size_t frame_count() const { return bone_count() == 0 ? 0 : rotations.size() / (4 * bone_count()); }
+  // `clips`, or the one clip of every frame.
+  std::vector<Clip> clip_list() const { return clip_table(clips, source_name, fps, frame_count()); }
 };
 
 }  // namespace ossify

@@ -34,7 +34,8 @@ namespace ossify {
 // Version 6 adds the entropy stage (each stream in the smallest of five codings, zstd among them),
 // renumbers the vertices for the triangles and stores the renumbering (TRIS mode 2), and may
 // store SKEL as one zstd frame.
-inline constexpr uint32_t kRigFileVersion = 6;
+// Version 7 ends META with a clip table and stores each clip's tracks on their own (TRAK).
+inline constexpr uint32_t kRigFileVersion = 7;
 inline constexpr uint32_t kRigFileOldestVersion = 1;
 
 // How a rig is quantized on its way into the file. Tolerances are relative to d, the diagonal of the
@@ -73,7 +74,8 @@ struct RigFileInfo {
   int rotation_bits = 0;
   float translation_step = 0;
   int weight_bits = 0;
-  bool tracks_frame_major = false;  // the track layout the writer measured to be smaller
+  bool tracks_frame_major = false;  // the track layout the writer measured to be smaller (before version 7)
+  std::vector<Clip> clips;          // the clip table (version 7), or the one clip of every frame
 };
 
 // Checks that `rig` can be stored: consistent sizes, at least one vertex, triangle, bone and frame,
@@ -126,6 +128,17 @@ struct LadderRigFile : BudgetedRigFile {
 };
 Result<LadderRigFile> encode_rig_file_smallest_within_budget(const Rig& rig, const MeshAnimation& animation,
                                                              double budget = 0.02);
+
+// `file` with `clips` added after its own clips, for a character's animations made after its rig
+// (`ossify add-clip`). `rotations` (F' x J x 4) and `translations` (F' x J x 3) are the new clips'
+// global tracks, F' = their frames, and `clips` lies back to back from frame 0 of them. They are
+// quantized with the file's own settings and appended; every other byte of the sections stays as
+// it was (META gains the clips and their frames), so the mesh, the skin, the skeleton and the old
+// clips' tracks are bit for bit the file's. A file before version 7 is first rewritten in version
+// 7 with the quantization it states. Errors: the file does not load, the tracks do not match the
+// clips or the bone count, a new bone moves farther than the file's translation step can hold.
+Result<std::vector<uint8_t>> add_clips_to_rig_file(std::span<const uint8_t> file, std::span<const Clip> clips,
+                                                   std::span<const float> rotations, std::span<const float> translations);
 
 // Validates the header, section table, checksums and META of `bytes` and describes the file.
 Result<RigFileInfo> inspect_rig_file(std::span<const uint8_t> bytes);

@@ -21,4 +21,10 @@ void reconstruct_frame(const Rig& rig, size_t k, std::span<float> out);
 // the rig's rest mesh. Fails, naming both counts, when the vertex or frame counts differ.
 Result<ErrorMetrics> rig_error(const Rig& rig, const MeshAnimation& animation);
 
+// rig_error over each clip of the rig's clip table (clip_list()) on its own: one entry per clip,
+// each over that clip's frames only. `first_clip` (optional) takes the animation's frame 0 as
+// the rig's frame at that clip's start: for measuring the clips an animation holds against the
+// last ones of a rig (add-clip), the animation then covering clips first_clip and on.
+Result<std::vector<ErrorMetrics>> clip_errors(const Rig& rig, const MeshAnimation& animation, size_t first_clip = 0);
+
 }  // namespace ossify
