@@ -24,6 +24,7 @@
 #include "ossify/runtime/fast_skinning_job.h"
 #include "ossify/runtime/gpu_context.h"
 #include "ossify/runtime/gpu_skinner.h"
+#include "ossify/runtime/animation_jobs.h"
 #include "ossify/runtime/player.h"
 
 namespace {
@@ -311,6 +312,28 @@ void BM_Palette30Bones(benchmark::State& state) {
   }
 }
 BENCHMARK(BM_Palette30Bones);
+
+// A crossfade of two clips for 30 bones, per frame: two SamplingJobs, a BlendingJob and a
+// LocalToModelJob that writes the palette (animation_jobs.h), on buffers owned here.
+void BM_SampleAndBlendTwoClips30Bones(benchmark::State& state) {
+  const Rig rig = test::two_clip_rig(64, 30, 48);
+  const runtime::ClipLibrary clips(rig);
+  const size_t J = rig.bone_count();
+  std::vector<float> ra(4 * J), ta(3 * J), rb(4 * J), tb(3 * J), rl(4 * J), tl(3 * J), rm(4 * J), tm(3 * J);
+  std::vector<runtime::Matrix3x4> palette(J);
+  double t = 0;
+  for (auto _ : state) {
+    runtime::SamplingJob{&clips.clip(0), t, runtime::PlaybackMode::kLoop, ra, ta}.Run();
+    runtime::SamplingJob{&clips.clip(1), t, runtime::PlaybackMode::kLoop, rb, tb}.Run();
+    const float w = float(0.5 + 0.5 * std::sin(t));
+    const runtime::BlendLayer layers[] = {{ra, ta, w}, {rb, tb, 1 - w}};
+    runtime::BlendingJob{layers, rl, tl}.Run();
+    runtime::LocalToModelJob{rig.parents, rig.joints, rl, tl, rm, tm, palette}.Run();
+    t += 0.0123;
+    benchmark::DoNotOptimize(palette.data());
+  }
+}
+BENCHMARK(BM_SampleAndBlendTwoClips30Bones);
 
 // Bytes of the file to the first skinned frame: load_rig, the player, unorm16 weights, one palette
 // and one FastSkinningJob on the calling thread.

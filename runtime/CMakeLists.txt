@@ -1,6 +1,7 @@
 # ossify_runtime: what a game links. Rig -> palette -> skinned vertices. GLM for the maths; never
 # Eigen, tinygltf or the encoder.
 add_library(ossify_runtime STATIC
+  src/animation_jobs.cpp
   src/player.cpp
   src/skinning_job.cpp
   src/fast_skinning_job.cpp

@@ -105,4 +105,27 @@ inline Rig seamed_rig(int n = 8, int bones = 3, int frames = 3) {
   return out;
 }
 
+// chain_rig(n, bones, frames) twice over as one character: clip "wave" (the chain's own motion)
+// then clip "bend" (every local rotation doubled), each `frames` long, at 24 and 30 fps.
+inline Rig two_clip_rig(int n = 12, int bones = 4, int frames = 6) {
+  Rig rig = chain_rig(n, bones, frames);
+  const size_t J = rig.bone_count();
+  std::vector<float> l_rot(4 * J), l_trans(3 * J), g_rot(4 * J), g_trans(3 * J);
+  for (int k = 0; k < frames; ++k) {
+    for (size_t j = 0; j < J; ++j) {
+      const float angle = 0.6f * std::sin(0.7f * float(k) + float(j));
+      l_rot[4 * j] = 0, l_rot[4 * j + 1] = 0, l_rot[4 * j + 2] = std::sin(angle / 2), l_rot[4 * j + 3] = std::cos(angle / 2);
+      for (int c = 0; c < 3; ++c)
+        l_trans[3 * j + size_t(c)] = j == 0 ? (c == 1 ? 0.02f * float(k) : 0.0f) : rig.joints[3 * j + size_t(c)] - rig.joints[3 * (j - 1) + size_t(c)];
+    }
+    local_to_global<float>(rig.parents, rig.joints, l_rot, l_trans, g_rot, g_trans);
+    rig.rotations.insert(rig.rotations.end(), g_rot.begin(), g_rot.end());
+    rig.translations.insert(rig.translations.end(), g_trans.begin(), g_trans.end());
+  }
+  rig.clips = {Clip{"wave", 24.0f, 0, size_t(frames)}, Clip{"bend", 30.0f, size_t(frames), size_t(frames)}};
+  rig.fps = 24.0f;
+  rig.source_name = "two clips";
+  return rig;
+}
+
 }  // namespace ossify::test

@@ -11,6 +11,7 @@
 #include <random>
 #include <vector>
 
+#include "ossify/runtime/animation_jobs.h"
 #include "ossify/runtime/fast_skinning_job.h"
 #include "ossify/runtime/player.h"
 #include "ossify/runtime/skin_partition.h"
@@ -67,6 +68,27 @@ TEST(HotPath, SamplingAllocatesNothing) {
               for (runtime::PlaybackMode mode : {runtime::PlaybackMode::kClamp, runtime::PlaybackMode::kLoop})
                 ASSERT_TRUE(player.sample(t, mode, palette));
               t += 0.37;  // between frames, and past the end
+            }),
+            0u);
+}
+
+// A crossfade of two clips, every frame: two samplings, one blend, one local-to-model with the
+// palette, on caller-owned buffers.
+TEST(HotPath, SamplingBlendingAndLocalToModelAllocateNothing) {
+  const Rig rig = test::two_clip_rig(40, 12, 30);
+  const runtime::ClipLibrary clips(rig);
+  const size_t J = rig.bone_count();
+  std::vector<float> ra(4 * J), ta(3 * J), rb(4 * J), tb(3 * J), rl(4 * J), tl(3 * J), rm(4 * J), tm(3 * J);
+  std::vector<runtime::Matrix3x4> palette(J);
+  double t = 0;
+  EXPECT_EQ(allocations_of([&] {
+              runtime::SamplingJob a{&clips.clip(0), t, runtime::PlaybackMode::kLoop, ra, ta};
+              runtime::SamplingJob b{&clips.clip(1), t, runtime::PlaybackMode::kClamp, rb, tb};
+              ASSERT_TRUE(a.Run() && b.Run());
+              const runtime::BlendLayer layers[] = {{ra, ta, 0.7f}, {rb, tb, 0.3f}};
+              ASSERT_TRUE((runtime::BlendingJob{layers, rl, tl}.Run()));
+              ASSERT_TRUE((runtime::LocalToModelJob{rig.parents, rig.joints, rl, tl, rm, tm, palette}.Run()));
+              t += 0.37;
             }),
             0u);
 }

@@ -46,14 +46,12 @@ int run_add_clip(int argc, char** argv) {
   const double load_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 
   // The skin as the file holds it; only the transforms are fitted.
-  const size_t V = rig->vertex_count(), J = rig->bone_count(), F = anim->frame_count();
+  const size_t J = rig->bone_count(), F = anim->frame_count();
   encoder::SkinWeights skin;
   skin.bones = rig->skin_bones;
   skin.weights.assign(rig->skin_weights.begin(), rig->skin_weights.end());
-  (void)V;
   const auto t1 = std::chrono::steady_clock::now();
-  const int sweeps_cap = std::getenv("OSSIFY_SWEEPS") ? std::atoi(std::getenv("OSSIFY_SWEEPS")) : 50;
-  auto fit = encoder::fit_transforms(*anim, skin, J, sweeps_cap, 1e-7, threads);
+  auto fit = encoder::fit_transforms(*anim, skin, J, 100, 1e-6, threads);
   if (!fit) return fail("add-clip", inputs[0] + ": " + fit.message());
   std::vector<float> rotations(4 * F * J), translations(3 * F * J);
   for (size_t n = 0; n < F * J; ++n) {

@@ -53,6 +53,48 @@ void from_planes(const uint8_t* planes, size_t count, size_t es, bool delta, uin
   }
 }
 
+// Codings 6 and 7: each lane's value (signed, `lane` bytes, little-endian) as the zigzagged
+// difference of `order` 1 or 2 from the previous elements, modulo 2^(8·lane).
+uint32_t lane_at(const uint8_t* p, size_t lane) {
+  uint32_t v = 0;
+  std::memcpy(&v, p, lane);
+  return v;
+}
+void put_lane(uint8_t* p, size_t lane, uint32_t v) { std::memcpy(p, &v, lane); }
+
+std::vector<uint8_t> to_lane_deltas(const uint8_t* data, size_t count, size_t es, size_t lane, int order) {
+  std::vector<uint8_t> codes(count * es);
+  const uint32_t mask = lane == 4 ? 0xffffffffu : 0xffffu, sign = lane == 4 ? 0x80000000u : 0x8000u;
+  for (size_t l = 0; l < es; l += lane) {
+    uint32_t p1 = 0, p2 = 0;  // the previous two values
+    for (size_t i = 0; i < count; ++i) {
+      const uint32_t v = lane_at(data + i * es + l, lane);
+      const uint32_t pred = order == 1 || i < 2 ? (i ? p1 : 0) : 2 * p1 - p2;
+      const uint32_t d = (v - pred) & mask;
+      const uint32_t z = ((d << 1) ^ ((d & sign) ? mask : 0u)) & mask;  // zigzag within the lane
+      put_lane(codes.data() + i * es + l, lane, z);
+      p2 = p1, p1 = v;
+    }
+  }
+  return to_planes(codes.data(), count, es, false);
+}
+
+void from_lane_deltas(const uint8_t* planes, size_t count, size_t es, size_t lane, int order, uint8_t* out) {
+  from_planes(planes, count, es, false, out);  // the codes, in place
+  const uint32_t mask = lane == 4 ? 0xffffffffu : 0xffffu;
+  for (size_t l = 0; l < es; l += lane) {
+    uint32_t p1 = 0, p2 = 0;
+    for (size_t i = 0; i < count; ++i) {
+      const uint32_t z = lane_at(out + i * es + l, lane);
+      const uint32_t d = (z >> 1) ^ (0u - (z & 1u));
+      const uint32_t pred = order == 1 || i < 2 ? (i ? p1 : 0) : 2 * p1 - p2;
+      const uint32_t v = (pred + d) & mask;
+      put_lane(out + i * es + l, lane, v);
+      p2 = p1, p1 = v;
+    }
+  }
+}
+
 struct DCtxDeleter {
   void operator()(ZSTD_DCtx* c) const { ZSTD_freeDCtx(c); }
 };
@@ -98,7 +140,8 @@ bool zstd_unpack(std::span<const uint8_t> frame, std::span<uint8_t> out, std::st
   return true;
 }
 
-size_t put_stream(std::vector<uint8_t>& out, const void* data, size_t count, size_t element_size, int level) {
+size_t put_stream(std::vector<uint8_t>& out, const void* data, size_t count, size_t element_size, int level,
+                  size_t lane_bytes) {
   const auto* bytes = static_cast<const uint8_t*>(data);
   const size_t S = count * element_size;
   const bool codec = element_size % 4 == 0 && element_size <= 256;
@@ -115,6 +158,10 @@ size_t put_stream(std::vector<uint8_t>& out, const void* data, size_t count, siz
     consider(kCodingDeltaPlanesZstd, zstd_pack(to_planes(bytes, count, element_size, true), level), S);
     consider(kCodingRawZstd, zstd_pack(std::span(bytes, S), level), S);
     if (element_size > 1) consider(kCodingPlanesZstd, zstd_pack(to_planes(bytes, count, element_size, false), level), S);
+    if ((lane_bytes == 2 || lane_bytes == 4) && element_size % lane_bytes == 0)
+      for (int order : {1, 2})
+        consider(order == 1 ? kCodingLaneDelta : kCodingLaneDelta2,
+                 zstd_pack(to_lane_deltas(bytes, count, element_size, lane_bytes, order), level), S);
   }
   out.push_back(best_coding);
   append_u32(out, uint32_t(best.size()));
@@ -142,7 +189,7 @@ bool check_stream(std::span<const uint8_t> in, size_t pos, size_t count, size_t 
 }
 
 bool get_stream(std::span<const uint8_t> in, size_t& pos, std::span<uint8_t> out, size_t count, size_t element_size,
-                const char* what, std::vector<uint8_t>& scratch, std::string& error) {
+                const char* what, std::vector<uint8_t>& scratch, std::string& error, size_t lane_bytes) {
   auto fail = [&](const std::string& why) {
     error = std::string(what) + ": " + why;
     return false;
@@ -183,6 +230,14 @@ bool get_stream(std::span<const uint8_t> in, size_t& pos, std::span<uint8_t> out
     }
     case kCodingRawZstd:
       if (!zstd_unpack(stored, out, why)) return fail(why);
+      return true;
+    case kCodingLaneDelta:
+    case kCodingLaneDelta2:
+      if (!((lane_bytes == 2 || lane_bytes == 4) && element_size % lane_bytes == 0))
+        return fail("coding " + std::to_string(coding) + " is for tracks of int16 or int32 lanes");
+      scratch.resize(S);
+      if (!zstd_unpack(stored, scratch, why)) return fail(why);
+      from_lane_deltas(scratch.data(), count, element_size, lane_bytes, coding == kCodingLaneDelta ? 1 : 2, out.data());
       return true;
     default:  // the two plane codings
       scratch.resize(S);

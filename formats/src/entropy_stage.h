@@ -34,7 +34,9 @@ enum StreamCoding : uint8_t {
   kCodingRawZstd = 3,
   kCodingPlanesZstd = 4,
   kCodingStored = 5,
-  kCodingCount = 6
+  kCodingLaneDelta = 6,
+  kCodingLaneDelta2 = 7,
+  kCodingCount = 8
 };
 
 // zstd levels: the writer's search compares files at kSearchZstdLevel and writes the one it keeps
@@ -53,7 +55,9 @@ bool zstd_unpack(std::span<const uint8_t> frame, std::span<uint8_t> out, std::st
 // Appends the smallest coding of `count` elements of `element_size` bytes (1..256) at zstd `level`
 // to `out`. Returns the bytes the stream would take without the entropy stage (coding 0 where
 // the vertex codec applies, else coding 5; 5 bytes of header included) for reports.
-size_t put_stream(std::vector<uint8_t>& out, const void* data, size_t count, size_t element_size, int level);
+// `lane_bytes` (2 or 4, dividing element_size) allows codings 6 and 7; 0 leaves them out.
+size_t put_stream(std::vector<uint8_t>& out, const void* data, size_t count, size_t element_size, int level,
+                  size_t lane_bytes = 0);
 
 // Checks the header of the stream at `pos` before anything is allocated for it: false, with
 // `error` naming `what`, when it is truncated or claims to decode to more than 64 times its
@@ -65,7 +69,8 @@ bool check_stream(std::span<const uint8_t> in, size_t pos, size_t count, size_t 
 // Reads one stream written by put_stream from `in` at `pos` (advanced past it) into `out`
 // (count · element_size bytes). `scratch` is reused between calls. False, with `error` naming
 // `what`, when it is truncated, of an unknown coding, or does not decode to exactly that size.
+// `lane_bytes` must be what the writer was given: codings 6 and 7 are refused without it.
 bool get_stream(std::span<const uint8_t> in, size_t& pos, std::span<uint8_t> out, size_t count, size_t element_size,
-                const char* what, std::vector<uint8_t>& scratch, std::string& error);
+                const char* what, std::vector<uint8_t>& scratch, std::string& error, size_t lane_bytes = 0);
 
 }  // namespace ossify::detail

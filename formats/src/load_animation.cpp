@@ -19,6 +19,25 @@ std::string lower_extension(const std::string& path) {
   std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return char(std::tolower(c)); });
   return ext;
 }
+bool is_gltf(const std::string& path) {
+  const std::string ext = lower_extension(path);
+  return ext == ".gltf" || ext == ".glb";
+}
+
+// The name of the glTF animation `which` selects (a name or an index; empty: the first), or
+// "animation N" for an unnamed one; the file's stem when it has none.
+std::string gltf_clip_name(const std::string& path, const std::string& which) {
+  auto listed = list_gltf_clips(path);
+  if (!listed || listed->empty()) return fs::path(path).stem().string();
+  size_t at = 0;
+  for (size_t n = 0; n < listed->size(); ++n)
+    if ((*listed)[n] == which || std::to_string(n) == which) {
+      at = n;
+      break;
+    }
+  return (*listed)[at].empty() ? "animation " + std::to_string(at) : (*listed)[at];
+}
+
 }  // namespace
 
 Result<MeshAnimation> load_mesh_animation(const std::string& input, const LoadOptions& options,
@@ -58,7 +77,11 @@ Result<MeshAnimation> load_clips(const std::vector<std::string>& inputs, const L
   if (single) {
     LoadOptions o = options;
     if (!clips.empty()) o.clip = clips[0];
-    return load_mesh_animation(inputs[0], o, progress);
+    auto anim = load_mesh_animation(inputs[0], o, progress);
+    // A glTF animation's clip keeps its own name (the source is "file:animation").
+    if (anim && anim->clips.empty() && is_gltf(inputs[0]))
+      anim->clips = {Clip{gltf_clip_name(inputs[0], o.clip), anim->fps, 0, anim->frame_count()}};
+    return anim;
   }
   LoadOptions part_options = options;
   part_options.weld = false;  // once, on the joined frames
@@ -89,20 +112,7 @@ Result<MeshAnimation> load_clips(const std::vector<std::string>& inputs, const L
       auto part = load_mesh_animation(input, o, progress);
       if (!part) return part.error();
       if (part->clips.empty()) {
-        std::string clip_name = fs::path(input).stem().string();
-        if (gltf) {
-          auto listed = list_gltf_clips(input);
-          // The baked clip's own name: the one asked for, by name or index, else the first.
-          if (listed && !listed->empty()) {
-            size_t at = 0;
-            for (size_t n = 0; n < listed->size(); ++n)
-              if ((*listed)[n] == name || std::to_string(n) == name) {
-                at = n;
-                break;
-              }
-            clip_name = (*listed)[at].empty() ? "animation " + std::to_string(at) : (*listed)[at];
-          }
-        }
+        const std::string clip_name = gltf ? gltf_clip_name(input, name) : fs::path(input).stem().string();
         part->clips = {Clip{clip_name, part->fps, 0, part->frame_count()}};
       }
       parts.push_back(std::move(*part));

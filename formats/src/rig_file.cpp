@@ -125,10 +125,10 @@ class Reader {
   }
   // One entropy-stage stream (detail::get_stream) into `out`.
   bool staged_stream(std::span<uint8_t> out, size_t count, size_t element_size, const char* what,
-                     std::vector<uint8_t>& scratch) {
+                     std::vector<uint8_t>& scratch, size_t lane_bytes = 0) {
     if (failed()) return false;
     std::string why;
-    if (!detail::get_stream(b_, pos_, out, count, element_size, what, scratch, why)) {
+    if (!detail::get_stream(b_, pos_, out, count, element_size, what, scratch, why, lane_bytes)) {
       fail(why);
       return false;
     }
@@ -162,8 +162,8 @@ bool plausible_expansion(size_t encoded, size_t count, size_t element_size) {
 
 // One stream through the entropy stage (detail::put_stream); `sink.without_stage` grows by the
 // bytes it would take as the vertex codec alone.
-void put_stream(Writer& w, StreamSink& sink, const void* data, size_t count, size_t element_size) {
-  sink.without_stage += detail::put_stream(w.bytes, data, count, element_size, sink.level);
+void put_stream(Writer& w, StreamSink& sink, const void* data, size_t count, size_t element_size, size_t lane_bytes = 0) {
+  sink.without_stage += detail::put_stream(w.bytes, data, count, element_size, sink.level, lane_bytes);
 }
 
 std::vector<uint8_t>& stage_scratch() {
@@ -171,13 +171,15 @@ std::vector<uint8_t>& stage_scratch() {
   return s;
 }
 
+// `lane_bytes`: the stream's elements are int16 (2) or int32 (4) lanes, as the tracks are.
 template <class T>
-bool get_vertex_stream(Reader& r, std::vector<T>& out, size_t count, size_t element_size, const char* what) {
+bool get_vertex_stream(Reader& r, std::vector<T>& out, size_t count, size_t element_size, const char* what,
+                       size_t lane_bytes = 0) {
   if (r.staged()) {
     if (!r.check_staged_stream(count, element_size, what)) return false;
     out.resize(count * element_size / sizeof(T));
     return r.staged_stream(std::span(reinterpret_cast<uint8_t*>(out.data()), count * element_size), count, element_size,
-                           what, stage_scratch());
+                           what, stage_scratch(), lane_bytes);
   }
   const uint32_t n = r.u32(what);
   auto s = r.take(n, what);
@@ -1028,15 +1030,15 @@ void put_clip_tracks(Writer& w, StreamSink& sink, const QuantizedTracks& t, size
     const auto tr = reorder(trans, n, J, 3, fm);
     Writer trial;
     StreamSink trial_sink{sink.level};
-    put_stream(trial, trial_sink, r.data(), n * J, 8);
-    put_stream(trial, trial_sink, tr.data(), n * J, 12);
+    put_stream(trial, trial_sink, r.data(), n * J, 8, 2);
+    put_stream(trial, trial_sink, tr.data(), n * J, 12, 4);
     if (trial.bytes.size() < best) best = trial.bytes.size(), frame_major = fm;
   }
   w.u8(frame_major ? 1 : 0);
   const auto r = reorder(rot, n, J, 4, frame_major);
   const auto tr = reorder(trans, n, J, 3, frame_major);
-  put_stream(w, sink, r.data(), n * J, 8);
-  put_stream(w, sink, tr.data(), n * J, 12);
+  put_stream(w, sink, r.data(), n * J, 8, 2);
+  put_stream(w, sink, tr.data(), n * J, 12, 4);
 }
 
 // Version 7: the clips' tracks one after another, each on its own (put_clip_tracks; lossless: the
@@ -1458,7 +1460,7 @@ Status decode_clip_tracks(Reader& r, const Meta& m, Rig& rig, std::vector<int16_
       std::copy(clip_ft.begin(), clip_ft.end(), rig.translations.begin() + std::ptrdiff_t(3 * k0 * J));
       continue;
     }
-    if (!get_vertex_stream(r, clip_r, n * J, 8, "rotations") || !get_vertex_stream(r, clip_t, n * J, 12, "translations"))
+    if (!get_vertex_stream(r, clip_r, n * J, 8, "rotations", 2) || !get_vertex_stream(r, clip_t, n * J, 12, "translations", 4))
       return Error{r.error()};
     if (c == 0) qr.resize(4 * m.F * J), qt.resize(3 * m.F * J);
     for (size_t k = 0; k < n; ++k)

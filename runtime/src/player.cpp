@@ -7,19 +7,24 @@
 
 namespace ossify::runtime {
 
-Player::Player(const Rig& rig) : rig_(rig) {
-  const size_t J = rig.bone_count(), F = rig.frame_count();
+Player::Player(const Rig& rig, size_t clip) : rig_(rig) {
+  const size_t J = rig.bone_count();
+  const std::vector<Clip> clips = rig.clip_list();
+  const size_t first = clip < clips.size() ? clips[clip].first_frame : 0;
+  frames_ = clip < clips.size() ? clips[clip].frame_count : 0;
+  fps_ = clip < clips.size() ? clips[clip].fps : rig.fps;
+  const size_t F = frames_;
   local_rot_.resize(4 * F * J);
   local_trans_.resize(3 * F * J);
   for (size_t k = 0; k < F; ++k)
-    global_to_local<float>(rig.parents, rig.joints, std::span(&rig.rotations[4 * k * J], 4 * J),
-                           std::span(&rig.translations[3 * k * J], 3 * J), std::span(&local_rot_[4 * k * J], 4 * J),
+    global_to_local<float>(rig.parents, rig.joints, std::span(&rig.rotations[4 * (first + k) * J], 4 * J),
+                           std::span(&rig.translations[3 * (first + k) * J], 3 * J), std::span(&local_rot_[4 * k * J], 4 * J),
                            std::span(&local_trans_[3 * k * J], 3 * J));
   l_rot_.resize(4 * J), l_trans_.resize(3 * J), g_rot_.resize(4 * J), g_trans_.resize(3 * J);
 }
 
 double Player::duration() const {
-  return rig_.frame_count() > 1 && rig_.fps > 0 ? double(rig_.frame_count() - 1) / rig_.fps : 0.0;
+  return frames_ > 1 && fps_ > 0 ? double(frames_ - 1) / fps_ : 0.0;
 }
 
 Matrix3x4 palette_matrix(const float q[4], const float t[3]) {
@@ -30,9 +35,9 @@ Matrix3x4 palette_matrix(const float q[4], const float t[3]) {
 }
 
 bool Player::sample(double seconds, PlaybackMode mode, std::span<Matrix3x4> palette) const {
-  const size_t J = rig_.bone_count(), F = rig_.frame_count();
+  const size_t J = rig_.bone_count(), F = frames_;
   if (palette.size() != J || F == 0) return false;
-  double f = std::isfinite(seconds) ? seconds * rig_.fps : 0.0;
+  double f = std::isfinite(seconds) ? seconds * fps_ : 0.0;
   if (mode == PlaybackMode::kLoop && F > 1) {
     f = std::fmod(f, double(F - 1));
     if (f < 0) f += double(F - 1);

@@ -15,11 +15,12 @@ enum class PlaybackMode { kClamp, kLoop };
 
 class Player {
  public:
-  // Keeps a reference to `rig`, which must outlive the player, and derives its local tracks once
-  // (F x J rotations and translations). All scratch is sized here.
-  explicit Player(const Rig& rig);
+  // Keeps a reference to `rig`, which must outlive the player, and derives the local tracks of
+  // its clip `clip` (clip_list(); the first by default, an out-of-range index gives none) once.
+  // All scratch is sized here. A character's several clips and their blends: animation_jobs.h.
+  explicit Player(const Rig& rig, size_t clip = 0);
 
-  // Writes the palette (J matrices, rest -> pose) for time `seconds` (frame = seconds * fps).
+  // Writes the palette (J matrices, rest -> pose) for time `seconds` (frame = seconds * the clip's fps).
   // Local rotations are nlerped on the shortest arc and local translations lerped, so that joints
   // stay attached between frames; at integer frames the stored global transforms come back (to
   // float rounding). kClamp holds the end frames; kLoop wraps over duration(). `palette` must hold
@@ -28,10 +29,12 @@ class Player {
   bool sample(double seconds, PlaybackMode mode, std::span<Matrix3x4> palette) const;
 
   size_t bone_count() const { return rig_.bone_count(); }
-  double duration() const;  // (frames - 1) / fps
+  double duration() const;  // the clip's (frames - 1) / fps
 
  private:
   const Rig& rig_;
+  size_t frames_ = 0;  // the clip's
+  float fps_ = 30.0f;
   std::vector<float> local_rot_, local_trans_;            // F x J x 4, F x J x 3
   mutable std::vector<float> l_rot_, l_trans_, g_rot_, g_trans_;  // J x 4, J x 3: one frame's scratch
 };
