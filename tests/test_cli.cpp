@@ -6,8 +6,12 @@
 #include <filesystem>
 #include <sstream>
 
+#include "ossify/formats/atomic_file.h"
+#include "ossify/formats/gltf_export.h"
 #include "ossify/formats/obj_mesh.h"
 #include "ossify/formats/point_cache.h"
+#include "rig_bytes.h"
+#include "rig_fixture.h"
 #include "test_support.h"
 
 using namespace ossify;
@@ -49,7 +53,7 @@ TEST(Cli, UsageErrorsExitTwo) {
 // Every command answers --help (and -h, and `ossify help CMD`) on stdout with exit 0, whatever
 // else is on the line, and every option its help lists is one its parser takes.
 TEST(Cli, EveryCommandHasHelpListingOptionsItAccepts) {
-  for (const std::string command : {"info", "convert", "encode", "eval", "export", "render"}) {
+  for (const std::string command : {"info", "convert", "encode", "add-clip", "eval", "export", "render"}) {
     SCOPED_TRACE(command);
     auto help = run_cli(command + " --help");
     EXPECT_EQ(help.exit_code, 0);
@@ -88,7 +92,7 @@ TEST(Cli, EveryCommandHasHelpListingOptionsItAccepts) {
 // `--help` lists the options a user chooses, `--help all` adds the research switches, and the
 // two together are every option the parser accepts (the --json table lists them all).
 TEST(Cli, HelpAndHelpAllListEveryOptionTheParserAccepts) {
-  for (const std::string command : {"info", "convert", "encode", "eval", "export", "render"}) {
+  for (const std::string command : {"info", "convert", "encode", "add-clip", "eval", "export", "render"}) {
     SCOPED_TRACE(command);
     const std::string short_help = run_cli(command + " --help").out, all = run_cli(command + " --help all").out;
     EXPECT_EQ(run_cli("help " + command + " all").out, all);
@@ -436,4 +440,83 @@ TEST(Cli, RenderWritesAPngOfTheRequestedSize) {
   EXPECT_EQ(r.exit_code, 1);
   EXPECT_NE(r.err.find("s.oss"), std::string::npos) << r.err;
   EXPECT_FALSE(std::filesystem::exists(dir / "h.png"));
+}
+
+// A character from one glTF of two animations: --clip all gives one clip each, named after them;
+// info lists them, eval measures each, and the export holds both again.
+TEST(CliClips, EncodeClipAllInfoEvalAndExport) {
+  ScratchDir dir;
+  ASSERT_TRUE(write_gltf(dir / "two.glb", test::two_clip_rig(20, 5, 7)));
+  // Baked at 24 fps: wave's 7 frames (24 fps) come back as 7, bend's 7 (30 fps, 0.2 s) as 5.
+  auto enc = run_cli("encode " + q(dir / "two.glb") + " --clip all --fps 24 --bones 5 -o " + q(dir / "two.oss") + " --json --quiet");
+  ASSERT_EQ(enc.exit_code, 0) << enc.err;
+  EXPECT_NE(enc.out.find("\"clips\":[{\"name\":\"wave\",\"frames\":7,\"fps\":24,\"erms\":"), std::string::npos) << enc.out;
+  EXPECT_NE(enc.out.find("{\"name\":\"bend\",\"frames\":5,\"fps\":24,\"erms\":"), std::string::npos) << enc.out;
+  auto info = run_cli("info " + q(dir / "two.oss") + " --json");
+  ASSERT_EQ(info.exit_code, 0) << info.err;
+  EXPECT_NE(info.out.find("\"clips\":[{\"name\":\"wave\",\"frames\":7,\"fps\":24,\"first_frame\":0},{\"name\":\"bend\",\"frames\":5,"),
+            std::string::npos)
+      << info.out;
+  auto eval = run_cli("eval " + q(dir / "two.oss") + " " + q(dir / "two.glb") + " --clip all --fps 24 --cpu --json");
+  ASSERT_EQ(eval.exit_code, 0) << eval.err;
+  EXPECT_NE(eval.out.find("\"clips\":[{\"name\":\"wave\""), std::string::npos) << eval.out;
+  // One clip only does not hold the rig's frames: refused, naming the rig.
+  auto part = run_cli("eval " + q(dir / "two.oss") + " " + q(dir / "two.glb") + " --clip bend --fps 24 --cpu");
+  EXPECT_EQ(part.exit_code, 1);
+  EXPECT_NE(part.err.find("two.oss"), std::string::npos) << part.err;
+  auto exp = run_cli("export " + q(dir / "two.oss") + " --gltf " + q(dir / "back.glb"));
+  ASSERT_EQ(exp.exit_code, 0) << exp.err;
+  auto again = run_cli("encode " + q(dir / "back.glb") + " --clip all --fps 24 --bones 5 --json --quiet");
+  ASSERT_EQ(again.exit_code, 0) << again.err;
+  EXPECT_NE(again.out.find("{\"name\":\"bend\",\"frames\":5"), std::string::npos) << again.out;
+}
+
+// Several inputs, one clip each (named after them); inputs of another mesh are refused by name.
+TEST(CliClips, SeveralInputsAreClipsOfOneMesh) {
+  ScratchDir dir;
+  write_tiny_sequence(dir, "walk");
+  write_tiny_sequence(dir, "run");
+  auto enc = run_cli("encode " + q(dir / "walk") + " " + q(dir / "run") + " --bones 2 -o " + q(dir / "both.oss") + " --json --quiet");
+  ASSERT_EQ(enc.exit_code, 0) << enc.err;
+  EXPECT_NE(enc.out.find("\"frames\":6,"), std::string::npos) << enc.out;
+  EXPECT_NE(enc.out.find("{\"name\":\"walk\",\"frames\":3"), std::string::npos) << enc.out;
+  EXPECT_NE(enc.out.find("{\"name\":\"run\",\"frames\":3"), std::string::npos) << enc.out;
+  std::filesystem::create_directories(dir.path / "other");
+  for (int k = 1; k <= 2; ++k) write_text(dir / ("other/f" + std::to_string(k) + ".obj"), "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n");
+  auto bad = run_cli("encode " + q(dir / "walk") + " " + q(dir / "other") + " --bones 2 -o " + q(dir / "bad.oss"));
+  EXPECT_EQ(bad.exit_code, 1);
+  EXPECT_NE(bad.err.find("other"), std::string::npos) << bad.err;
+  EXPECT_FALSE(std::filesystem::exists(dir.path / "bad.oss"));
+}
+
+// add-clip fits only the new clip's bone motion: the mesh, skin and skeleton sections and the old
+// clip's tracks stay byte for byte, and the new clip's error is reported.
+TEST(CliClips, AddClipKeepsTheRigAndReportsTheNewClip) {
+  ScratchDir dir;
+  ASSERT_TRUE(write_gltf(dir / "two.glb", test::two_clip_rig(20, 5, 7)));
+  auto enc = run_cli("encode " + q(dir / "two.glb") + " --clip wave --fps 24 --bones 5 -o " + q(dir / "wave.oss") + " --quiet");
+  ASSERT_EQ(enc.exit_code, 0) << enc.err;
+  auto add = run_cli("add-clip " + q(dir / "wave.oss") + " " + q(dir / "two.glb") + " --clip bend --fps 24 -o " + q(dir / "both.oss") +
+                     " --json");
+  ASSERT_EQ(add.exit_code, 0) << add.err;
+  EXPECT_NE(add.out.find("{\"name\":\"wave\",\"frames\":7,\"fps\":24,\"added\":false}"), std::string::npos) << add.out;
+  const size_t at = add.out.find("{\"name\":\"bend\",\"frames\":5,\"fps\":24,\"added\":true,\"erms\":");
+  ASSERT_NE(at, std::string::npos) << add.out;
+  const double erms = std::stod(add.out.substr(add.out.find("\"erms\":", at) + 7));
+  EXPECT_LT(erms, 2.0) << "the skin is the chain's own, so it carries the new motion";
+  auto a = read_file(dir / "wave.oss"), b = read_file(dir / "both.oss");
+  ASSERT_TRUE(a && b);
+  const auto sa = test::sections_of(std::span(reinterpret_cast<const uint8_t*>(a->data()), a->size()));
+  const auto sb = test::sections_of(std::span(reinterpret_cast<const uint8_t*>(b->data()), b->size()));
+  ASSERT_EQ(sa.size(), 6u);
+  ASSERT_EQ(sb.size(), 6u);
+  for (size_t s : {1, 2, 3, 4}) EXPECT_EQ(sa[s], sb[s]) << "section " << s;
+  EXPECT_TRUE(sb[5].size() > sa[5].size() && std::equal(sa[5].begin(), sa[5].end(), sb[5].begin())) << "the old clip's tracks";
+  // A mesh of other vertices is refused, naming the input; without -o it is a usage error.
+  write_tiny_sequence(dir, "tiny");
+  auto bad = run_cli("add-clip " + q(dir / "wave.oss") + " " + q(dir / "tiny") + " -o " + q(dir / "bad.oss"));
+  EXPECT_EQ(bad.exit_code, 1);
+  EXPECT_NE(bad.err.find("tiny"), std::string::npos) << bad.err;
+  EXPECT_FALSE(std::filesystem::exists(dir.path / "bad.oss"));
+  EXPECT_EQ(run_cli("add-clip " + q(dir / "wave.oss") + " " + q(dir / "two.glb")).exit_code, 2);
 }

@@ -21,15 +21,15 @@ namespace ossify::cli {
 int run_eval(int argc, char** argv) {
   auto args = parse_or_report("eval", argc, argv);
   if (!args) return 2;
-  if (args->positional().size() != 2) {
-    std::fprintf(stderr, "ossify eval: expected OUT.oss INPUT\n");
+  if (args->positional().size() < 2) {
+    std::fprintf(stderr, "ossify eval: expected OUT.oss INPUT (or one INPUT per clip)\n");
     return 2;
   }
   if (args->has("--gpu") && args->has("--cpu")) {
     std::fprintf(stderr, "ossify eval: give --gpu or --cpu, not both\n");
     return 2;
   }
-  const std::string rig_path = args->positional()[0], input = args->positional()[1];
+  const std::string rig_path = args->positional()[0], input = args->positional()[1];  // the first input
   const int threads = int(args->integer("--threads", 0, 0, 256));
   runtime::GpuContextOptions gpu_options;
   gpu_options.platform = args->get("--egl-platform").empty() ? "auto" : args->get("--egl-platform");
@@ -41,7 +41,11 @@ int run_eval(int argc, char** argv) {
   auto rig = load_rig(bytes);
   if (!rig) return fail("eval", rig_path + ": " + rig.message());
   ProgressBar bar(args->has("--quiet"));
-  auto anim = load_mesh_animation(input, load_options(*args), [&](std::string_view s, double f) { return bar.update(s, f); });
+  // One input per clip, matched by order (or a glTF's --clip list): all of them together must
+  // hold the rig's frames.
+  const std::vector<std::string> inputs(args->positional().begin() + 1, args->positional().end());
+  auto anim = load_clips(inputs, load_options(*args), args->get_all("--clip"),
+                         [&](std::string_view s, double f) { return bar.update(s, f); });
   bar.finish();
   if (!anim) return fail("eval", anim.message());
   const double load_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
@@ -55,7 +59,10 @@ int run_eval(int argc, char** argv) {
   const size_t V = rig->vertex_count(), J = rig->bone_count(), F = rig->frame_count();
   std::vector<uint16_t> unorm(4 * V);
   runtime::weights_to_unorm16(rig->skin_weights, unorm);
-  runtime::Player player(*rig);
+  const std::vector<Clip> clips = rig->clip_list();
+  if (!anim->clips.empty() && anim->clips.size() != clips.size())
+    return fail("eval", rig_path + " has " + std::to_string(clips.size()) + " clips but the input has " +
+                            std::to_string(anim->clips.size()));
   std::vector<runtime::Matrix3x4> palette(J);
   std::vector<float> out(3 * V);
 
@@ -92,19 +99,24 @@ int run_eval(int argc, char** argv) {
   }
 
   ErrorAccumulator acc(V, bounding_box_diagonal(rig->rest_positions));
+  std::vector<ErrorAccumulator> clip_acc(clips.size(), ErrorAccumulator(V, bounding_box_diagonal(rig->rest_positions)));
   double skin_s = 0;
-  for (size_t k = 0; k < F; ++k) {
-    auto ts = std::chrono::steady_clock::now();
-    player.sample(double(k) / double(rig->fps), runtime::PlaybackMode::kClamp, palette);
-    if (skinner) {
-      if (Status st = skinner->skin(palette, out); !st) return fail("eval", st.message());
-    } else {
-      runtime::FastSkinningJob job{palette, rig->rest_positions, rig->skin_bones, unorm, out, scratch, &pool};
-      job.partition = &partition;
-      if (!job.Run()) return fail("eval", rig_path + ": the skin does not fit the skinning job");
+  for (size_t c = 0; c < clips.size(); ++c) {
+    runtime::Player player(*rig, c);
+    for (size_t k = clips[c].first_frame; k < clips[c].first_frame + clips[c].frame_count; ++k) {
+      auto ts = std::chrono::steady_clock::now();
+      player.sample(double(k - clips[c].first_frame) / double(clips[c].fps), runtime::PlaybackMode::kClamp, palette);
+      if (skinner) {
+        if (Status st = skinner->skin(palette, out); !st) return fail("eval", st.message());
+      } else {
+        runtime::FastSkinningJob job{palette, rig->rest_positions, rig->skin_bones, unorm, out, scratch, &pool};
+        job.partition = &partition;
+        if (!job.Run()) return fail("eval", rig_path + ": the skin does not fit the skinning job");
+      }
+      skin_s += std::chrono::duration<double>(std::chrono::steady_clock::now() - ts).count();
+      acc.add_frame(anim->frame(k), out);
+      clip_acc[c].add_frame(anim->frame(k), out);
     }
-    skin_s += std::chrono::duration<double>(std::chrono::steady_clock::now() - ts).count();
-    acc.add_frame(anim->frame(k), out);
   }
   const ErrorMetrics m = acc.result();
   const SizeMetrics size = size_metrics(bytes.size(), F, V, anim->triangle_count());
@@ -136,6 +148,13 @@ int run_eval(int argc, char** argv) {
         .field("entropy_stage_bytes", baseline->entropy_stage_bytes)
         .field("entropy_stage_ratio", baseline->entropy_stage_ratio)
         .end_object();
+    j.key("clips").begin_array();
+    for (size_t c = 0; c < clips.size(); ++c) {
+      const ErrorMetrics e = clip_acc[c].result();
+      j.begin_object().field("name", clips[c].name).field("frames", clips[c].frame_count).field("fps", double(clips[c].fps));
+      j.field("erms", e.erms).field("kg", e.kg).field("max_err", e.max_err).end_object();
+    }
+    j.end_array();
     j.key("time_s").begin_object().field("load", load_s).field("skin", skin_s).field("per_frame", skin_s / double(F)).end_object();
     j.end_object();
     std::printf("%s\n", j.str().c_str());
@@ -147,6 +166,12 @@ int run_eval(int argc, char** argv) {
                 size.file_bytes, size.ratio, size.bpvf, baseline->bytes, baseline->ratio, baseline->erms,
                 double(baseline->bytes) / double(size.file_bytes), baseline->entropy_stage_bytes, baseline->entropy_stage_ratio,
                 double(baseline->entropy_stage_bytes) / double(size.file_bytes));
+    if (clips.size() > 1)
+      for (size_t c = 0; c < clips.size(); ++c) {
+        const ErrorMetrics e = clip_acc[c].result();
+        std::printf("  clip %s: %zu frames, erms %.4f, max_err %.6g\n", clips[c].name.c_str(), clips[c].frame_count, e.erms,
+                    e.max_err);
+      }
   }
   return 0;
 }

@@ -59,8 +59,12 @@ int info_rig(const std::string& path, bool json) {
           .field("rotation_bits", info->rotation_bits)
           .field("translation_step", double(info->translation_step))
           .field("weight_bits", info->weight_bits)
-          .field("track_layout", info->tracks_frame_major ? "frame-major" : "track-major");
+          .field("track_layout", info->version >= 7 ? "per clip" : info->tracks_frame_major ? "frame-major" : "track-major");
     j.end_object();
+    j.key("clips").begin_array();
+    for (const Clip& c : info->clips)
+      j.begin_object().field("name", c.name).field("frames", c.frame_count).field("fps", double(c.fps)).field("first_frame", c.first_frame).end_object();
+    j.end_array();
     j.field("source_name", info->source_name)
         .field("encoder_settings", info->encoder_settings)
         .field("load_s", load_s)
@@ -72,6 +76,9 @@ int info_rig(const std::string& path, bool json) {
                 path.c_str(), info->version, info->file_bytes, info->bones, root, info->frames, double(info->fps),
                 info->vertices, info->triangles);
     for (auto& s : info->sections) std::printf("  %s %10u bytes\n", s.tag.c_str(), s.bytes);
+    std::printf("  %zu clip%s:", info->clips.size(), info->clips.size() == 1 ? "" : "s");
+    for (const Clip& c : info->clips) std::printf(" %s (%zu frames at %g fps)", c.name.c_str(), c.frame_count, double(c.fps));
+    std::printf("\n");
     if (info->lossless)
       std::printf("  lossless (float32)\n");
     else

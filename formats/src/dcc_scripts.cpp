@@ -115,6 +115,17 @@ std::string rig_json(const Rig& rig) {
         for (int c = 0; c < 4; ++c) q[c] = -q[c];
     }
   }
+  // The clips: name, first frame and frame count in the tracks, fps.
+  s += "],\"clips\":[";
+  const std::vector<Clip> clips = rig.clip_list();
+  for (size_t c = 0; c < clips.size(); ++c) {
+    if (c) s += ',';
+    s += "{\"name\":";
+    string_literal(s, clips[c].name.empty() ? "clip " + std::to_string(c) : clips[c].name);
+    s += ",\"first\":" + std::to_string(clips[c].first_frame) + ",\"frames\":" + std::to_string(clips[c].frame_count) + ",\"fps\":";
+    num(s, clips[c].fps);
+    s += '}';
+  }
   s += "],\"tracks\":{\"rotation\":";
   array(s, l_rot);
   s += ",\"translation\":";
@@ -176,22 +187,33 @@ def build(data=DATA):
     cmds.setAttr(skin + ".normalizeWeights", 1)
     influence_count = len(joints)
 
-    # Keys: every joint at every frame, local translation and rotation (rotate order xyz).
+    # Keys: every joint at every frame, local translation and rotation (rotate order xyz). Each
+    # clip on its own time range, one frame apart from the previous clip's, so that no key
+    # interpolates into another clip; the ranges and names are kept on the root joint
+    # (attribute ossifyClips: JSON [[name, start, end], ...]).
     rotation, translation = data["tracks"]["rotation"], data["tracks"]["translation"]
-    frames = data["frames"]
-    for k in range(frames):
-        for j, joint in enumerate(joints):
-            o = (k * influence_count + j)
-            t = translation[3 * o:3 * o + 3]
-            x, y, z, w = rotation[4 * o:4 * o + 4]
-            e = om.MQuaternion(x, y, z, w).asEulerRotation()
-            for axis, value in zip("XYZ", t):
-                cmds.setKeyframe(joint, attribute="translate" + axis, time=k + 1, value=value)
-            for axis, value in zip("XYZ", (e.x, e.y, e.z)):
-                cmds.setKeyframe(joint, attribute="rotate" + axis, time=k + 1, value=om.MAngle(value).asDegrees())
+    ranges = []
+    start = 1
+    for clip in data["clips"]:
+        for k in range(clip["frames"]):
+            o0 = (clip["first"] + k) * influence_count
+            for j, joint in enumerate(joints):
+                o = o0 + j
+                t = translation[3 * o:3 * o + 3]
+                x, y, z, w = rotation[4 * o:4 * o + 4]
+                e = om.MQuaternion(x, y, z, w).asEulerRotation()
+                for axis, value in zip("XYZ", t):
+                    cmds.setKeyframe(joint, attribute="translate" + axis, time=start + k, value=value)
+                for axis, value in zip("XYZ", (e.x, e.y, e.z)):
+                    cmds.setKeyframe(joint, attribute="rotate" + axis, time=start + k, value=om.MAngle(value).asDegrees())
+        ranges.append([clip["name"], start, start + clip["frames"] - 1])
+        start += clip["frames"] + 1
     cmds.filterCurve([j + ".rotate" + a for j in joints for a in "XYZ"], filter="euler")
     cmds.keyTangent(joints, inTangentType="linear", outTangentType="linear")
-    cmds.playbackOptions(minTime=1, maxTime=frames, animationStartTime=1, animationEndTime=frames)
+    root = joints[[i for i, p in enumerate(data["joints"]["parents"]) if p < 0][0]]
+    cmds.addAttr(root, longName="ossifyClips", dataType="string")
+    cmds.setAttr(root + ".ossifyClips", json.dumps(ranges), type="string")
+    cmds.playbackOptions(minTime=ranges[0][1], maxTime=ranges[0][2], animationStartTime=1, animationEndTime=ranges[-1][2])
     return mesh_name, joints, skin
 
 
@@ -256,32 +278,41 @@ def build(data=DATA):
     modifier.object = rig
     modifier.use_vertex_groups = True
 
-    # Keys: pose = rest offset⁻¹ · local transform, for every joint at every frame.
+    # Keys: pose = rest offset⁻¹ · local transform, for every joint at every frame; one action per
+    # clip, named after it (each kept with a fake user), the first clip's active.
     rotation, translation = data["tracks"]["rotation"], data["tracks"]["translation"]
-    frames, count = data["frames"], len(names)
-    fps = float(data["fps"])
+    count = len(names)
+    clips = data["clips"]
+    fps = float(clips[0]["fps"])
     scene.render.fps = max(1, round(fps))
     scene.render.fps_base = scene.render.fps / fps
-    scene.frame_start, scene.frame_end = 1, frames
-    for j, bone_name in enumerate(bone_names):
-        pb = rig.pose.bones[bone_name]
-        pb.rotation_mode = "QUATERNION"
-        p = parents[j]
-        offset = Vector([rest[3 * j + c] - (rest[3 * p + c] if p >= 0 else 0.0) for c in range(3)])
-        for k in range(frames):
-            o = k * count + j
-            x, y, z, w = rotation[4 * o:4 * o + 4]
-            q = Quaternion((w, x, y, z))
-            # Blender: pose = parent_pose · (parent_rest⁻¹ · rest) · basis, and here
-            # parent_rest⁻¹ · rest = translate(offset); so basis = translate(t − offset) · R(q).
-            pb.location = Vector(translation[3 * o:3 * o + 3]) - offset
-            pb.rotation_quaternion = q
-            pb.keyframe_insert("location", frame=k + 1)
-            pb.keyframe_insert("rotation_quaternion", frame=k + 1)
-    if rig.animation_data and rig.animation_data.action:
-        for fc in rig.animation_data.action.fcurves:
+    scene.frame_start, scene.frame_end = 1, clips[0]["frames"]
+    rig.animation_data_create()
+    actions = []
+    for clip in clips:
+        action = bpy.data.actions.new(clip["name"])
+        action.use_fake_user = True
+        rig.animation_data.action = action
+        for j, bone_name in enumerate(bone_names):
+            pb = rig.pose.bones[bone_name]
+            pb.rotation_mode = "QUATERNION"
+            p = parents[j]
+            offset = Vector([rest[3 * j + c] - (rest[3 * p + c] if p >= 0 else 0.0) for c in range(3)])
+            for k in range(clip["frames"]):
+                o = (clip["first"] + k) * count + j
+                x, y, z, w = rotation[4 * o:4 * o + 4]
+                q = Quaternion((w, x, y, z))
+                # Blender: pose = parent_pose · (parent_rest⁻¹ · rest) · basis, and here
+                # parent_rest⁻¹ · rest = translate(offset); so basis = translate(t − offset) · R(q).
+                pb.location = Vector(translation[3 * o:3 * o + 3]) - offset
+                pb.rotation_quaternion = q
+                pb.keyframe_insert("location", frame=k + 1)
+                pb.keyframe_insert("rotation_quaternion", frame=k + 1)
+        for fc in action.fcurves:
             for kp in fc.keyframe_points:
                 kp.interpolation = "LINEAR"
+        actions.append(action)
+    rig.animation_data.action = actions[0]
     scene.frame_set(1)
     return obj, rig
 

@@ -166,47 +166,53 @@ Result<std::vector<uint8_t>> export_gltf(const Rig& rig, bool binary) {
     }
   m.skins.push_back(skin);
 
-  // The animation: local tracks, one hemisphere per joint's rotation sequence.
-  std::vector<float> times(F);
-  for (size_t k = 0; k < F; ++k) times[k] = float(double(k) / double(rig.fps));
-  const int time_acc = add_accessor(m, add_view(m, times.data(), 4 * F, 0), TINYGLTF_COMPONENT_TYPE_FLOAT,
-                                    TINYGLTF_TYPE_SCALAR, F, false, {double(times.front())}, {double(times.back())});
+  // One animation per clip: local tracks, one hemisphere per joint's rotation sequence, each clip
+  // from time 0 at its own fps.
   std::vector<float> l_rot(4 * F * J), l_trans(3 * F * J);
   for (size_t k = 0; k < F; ++k)
     global_to_local<float>(rig.parents, rig.joints, std::span(&rig.rotations[4 * k * J], 4 * J),
                            std::span(&rig.translations[3 * k * J], 3 * J), std::span(&l_rot[4 * k * J], 4 * J),
                            std::span(&l_trans[3 * k * J], 3 * J));
-  tinygltf::Animation anim;
-  anim.name = "ossify";
-  for (size_t j = 0; j < J; ++j) {
-    std::vector<float> r(4 * F), t(3 * F);
-    for (size_t k = 0; k < F; ++k) {
-      float* q = &r[4 * k];
-      const float* src = &l_rot[4 * (k * J + j)];
-      float n = 0;
-      for (int c = 0; c < 4; ++c) q[c] = src[c], n += q[c] * q[c];
-      n = std::sqrt(n);
-      for (int c = 0; c < 4; ++c) q[c] /= n;
-      if (k > 0 && q[0] * q[-4] + q[1] * q[-3] + q[2] * q[-2] + q[3] * q[-1] < 0)
-        for (int c = 0; c < 4; ++c) q[c] = -q[c];
-      std::copy_n(&l_trans[3 * (k * J + j)], 3, &t[3 * k]);
+  const std::vector<Clip> clips = rig.clip_list();
+  for (size_t c = 0; c < clips.size(); ++c) {
+    const size_t k0 = clips[c].first_frame, n = clips[c].frame_count;
+    std::vector<float> times(n);
+    for (size_t k = 0; k < n; ++k) times[k] = float(double(k) / double(clips[c].fps));
+    const int time_acc = add_accessor(m, add_view(m, times.data(), 4 * n, 0), TINYGLTF_COMPONENT_TYPE_FLOAT,
+                                      TINYGLTF_TYPE_SCALAR, n, false, {double(times.front())}, {double(times.back())});
+    tinygltf::Animation anim;
+    // The clip's name; a one-clip rig without a clip table keeps the name earlier exports used.
+    anim.name = rig.clips.empty() ? "ossify" : clips[c].name.empty() ? "clip " + std::to_string(c) : valid_utf8(clips[c].name);
+    for (size_t j = 0; j < J; ++j) {
+      std::vector<float> r(4 * n), t(3 * n);
+      for (size_t k = 0; k < n; ++k) {
+        float* q = &r[4 * k];
+        const float* src = &l_rot[4 * ((k0 + k) * J + j)];
+        float norm = 0;
+        for (int x = 0; x < 4; ++x) q[x] = src[x], norm += q[x] * q[x];
+        norm = std::sqrt(norm);
+        for (int x = 0; x < 4; ++x) q[x] /= norm;
+        if (k > 0 && q[0] * q[-4] + q[1] * q[-3] + q[2] * q[-2] + q[3] * q[-1] < 0)
+          for (int x = 0; x < 4; ++x) q[x] = -q[x];
+        std::copy_n(&l_trans[3 * ((k0 + k) * J + j)], 3, &t[3 * k]);
+      }
+      const int ra = add_accessor(m, add_view(m, r.data(), 4 * r.size(), 0), TINYGLTF_COMPONENT_TYPE_FLOAT, TINYGLTF_TYPE_VEC4, n);
+      const int ta = add_accessor(m, add_view(m, t.data(), 4 * t.size(), 0), TINYGLTF_COMPONENT_TYPE_FLOAT, TINYGLTF_TYPE_VEC3, n);
+      for (auto [acc, path] : {std::pair{ta, "translation"}, {ra, "rotation"}}) {
+        tinygltf::AnimationSampler s;
+        s.input = time_acc;
+        s.output = acc;
+        s.interpolation = "LINEAR";
+        anim.samplers.push_back(s);
+        tinygltf::AnimationChannel ch;
+        ch.sampler = int(anim.samplers.size() - 1);
+        ch.target_node = int(1 + j);
+        ch.target_path = path;
+        anim.channels.push_back(ch);
+      }
     }
-    const int ra = add_accessor(m, add_view(m, r.data(), 4 * r.size(), 0), TINYGLTF_COMPONENT_TYPE_FLOAT, TINYGLTF_TYPE_VEC4, F);
-    const int ta = add_accessor(m, add_view(m, t.data(), 4 * t.size(), 0), TINYGLTF_COMPONENT_TYPE_FLOAT, TINYGLTF_TYPE_VEC3, F);
-    for (auto [acc, path] : {std::pair{ta, "translation"}, {ra, "rotation"}}) {
-      tinygltf::AnimationSampler s;
-      s.input = time_acc;
-      s.output = acc;
-      s.interpolation = "LINEAR";
-      anim.samplers.push_back(s);
-      tinygltf::AnimationChannel ch;
-      ch.sampler = int(anim.samplers.size() - 1);
-      ch.target_node = int(1 + j);
-      ch.target_path = path;
-      anim.channels.push_back(ch);
-    }
+    m.animations.push_back(anim);
   }
-  m.animations.push_back(anim);
   m.buffers[0].data.resize((m.buffers[0].data.size() + 3) / 4 * 4, 0);
 
   std::ostringstream os;

@@ -1902,8 +1902,12 @@ Result<std::vector<uint8_t>> add_clips_to_rig_file(std::span<const uint8_t> file
   if (Status st = decode_skeleton(parsed->sections[kSkel], m, added); !st) return Error{st.message()};
   added.rotations.assign(rotations.begin(), rotations.end());
   added.translations.assign(translations.begin(), translations.end());
-  for (size_t n = 0; n < frames * J; ++n) normalize4(&added.rotations[4 * n]);
   if (!finite_all(added.rotations) || !finite_all(added.translations)) return Error{"a new track is not finite"};
+  for (size_t n = 0; n < frames * J; ++n) {
+    const float* q = &added.rotations[4 * n];
+    if (std::fabs(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3] - 1.0f) > 1e-3f)
+      return Error{"a new rotation is not a unit quaternion"};
+  }
   StreamSink sink;
   Writer trak;
   trak.raw(parsed->sections[kTrak].data(), parsed->sections[kTrak].size());

@@ -17,7 +17,16 @@ rm -rf "$work" && mkdir -p "$work"
 "$cli" encode "$src/samples/data/CesiumMan.glb" --bones 19 --refine 10 -o "$work/cesium.oss" --quiet
 "$cli" export "$work/cesium.oss" --gltf "$work/cesium.glb"
 "$cli" export "$work/cesium.oss" --gltf "$work/cesium.gltf"
-files=("$work/cesium.glb" "$work/cesium.gltf")
+# A character of two clips (the one animation given twice): two named glTF animations.
+"$cli" encode "$src/samples/data/CesiumMan.glb" "$src/samples/data/CesiumMan.glb" --bones 19 --refine 5 -o "$work/two.oss" --quiet
+"$cli" export "$work/two.oss" --gltf "$work/two.glb"
+files=("$work/cesium.glb" "$work/cesium.gltf" "$work/two.glb")
+fox="${OSSIFY_DATA_DIR:-$src/../shared/data}/gltf-Fox/Fox.glb"
+if [ -f "$fox" ]; then
+  "$cli" encode "$fox" --weld --clip all --bones 24 --refine 5 -o "$work/fox.oss" --quiet
+  "$cli" export "$work/fox.oss" --gltf "$work/fox.glb"
+  files+=("$work/fox.glb")
+fi
 if [ -d "$data/horse-gallop" ]; then
   "$cli" encode "$data/horse-gallop" --bones 30 --refine 5 -o "$work/horse.oss" --quiet
   "$cli" export "$work/horse.oss" --gltf "$work/horse.glb"
