@@ -141,6 +141,30 @@ TEST(SkeletonData, FoxEveryClip) {
   }
 }
 
+// All three Fox clips as one character: a skeleton fitted on every clip's motion sees every joint
+// move, so it recovers at least as many true edges as the best single clip, with a joint error no
+// higher than the single clips' (each single clip encoded here beside it).
+TEST(SkeletonData, FoxAllClipsTogetherRecoverTheSkeletonBest) {
+  OSSIFY_REQUIRE_DATA(path, "gltf-Fox/Fox.glb", false);
+  LoadOptions lo;
+  lo.weld = true;
+  auto all = load_clips({path}, lo, {"all"});
+  ASSERT_TRUE(all) << all.message();
+  ASSERT_EQ(all->clips.size(), 3u);
+  const auto truth = encoder::true_skeleton_from_reference(all->reference);
+  const SkeletonComparison together = encode_and_compare(*all, truth, 24, "Fox, all three clips");
+  double best_edges = 0, best_error = 1e9;
+  for (const char* clip : {"0", "1", "2"}) {
+    auto a = load_fox_clip(path, clip);
+    ASSERT_TRUE(a) << a.message();
+    const SkeletonComparison c = encode_and_compare(*a, truth, 24, (std::string("Fox clip ") + clip).c_str());
+    best_edges = std::max(best_edges, c.edge_recovery);
+    best_error = std::min(best_error, c.mean_joint_error);
+  }
+  EXPECT_GE(together.edge_recovery, best_edges);
+  EXPECT_LE(together.mean_joint_error, best_error);
+}
+
 // The Fox's Survey at 20 bones leaves two bones that no vertex carries after the refinement (and
 // more that carry less than a vertex's weight). They are restarted on the worst-fitted parts (a
 // restart can starve another bone, which the next round restarts: 4 rounds, all kept, measured),
