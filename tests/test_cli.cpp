@@ -464,6 +464,14 @@ TEST(CliClips, EncodeClipAllInfoEvalAndExport) {
   auto part = run_cli("eval " + q(dir / "two.oss") + " " + q(dir / "two.glb") + " --clip bend --fps 24 --cpu");
   EXPECT_EQ(part.exit_code, 1);
   EXPECT_NE(part.err.find("two.oss"), std::string::npos) << part.err;
+  // render --clip: frames count from the clip's start; an unknown clip or a frame past its end is
+  // refused before anything is drawn.
+  auto no_clip = run_cli("render " + q(dir / "two.oss") + " --clip run --frame 0 -o " + q(dir / "x.png"));
+  EXPECT_EQ(no_clip.exit_code, 1);
+  EXPECT_NE(no_clip.err.find("no clip run"), std::string::npos) << no_clip.err;
+  auto past = run_cli("render " + q(dir / "two.oss") + " --clip bend --frame 5 -o " + q(dir / "x.png"));
+  EXPECT_EQ(past.exit_code, 1);
+  EXPECT_NE(past.err.find("clip bend has 5 frames"), std::string::npos) << past.err;
   auto exp = run_cli("export " + q(dir / "two.oss") + " --gltf " + q(dir / "back.glb"));
   ASSERT_EQ(exp.exit_code, 0) << exp.err;
   auto again = run_cli("encode " + q(dir / "back.glb") + " --clip all --fps 24 --bones 5 --json --quiet");

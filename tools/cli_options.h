@@ -109,7 +109,7 @@ inline const std::vector<CommandSpec>& command_specs() {
        })},
       {"render", "OUT.oss --frame K -o X.png", "draw one frame of a rig on the GPU, coloured by bone or by error",
        with_output_flags(with_input({
-           {"--frame", "K", "the frame to draw, from 0"},
+           {"--frame", "K", "the frame to draw, from 0 (of the --clip, which also picks a glTF --input's animation)"},
            {"-o", "X.png", "the image to write"},
            {"--size", "WxH", "image size, 16..8192 each (default 800x600)"},
            {"--color-by", "bone|error", "colour each vertex by its heaviest bone (default) or by its error against --input"},

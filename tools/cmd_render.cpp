@@ -1,4 +1,4 @@
-// ossify render OUT.oss --frame K -o X.png [--size WxH] [--color-by bone|error] [--input INPUT]
+// ossify render OUT.oss --frame K -o X.png [--clip NAME|INDEX] [--size WxH] [--color-by bone|error] [--input INPUT]
 //               [--side-by-side] [--no-skeleton] [--egl-platform P]
 // Offscreen GL picture of the skinned rig at frame K, coloured by dominant bone or by the per-vertex
 // error against INPUT, with the skeleton on top and optionally the input frame beside it.
@@ -74,15 +74,22 @@ int run_render(int argc, char** argv) {
   }
   auto rig = read_rig_file(rig_path);
   if (!rig) return fail("render", rig.message());
+  // --clip picks the rig's clip (and, for a glTF --input, the animation baked beside it); --frame
+  // counts from that clip's first frame.
+  const std::vector<Clip> clips = rig->clip_list();
+  const int clip_index = args->has("--clip") ? find_clip(clips, args->get("--clip")) : 0;
+  if (clip_index < 0) return fail("render", rig_path + " has no clip " + args->get("--clip"));
+  const Clip& clip = clips[size_t(clip_index)];
   const long frame = args->integer("--frame", 0, 0, 1 << 30);
-  if (size_t(frame) >= rig->frame_count())
-    return fail("render", rig_path + " has " + std::to_string(rig->frame_count()) + " frames; --frame " + std::to_string(frame) +
-                              " is past the end");
+  if (size_t(frame) >= clip.frame_count)
+    return fail("render", rig_path + ": clip " + clip.name + " has " + std::to_string(clip.frame_count) + " frames; --frame " +
+                              std::to_string(frame) + " is past the end");
+  const size_t global = clip.first_frame + size_t(frame);  // in the rig's tracks
   std::optional<MeshAnimation> input;
   if (args->has("--input")) {
     auto a = load_mesh_animation(args->get("--input"), load_options(*args));
     if (!a) return fail("render", a.message());
-    if (a->vertex_count() != rig->vertex_count() || a->frame_count() != rig->frame_count())
+    if (a->vertex_count() != rig->vertex_count() || a->frame_count() != clip.frame_count)
       return fail("render", args->get("--input") + " does not match " + rig_path + " (vertices or frames differ)");
     input = std::move(*a);
   }
@@ -101,7 +108,7 @@ int run_render(int argc, char** argv) {
 
   // Colours.
   std::vector<float> skinned(3 * V), colors(3 * V);
-  reconstruct_frame(*rig, size_t(frame), skinned);
+  reconstruct_frame(*rig, global, skinned);
   const double diag = bounding_box_diagonal(rig->rest_positions);
   double error_scale = 0, max_error = 0;
   for (size_t i = 0; i < V; ++i) {
@@ -133,17 +140,17 @@ int run_render(int argc, char** argv) {
   float vp[16];
   runtime::fit_camera(framed, float(left.width) / float(left.height), vp);
 
-  runtime::Player player(*rig);
+  runtime::Player player(*rig, size_t(clip_index));
   std::vector<runtime::Matrix3x4> palette(J);
-  player.sample(double(frame) / double(rig->fps), runtime::PlaybackMode::kClamp, palette);
+  player.sample(double(frame) / double(clip.fps), runtime::PlaybackMode::kClamp, palette);
   if (Status st = renderer->clear(0.12f, 0.12f, 0.14f); !st) return fail("render", st.message());
   if (Status st = renderer->draw_skinned(palette, vp, left); !st) return fail("render", st.message());
   if (!args->has("--no-skeleton")) {
     std::vector<float> joints(3 * J);
     for (size_t j = 0; j < J; ++j) {
-      const float* q = &rig->rotations[4 * (size_t(frame) * J + j)];
+      const float* q = &rig->rotations[4 * (global * J + j)];
       quat_rotate(QuatT<float>{q[0], q[1], q[2], q[3]}, &rig->joints[3 * j], &joints[3 * j]);
-      for (int c = 0; c < 3; ++c) joints[3 * j + size_t(c)] += rig->translations[3 * (size_t(frame) * J + j) + size_t(c)];
+      for (int c = 0; c < 3; ++c) joints[3 * j + size_t(c)] += rig->translations[3 * (global * J + j) + size_t(c)];
     }
     if (Status st = renderer->draw_skeleton(joints, rig->parents, vp, left); !st) return fail("render", st.message());
   }
@@ -165,6 +172,7 @@ int run_render(int argc, char** argv) {
         .field("rig", rig_path)
         .field("output", output)
         .field("frame", size_t(frame))
+        .field("clip", clip.name)
         .field("width", width)
         .field("height", height)
         .field("color_by", color_by)
