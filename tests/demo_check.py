@@ -32,8 +32,14 @@ def png_pixels(path):
     return width, height, zlib.decompress(idat)
 
 
+fox = json.loads(subprocess.check_output([ossify, "info", os.path.join(out, "fox.oss"), "--json"]))
+if [c["name"] for c in fox["clips"]] != ["Survey", "Walk", "Run"]:
+    failures.append("fox.oss: clips %s" % [c["name"] for c in fox["clips"]])
+
+fades = []
 for name, size in [("frame_0.png", (640, 480)), ("frame_20.png", (640, 480)), ("frame_40.png", (640, 480)),
-                   ("error_20.png", (960, 480)), ("bones_20.png", (960, 480))]:
+                   ("error_20.png", (960, 480)), ("bones_20.png", (960, 480)), ("fox_fade_0.png", (480, 320)),
+                   ("fox_fade_50.png", (480, 320)), ("fox_fade_100.png", (480, 320))]:
     w, h, raw = png_pixels(os.path.join(out, name))
     if (w, h) != size:
         failures.append("%s is %dx%d, expected %dx%d" % (name, w, h, size[0], size[1]))
@@ -46,6 +52,11 @@ for name, size in [("frame_0.png", (640, 480)), ("frame_20.png", (640, 480)), ("
             colours.add(row[x:x + 3])
     if len(colours) < 20:
         failures.append("%s looks blank (%d colours)" % (name, len(colours)))
+    if name.startswith("fox_fade"):
+        fades.append(raw)
+# The crossfade moves: its three points are three different pictures.
+if len(fades) == 3 and (fades[0] == fades[1] or fades[1] == fades[2]):
+    failures.append("the crossfade's frames are identical")
 
 if node_modules and os.path.isdir(os.path.join(node_modules, "gltf-validator")):
     env = dict(os.environ, NODE_PATH=node_modules)

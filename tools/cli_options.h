@@ -115,6 +115,8 @@ inline const std::vector<CommandSpec>& command_specs() {
            {"--color-by", "bone|error", "colour each vertex by its heaviest bone (default) or by its error against --input"},
            {"--input", "INPUT", "the animation the rig was encoded from, for --color-by error and --side-by-side"},
            {"--side-by-side", nullptr, "draw the input's frame beside the rig's"},
+           {"--blend", "NAME|INDEX", "crossfade from --clip to this clip, --weight of the way (both sampled at the frame's time)"},
+           {"--weight", "W", "how far the --blend crossfade has gone, 0..1 (default 0.5)"},
            {"--no-skeleton", nullptr, "leave out the joints and bones"},
            {"--egl-platform", "auto|device|surfaceless", "the EGL platform to open (default auto)"},
        }))},

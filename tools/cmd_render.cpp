@@ -15,6 +15,7 @@
 #include "ossify/formats/rig_file.h"
 #include "ossify/formats/rig_pose.h"
 #include "ossify/formats/rig_reconstruction.h"
+#include "ossify/runtime/animation_jobs.h"
 #include "ossify/runtime/fast_skinning_job.h"
 #include "ossify/runtime/gpu_renderer.h"
 #include "ossify/runtime/player.h"
@@ -85,6 +86,16 @@ int run_render(int argc, char** argv) {
     return fail("render", rig_path + ": clip " + clip.name + " has " + std::to_string(clip.frame_count) + " frames; --frame " +
                               std::to_string(frame) + " is past the end");
   const size_t global = clip.first_frame + size_t(frame);  // in the rig's tracks
+  // --blend CLIP --weight W: the pose that crossfades from --clip to CLIP, W of the way, both
+  // sampled (looping) at this frame's time (the runtime's sampling and blending jobs).
+  const bool blend = args->has("--blend");
+  const int blend_index = blend ? find_clip(clips, args->get("--blend")) : -1;
+  if (blend && blend_index < 0) return fail("render", rig_path + " has no clip " + args->get("--blend"));
+  const double weight = args->number("--weight", 0.5, 0.0, 1.0);
+  if (blend && args->has("--input")) {
+    std::fprintf(stderr, "ossify render: --blend draws a pose no input holds; leave out --input\n");
+    return 2;
+  }
   std::optional<MeshAnimation> input;
   if (args->has("--input")) {
     auto a = load_mesh_animation(args->get("--input"), load_options(*args));
@@ -106,9 +117,29 @@ int run_render(int argc, char** argv) {
   auto renderer = runtime::GpuRenderer::create(*skinner, rig->triangles, width, height);
   if (!renderer) return fail("render", renderer.message());
 
-  // Colours.
+  // The pose: the palette and each bone's model transform.
+  std::vector<runtime::Matrix3x4> palette(J);
+  std::vector<float> model_rot(4 * J), model_trans(3 * J);
   std::vector<float> skinned(3 * V), colors(3 * V);
-  reconstruct_frame(*rig, global, skinned);
+  if (blend) {
+    const runtime::ClipLibrary library(*rig);
+    std::vector<float> ra(4 * J), ta(3 * J), rb(4 * J), tb(3 * J), rl(4 * J), tl(3 * J);
+    const double t = double(frame) / double(clip.fps);
+    runtime::SamplingJob{&library.clip(size_t(clip_index)), t, runtime::PlaybackMode::kLoop, ra, ta}.Run();
+    runtime::SamplingJob{&library.clip(size_t(blend_index)), t, runtime::PlaybackMode::kLoop, rb, tb}.Run();
+    const runtime::BlendLayer layers[] = {{ra, ta, float(1 - weight)}, {rb, tb, float(weight)}};
+    runtime::BlendingJob{layers, rl, tl}.Run();
+    runtime::LocalToModelJob{rig->parents, rig->joints, rl, tl, model_rot, model_trans, palette}.Run();
+    runtime::SkinningJob{palette, rig->rest_positions, rig->skin_bones, rig->skin_weights, skinned}.Run();
+  } else {
+    runtime::Player player(*rig, size_t(clip_index));
+    player.sample(double(frame) / double(clip.fps), runtime::PlaybackMode::kClamp, palette);
+    std::copy_n(&rig->rotations[4 * global * J], 4 * J, model_rot.begin());
+    std::copy_n(&rig->translations[3 * global * J], 3 * J, model_trans.begin());
+    reconstruct_frame(*rig, global, skinned);
+  }
+
+  // Colours.
   const double diag = bounding_box_diagonal(rig->rest_positions);
   double error_scale = 0, max_error = 0;
   for (size_t i = 0; i < V; ++i) {
@@ -140,17 +171,14 @@ int run_render(int argc, char** argv) {
   float vp[16];
   runtime::fit_camera(framed, float(left.width) / float(left.height), vp);
 
-  runtime::Player player(*rig, size_t(clip_index));
-  std::vector<runtime::Matrix3x4> palette(J);
-  player.sample(double(frame) / double(clip.fps), runtime::PlaybackMode::kClamp, palette);
   if (Status st = renderer->clear(0.12f, 0.12f, 0.14f); !st) return fail("render", st.message());
   if (Status st = renderer->draw_skinned(palette, vp, left); !st) return fail("render", st.message());
   if (!args->has("--no-skeleton")) {
     std::vector<float> joints(3 * J);
     for (size_t j = 0; j < J; ++j) {
-      const float* q = &rig->rotations[4 * (global * J + j)];
+      const float* q = &model_rot[4 * j];
       quat_rotate(QuatT<float>{q[0], q[1], q[2], q[3]}, &rig->joints[3 * j], &joints[3 * j]);
-      for (int c = 0; c < 3; ++c) joints[3 * j + size_t(c)] += rig->translations[3 * (global * J + j) + size_t(c)];
+      for (int c = 0; c < 3; ++c) joints[3 * j + size_t(c)] += model_trans[3 * j + size_t(c)];
     }
     if (Status st = renderer->draw_skeleton(joints, rig->parents, vp, left); !st) return fail("render", st.message());
   }
@@ -172,7 +200,9 @@ int run_render(int argc, char** argv) {
         .field("rig", rig_path)
         .field("output", output)
         .field("frame", size_t(frame))
-        .field("clip", clip.name)
+        .field("clip", clip.name);
+    if (blend) j.field("blend", clips[size_t(blend_index)].name).field("weight", weight);
+    j
         .field("width", width)
         .field("height", height)
         .field("color_by", color_by)
