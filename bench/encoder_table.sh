@@ -34,9 +34,21 @@ for row in "${rows[@]}"; do
         "$name" "$effort" >> "$work/runs.jsonl"
   done
 done
+# The Fox as a character (docs/results.md, "Characters"): each clip alone, all three together,
+# and Survey with Walk, then Run added with add-clip; welded, 24 bones, the defaults.
+fox="$root/samples/data/Fox.glb"
+: > "$work/fox.jsonl"
+fox_run() {
+  local label="$1"; shift
+  "$@" --json --quiet | python3 -c 'import json,sys; r=json.load(sys.stdin); r["label"]=sys.argv[1]; print(json.dumps(r))' "$label" >> "$work/fox.jsonl"
+}
+for clip in Survey Walk Run; do fox_run "$clip" "$ossify" encode "$fox" --weld --clip "$clip" --bones 24 -o "$work/fox-$clip.oss"; done
+fox_run all "$ossify" encode "$fox" --weld --clip all --bones 24 -o "$work/fox-all.oss"
+fox_run survey_walk "$ossify" encode "$fox" --weld --clip Survey --clip Walk --bones 24 -o "$work/fox-sw.oss"
+fox_run add_run "$ossify" add-clip "$work/fox-sw.oss" "$fox" --weld --clip Run -o "$work/fox-sw-run.oss"
 commit="$(git -C "$root" rev-parse --short HEAD 2>/dev/null || echo unknown)"
 cpu="$(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2- | sed 's/^ *//')"
-python3 - "$work/runs.jsonl" "$commit" "$cpu" "$(nproc)" "$(free -g | awk '/Mem:/{print $2}')" <<'PY'
+python3 - "$work/runs.jsonl" "$commit" "$cpu" "$(nproc)" "$(free -g | awk '/Mem:/{print $2}')" "$work/fox.jsonl" <<'PY'
 import datetime, json, math, sys
 runs = [json.loads(l) for l in open(sys.argv[1])]
 commit, cpu, cores, mem = sys.argv[2:6]
@@ -82,4 +94,33 @@ for effort in ("default", "best"):
     x = ratios[effort]
     print("- `%s`: float erms over Dem Bones', geometric mean %.3f over the %d Dem Bones rows; %d of them at or below it."
           % ("--effort " + effort, math.exp(sum(map(math.log, x)) / len(x)), len(x), below[effort]))
+fox = {r["label"]: r for r in map(json.loads, open(sys.argv[6]))}
+print()
+print("## Characters: the Fox's three clips in one rig\n")
+print("`samples/data/Fox.glb`, welded, 24 bones, the defaults; each clip alone, all three encoded together (`--clip all`),"
+      " and Survey with Walk encoded together, then Run added with `ossify add-clip` (the skin and skeleton held)."
+      " erms of the stored file.\n")
+print("| rig | frames | file bytes | erms (all frames) | Survey | Walk | Run | s |")
+print("|---|---|---|---|---|---|---|---|")
+def clip_erms(r, name):
+    for c in r["clips"]:
+        if c["name"] == name and "erms" in c: return "%.4f" % c["erms"]
+    return "-"
+singles = [fox[c] for c in ("Survey", "Walk", "Run")]
+for label, r in [("Survey alone", fox["Survey"]), ("Walk alone", fox["Walk"]), ("Run alone", fox["Run"]),
+                 ("all three together", fox["all"]), ("Survey + Walk", fox["survey_walk"])]:
+    print("| %s | %d | %d | %.4f | %s | %s | %s | %.2f |" % (label, r["frames"], r["file_bytes"], r["erms"],
+          clip_erms(r, "Survey"), clip_erms(r, "Walk"), clip_erms(r, "Run"), r["time_s"]["total"]))
+a = fox["add_run"]
+print("| Survey + Walk, then add-clip Run | %d | %d | - | - | - | %s | %.2f (add-clip) |" % (
+      sum(c["frames"] for c in a["clips"]), a["file_bytes"], clip_erms(a, "Run"), a["time_s"]["total"]))
+single_bytes = sum(r["file_bytes"] for r in singles)
+rms = math.sqrt(sum(r["frames"] * r["erms"] ** 2 for r in singles) / sum(r["frames"] for r in singles))
+print()
+print("- All three together: %d bytes, %.1f%% of the three single-clip files (%d bytes); erms %.4f over all frames against"
+      " %.4f, the frame-weighted RMS of the single-clip rigs' erms; encoded in %.2f s against %.2f s for the three."
+      % (fox["all"]["file_bytes"], 100.0 * fox["all"]["file_bytes"] / single_bytes, single_bytes, fox["all"]["erms"], rms,
+         fox["all"]["time_s"]["total"], sum(r["time_s"]["total"] for r in singles)))
+print("- add-clip: Run's erms %s against %s in the rig fitted on all three; %.2f s against %.2f s for the full encode of all"
+      " three clips." % (clip_erms(a, "Run"), clip_erms(fox["all"], "Run"), a["time_s"]["total"], fox["all"]["time_s"]["total"]))
 PY

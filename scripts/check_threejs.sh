@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Checks the glTF export in three.js in headless Chromium (Debian's `chromium`, npm `three`): loads
-# the glb with GLTFLoader, plays the animation, screenshots a frame, and checks that the character is
-# visible (the frame is not blank). Kept out of CI: it installs Chromium. Figures go in the notes.
+# the glb with GLTFLoader, plays each of its animations (one per clip), screenshots a frame of each,
+# and checks that the character is visible in every one (no frame is blank). Kept out of CI: it
+# installs Chromium. Figures go in the notes.
 # Usage: scripts/check_threejs.sh [RIG.oss]   (default: CesiumMan, 19 bones)
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -27,12 +28,14 @@ port=$((20000 + RANDOM % 20000))
 server=$!
 trap 'kill $server 2>/dev/null || true' EXIT
 sleep 1
+clips="$("$dir/tools/ossify" info "$rig" --json | python3 -c 'import json,sys; print(len(json.load(sys.stdin)["clips"]))')"
+for clip in $(seq 0 $((clips - 1))); do
 rm -f "$work/frame.png"
 chromium --headless=new --no-sandbox --disable-gpu-sandbox --use-angle=swiftshader --enable-unsafe-swiftshader \
   --window-size=640,480 --virtual-time-budget=10000 --screenshot="$work/frame.png" \
-  "http://127.0.0.1:$port/index.html?t=0.8" >/dev/null 2>&1 || true
+  "http://127.0.0.1:$port/index.html?t=0.8&clip=$clip" >/dev/null 2>&1 || true
 [ -f "$work/frame.png" ] || { echo "ossify check_threejs: chromium wrote no screenshot" >&2; exit 1; }
-python3 - "$work/frame.png" <<'PY'
+python3 - "$work/frame.png" "$clip" <<'PY'
 import struct, sys, zlib
 data = open(sys.argv[1], "rb").read()
 pos, idat, w, h, ctype = 8, b"", 0, 0, 0
@@ -60,6 +63,7 @@ for y in range(h):
         if abs(row[x] - 0x1e) + abs(row[x + 1] - 0x1e) + abs(row[x + 2] - 0x24) > 30: lit += 1
     prev = row
 share = lit / float(w * h)
-print("ossify check_threejs: %dx%d screenshot, %.1f%% of the pixels show the character" % (w, h, 100 * share))
+print("ossify check_threejs: clip %s: %dx%d screenshot, %.1f%% of the pixels show the character" % (sys.argv[2], w, h, 100 * share))
 sys.exit(0 if share > 0.01 else 1)
 PY
+done

@@ -3,6 +3,8 @@
 #include <meshoptimizer.h>
 #include <zstd.h>
 
+#include <algorithm>
+#include <cstdint>
 #include <cstring>
 #include <memory>
 
@@ -149,20 +151,39 @@ size_t put_stream(std::vector<uint8_t>& out, const void* data, size_t count, siz
   uint8_t best_coding = codec ? kCodingVertexCodec : kCodingStored;
   std::vector<uint8_t> best = codec ? vc : std::vector<uint8_t>(bytes, bytes + S);
   const size_t without_stage = 5 + best.size();
-  auto consider = [&](uint8_t coding, std::vector<uint8_t> stored, size_t decoded) {
-    if (!stored.empty() && stored.size() < best.size() && plausible(stored.size(), decoded))
-      best_coding = coding, best = std::move(stored);
+  // Each zstd coding's input, and its size at the search level. Above that level only the two
+  // smallest there are compressed again: zstd's higher levels shrink every coding by about the same
+  // share, and they cost most of a file's write time.
+  struct Candidate {
+    uint8_t coding;
+    std::vector<uint8_t> input;
+    size_t decoded;
+    std::vector<uint8_t> packed;
   };
+  std::vector<Candidate> candidates;
   if (S > 0) {
-    if (codec) consider(kCodingVertexCodecZstd, zstd_pack(vc, level), vc.size());
-    consider(kCodingDeltaPlanesZstd, zstd_pack(to_planes(bytes, count, element_size, true), level), S);
-    consider(kCodingRawZstd, zstd_pack(std::span(bytes, S), level), S);
-    if (element_size > 1) consider(kCodingPlanesZstd, zstd_pack(to_planes(bytes, count, element_size, false), level), S);
+    if (codec) candidates.push_back({kCodingVertexCodecZstd, vc, vc.size(), {}});
+    candidates.push_back({kCodingDeltaPlanesZstd, to_planes(bytes, count, element_size, true), S, {}});
+    candidates.push_back({kCodingRawZstd, std::vector<uint8_t>(bytes, bytes + S), S, {}});
+    if (element_size > 1) candidates.push_back({kCodingPlanesZstd, to_planes(bytes, count, element_size, false), S, {}});
     if ((lane_bytes == 2 || lane_bytes == 4) && element_size % lane_bytes == 0)
       for (int order : {1, 2})
-        consider(order == 1 ? kCodingLaneDelta : kCodingLaneDelta2,
-                 zstd_pack(to_lane_deltas(bytes, count, element_size, lane_bytes, order), level), S);
+        candidates.push_back({uint8_t(order == 1 ? kCodingLaneDelta : kCodingLaneDelta2),
+                              to_lane_deltas(bytes, count, element_size, lane_bytes, order), S, {}});
   }
+  const int first_level = std::min(level, kSearchZstdLevel);
+  for (Candidate& c : candidates) c.packed = zstd_pack(c.input, first_level);
+  auto size_of = [](const Candidate& c) { return c.packed.empty() ? SIZE_MAX : c.packed.size(); };
+  if (level > first_level && !candidates.empty()) {
+    std::sort(candidates.begin(), candidates.end(), [&](const Candidate& a, const Candidate& b) { return size_of(a) < size_of(b); });
+    for (size_t n = 0; n < std::min<size_t>(2, candidates.size()); ++n) {
+      std::vector<uint8_t> finer = zstd_pack(candidates[n].input, level);
+      if (!finer.empty() && finer.size() < size_of(candidates[n])) candidates[n].packed = std::move(finer);
+    }
+  }
+  for (Candidate& c : candidates)
+    if (!c.packed.empty() && c.packed.size() < best.size() && plausible(c.packed.size(), c.decoded))
+      best_coding = c.coding, best = std::move(c.packed);
   out.push_back(best_coding);
   append_u32(out, uint32_t(best.size()));
   out.insert(out.end(), best.begin(), best.end());

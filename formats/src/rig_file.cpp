@@ -9,7 +9,9 @@
 #include <cstring>
 #include <functional>
 #include <limits>
+#include <map>
 #include <numeric>
+#include <tuple>
 #include <type_traits>
 #include <unordered_map>
 
@@ -1583,6 +1585,17 @@ struct EncodeCache {
   std::vector<uint32_t> storage_from;        // TraversalRecorder's `from` slots (3 per vertex)
   std::vector<uint32_t> decoded_triangles;   // as the loader decodes them: the positions' traversal
   SkinBasis skin;                            // quantized files only
+  // The sections already encoded, by the settings each depends on: the ladder's trials change one
+  // quantity at a time, so most of a trial's sections are ones an earlier trial wrote.
+  struct Encoded {
+    std::vector<uint8_t> bytes;
+    size_t without_stage = 0;
+    std::vector<uint32_t> twins;  // VPOS only
+  };
+  mutable std::map<std::tuple<int, double>, Encoded> positions;             // level, position tolerance
+  mutable std::map<std::tuple<int, double, int>, Encoded> skins;            // + weight bits
+  mutable std::map<std::tuple<int, int, float>, Encoded> tracks;            // level, rotation bits, translation step
+  mutable std::map<int, Encoded> skeletons;                                 // level
 };
 
 Result<EncodeCache> encode_cache(const Rig& rig, bool lossless) {
@@ -1648,11 +1661,29 @@ Result<std::vector<uint8_t>> encode_with_cache(const Rig& rig, const RigQuantiza
   for (auto& sink : sinks) sink.level = level;
   sections[kTris] = cache.triangles;
   sinks[kTris].without_stage = cache.triangles_without_stage;
-  std::vector<uint32_t> twins;
-  sections[kVpos] = encode_positions(rig, q, grid, cache.decoded_triangles, sinks[kVpos], twins);
-  sections[kSkin] = encode_skin(rig, q, cache.storage_order, cache.storage_from, twins, cache.skin, sinks[kSkin]);
-  sections[kSkel] = encode_skeleton(rig, sinks[kSkel]);
-  sections[kTrak] = encode_tracks(rig, q, translation_step, sinks[kTrak]);
+  // Each section from the cache's memo when an earlier call with the same settings wrote it.
+  auto memo = [&](auto& table, const auto& key, SectionIndex s, auto&& encode) -> const EncodeCache::Encoded& {
+    auto it = table.find(key);
+    if (it == table.end()) {
+      EncodeCache::Encoded e;
+      e.bytes = encode(e);
+      e.without_stage = sinks[s].without_stage;
+      it = table.emplace(key, std::move(e)).first;
+    }
+    sections[s] = it->second.bytes;
+    sinks[s].without_stage = it->second.without_stage;
+    return it->second;
+  };
+  const double pos_key = q.lossless ? 0.0 : q.position_tolerance;
+  const auto& vpos = memo(cache.positions, std::tuple{level, pos_key}, kVpos, [&](EncodeCache::Encoded& e) {
+    return encode_positions(rig, q, grid, cache.decoded_triangles, sinks[kVpos], e.twins);
+  });
+  memo(cache.skins, std::tuple{level, pos_key, q.lossless ? 0 : q.weight_bits}, kSkin, [&](EncodeCache::Encoded&) {
+    return encode_skin(rig, q, cache.storage_order, cache.storage_from, vpos.twins, cache.skin, sinks[kSkin]);
+  });
+  memo(cache.skeletons, level, kSkel, [&](EncodeCache::Encoded&) { return encode_skeleton(rig, sinks[kSkel]); });
+  memo(cache.tracks, std::tuple{level, q.lossless ? 0 : q.rotation_bits, translation_step}, kTrak,
+       [&](EncodeCache::Encoded&) { return encode_tracks(rig, q, translation_step, sinks[kTrak]); });
   Meta m;
   m.flags = q.lossless ? kFlagLossless : 0;  // version 7: each clip states its own track layout
   m.V = uint32_t(rig.vertex_count()), m.T = uint32_t(rig.triangle_count());
