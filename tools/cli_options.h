@@ -92,7 +92,7 @@ inline const std::vector<CommandSpec>& command_specs() {
            {"-o", "OUT.oss", "the rig file with the new clips after its own"},
            {"--threads", "N", "worker threads (default: every core)"},
        }))},
-      {"eval", "OUT.oss INPUT", "skin a rig over the input's frames and report its error, ratio and speed",
+      {"eval", "OUT.oss INPUT...", "skin a rig over the input's frames (one input per clip) and report its error, ratio and speed",
        with_output_flags(with_input({
            {"--gpu", nullptr, "skin on the GPU only (an error where EGL or GL 4.3 is missing)"},
            {"--cpu", nullptr, "skin on the CPU fast path only"},

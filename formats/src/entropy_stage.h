@@ -52,8 +52,9 @@ std::vector<uint8_t> zstd_pack(std::span<const uint8_t> data, int level);
 // ends. Never writes past `out`.
 bool zstd_unpack(std::span<const uint8_t> frame, std::span<uint8_t> out, std::string& error);
 
-// Appends the smallest coding of `count` elements of `element_size` bytes (1..256) at zstd `level`
-// to `out`. Returns the bytes the stream would take without the entropy stage (coding 0 where
+// Appends the smallest coding of `count` elements of `element_size` bytes (1..256) to `out`: every
+// coding at kSearchZstdLevel (or `level`, when lower), then the two smallest there again at
+// `level`. Returns the bytes the stream would take without the entropy stage (coding 0 where
 // the vertex codec applies, else coding 5; 5 bytes of header included) for reports.
 // `lane_bytes` (2 or 4, dividing element_size) allows codings 6 and 7; 0 leaves them out.
 size_t put_stream(std::vector<uint8_t>& out, const void* data, size_t count, size_t element_size, int level,
