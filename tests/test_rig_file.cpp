@@ -19,6 +19,7 @@
 #include "golden_rig_v7.h"
 #include "ossify/formats/atomic_file.h"
 #include "ossify/formats/crc32.h"
+#include "ossify/formats/mesh_animation.h"
 #include "ossify/formats/rig_file.h"
 #include "ossify/formats/rig_reconstruction.h"
 #include "rig_bytes.h"
@@ -452,17 +453,7 @@ TEST(RigFile, SeamedRigKeepsItsVertexOrderTwinsAndSkins) {
     for (size_t n = 0; n < rig.rest_positions.size(); ++n)
       EXPECT_LE(std::fabs(back->rest_positions[n] - rig.rest_positions[n]), 0.5f * info->position_step * 1.0001f) << n;
     // The triangles as the input has them, up to order and rotation.
-    auto canonical = [](std::vector<uint32_t> t) {
-      std::vector<std::array<uint32_t, 3>> out;
-      for (size_t n = 0; n + 2 < t.size(); n += 3) {
-        std::array<uint32_t, 3> a{t[n], t[n + 1], t[n + 2]};
-        std::rotate(a.begin(), std::min_element(a.begin(), a.end()), a.end());
-        out.push_back(a);
-      }
-      std::sort(out.begin(), out.end());
-      return out;
-    };
-    EXPECT_EQ(canonical(back->triangles), canonical(rig.triangles));
+    EXPECT_TRUE(same_triangles(back->triangles, rig.triangles));
     // Vertices at one input position load at one position, with one skin where the input's agree.
     const size_t V = rig.vertex_count();
     size_t pairs = 0;

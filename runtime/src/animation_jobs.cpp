@@ -8,21 +8,23 @@
 
 namespace ossify::runtime {
 
-ClipLibrary::ClipLibrary(const Rig& rig) : bones_(rig.bone_count()) {
-  const size_t J = bones_;
-  for (const Clip& c : rig.clip_list()) {
-    ClipTracks t;
-    t.name = c.name, t.fps = c.fps, t.frame_count = c.frame_count;
-    t.rotations.resize(4 * c.frame_count * J);
-    t.translations.resize(3 * c.frame_count * J);
-    for (size_t k = 0; k < c.frame_count; ++k) {
-      const size_t g = c.first_frame + k;
-      global_to_local<float>(rig.parents, rig.joints, std::span(&rig.rotations[4 * g * J], 4 * J),
-                             std::span(&rig.translations[3 * g * J], 3 * J), std::span(&t.rotations[4 * k * J], 4 * J),
-                             std::span(&t.translations[3 * k * J], 3 * J));
-    }
-    clips_.push_back(std::move(t));
+ClipTracks ClipLibrary::clip_tracks(const Rig& rig, const Clip& c) {
+  const size_t J = rig.bone_count();
+  ClipTracks t;
+  t.name = c.name, t.fps = c.fps, t.frame_count = c.frame_count;
+  t.rotations.resize(4 * c.frame_count * J);
+  t.translations.resize(3 * c.frame_count * J);
+  for (size_t k = 0; k < c.frame_count; ++k) {
+    const size_t g = c.first_frame + k;
+    global_to_local<float>(rig.parents, rig.joints, std::span(&rig.rotations[4 * g * J], 4 * J),
+                           std::span(&rig.translations[3 * g * J], 3 * J), std::span(&t.rotations[4 * k * J], 4 * J),
+                           std::span(&t.translations[3 * k * J], 3 * J));
   }
+  return t;
+}
+
+ClipLibrary::ClipLibrary(const Rig& rig) : bones_(rig.bone_count()) {
+  for (const Clip& c : rig.clip_list()) clips_.push_back(clip_tracks(rig, c));
 }
 
 const ClipTracks* ClipLibrary::find(std::string_view which) const {

@@ -38,6 +38,8 @@ class ClipLibrary {
   const ClipTracks& clip(size_t c) const { return clips_[c]; }
   // The clip named `which`, else the one at that index (decimal); nullptr when none is.
   const ClipTracks* find(std::string_view which) const;
+  // One clip's local tracks (what the constructor makes of each). Allocates.
+  static ClipTracks clip_tracks(const Rig& rig, const Clip& clip);
 
  private:
   std::vector<ClipTracks> clips_;

@@ -3,6 +3,7 @@
 // Index letters: j bone, k frame.
 #pragma once
 
+#include <memory>
 #include <span>
 #include <vector>
 
@@ -12,6 +13,8 @@
 namespace ossify::runtime {
 
 enum class PlaybackMode { kClamp, kLoop };
+
+struct ClipTracks;  // animation_jobs.h
 
 class Player {
  public:
@@ -31,11 +34,12 @@ class Player {
   size_t bone_count() const { return rig_.bone_count(); }
   double duration() const;  // the clip's (frames - 1) / fps
 
+  Player(Player&&) noexcept;
+  ~Player();
+
  private:
   const Rig& rig_;
-  size_t frames_ = 0;  // the clip's
-  float fps_ = 30.0f;
-  std::vector<float> local_rot_, local_trans_;            // F x J x 4, F x J x 3
+  std::unique_ptr<ClipTracks> clip_;  // the clip's local tracks; sampled by a SamplingJob
   mutable std::vector<float> l_rot_, l_trans_, g_rot_, g_trans_;  // J x 4, J x 3: one frame's scratch
 };
 
