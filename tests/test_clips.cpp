@@ -11,6 +11,7 @@
 #include "ossify/formats/atomic_file.h"
 #include "ossify/formats/gltf_bake.h"
 #include "ossify/formats/gltf_export.h"
+#include "ossify/formats/load_animation.h"
 #include "ossify/formats/mesh_animation.h"
 #include "ossify/formats/rig_file.h"
 #include "ossify/formats/rig_reconstruction.h"
@@ -81,6 +82,36 @@ TEST(JoinClips, EachPartBecomesAClipOverTheFirstRestMesh) {
   r = join_clips({a, other});
   ASSERT_FALSE(r);
   EXPECT_NE(r.message().find("flipped"), std::string::npos) << r.message();
+}
+
+// load_clips: --clip all takes every animation of a glTF, each a clip named after it; several
+// inputs give a clip each; --weld welds once over every clip.
+TEST(LoadClips, ClipAllAndSeveralInputs) {
+  test::ScratchDir dir;
+  ASSERT_TRUE(write_gltf(dir / "two.glb", test::two_clip_rig(12, 4, 6)));
+  LoadOptions o;
+  o.fps = 24;
+  auto all = load_clips({dir / "two.glb"}, o, {"all"});
+  ASSERT_TRUE(all) << all.message();
+  ASSERT_EQ(all->clips.size(), 2u);
+  EXPECT_EQ(all->clips[0].name, "wave");
+  EXPECT_EQ(all->clips[1].name, "bend");
+  EXPECT_EQ(all->frame_count(), all->clips[0].frame_count + all->clips[1].frame_count);
+  auto picked = load_clips({dir / "two.glb"}, o, {"1", "wave"});
+  ASSERT_TRUE(picked) << picked.message();
+  ASSERT_EQ(picked->clips.size(), 2u);
+  EXPECT_EQ(picked->clips[0].name, "bend");
+  EXPECT_EQ(picked->clips[1].name, "wave");
+  auto twice = load_clips({dir / "two.glb", dir / "two.glb"}, o);
+  ASSERT_TRUE(twice) << twice.message();
+  ASSERT_EQ(twice->clips.size(), 2u);
+  EXPECT_EQ(twice->clips[1].first_frame, twice->clips[0].frame_count);
+  o.weld = true;
+  auto welded = load_clips({dir / "two.glb"}, o, {"all"});
+  ASSERT_TRUE(welded) << welded.message();
+  EXPECT_EQ(welded->clips.size(), 2u) << "welding keeps the clip table";
+  auto missing = load_clips({dir / "two.glb"}, o, {"run"});
+  EXPECT_FALSE(missing);
 }
 
 TEST(RigFileClips, TheClipTableRoundTripsAndOlderFilesAreOneClip) {
