@@ -115,6 +115,14 @@ Result<MeshAnimation> load_clips(const std::vector<std::string>& inputs, const L
         const std::string clip_name = gltf ? gltf_clip_name(input, name) : fs::path(input).stem().string();
         part->clips = {Clip{clip_name, part->fps, 0, part->frame_count()}};
       }
+      // A clip of another mesh, refused by its file (join_clips names only the animations).
+      if (!parts.empty()) {
+        if (part->vertex_count() != parts[0].vertex_count())
+          return Error{input + ": " + std::to_string(part->vertex_count()) + " vertices, where " + inputs[0] + " has " +
+                       std::to_string(parts[0].vertex_count())};
+        if (!same_triangles(part->triangles, parts[0].triangles))
+          return Error{input + ": its triangles differ from those of " + inputs[0]};
+      }
       parts.push_back(std::move(*part));
     }
   }
