@@ -1,7 +1,10 @@
 # Runs inside Blender (blender -b --factory-startup --python-exit-code 1 --python THIS -- ARGS):
-# loads an Ossify export, evaluates the deformed mesh at several frames and compares it with the
-# runtime's reconstruction (a PC2 written by `ossify export --pc2`). Exits 1 past the tolerance.
-# ARGS: MODE (gltf | script) FILE REFERENCE.pc2 TOLERANCE_OVER_DIAGONAL FPS
+# loads an Ossify export, plays every clip (each an action), evaluates the deformed mesh at several
+# frames of each and compares it with the runtime's reconstruction (a PC2 of every frame, written by
+# `ossify export --pc2`). Exits 1 past the tolerance.
+# ARGS: MODE (gltf | script) FILE REFERENCE.pc2 TOLERANCE_OVER_DIAGONAL FPS CLIPS_JSON
+# CLIPS_JSON: the rig's clips as `ossify info --json` lists them.
+import json
 import struct
 import sys
 
@@ -9,6 +12,7 @@ import bpy
 
 argv = sys.argv[sys.argv.index("--") + 1:]
 mode, path, reference, tolerance, fps = argv[0], argv[1], argv[2], float(argv[3]), float(argv[4])
+clips = json.loads(argv[5])
 
 with open(reference, "rb") as f:
     header = f.read(32)
@@ -39,26 +43,47 @@ meshes = [o for o in scene.objects if o.type == "MESH"]
 assert len(meshes) == 1, "expected one mesh, found %d" % len(meshes)
 obj = meshes[0]
 armatures = [o for o in scene.objects if o.type == "ARMATURE"]
-action = armatures[0].animation_data.action if armatures and armatures[0].animation_data else None
-first = int(round(action.frame_range[0])) if action else 1
+assert armatures and armatures[0].animation_data, "no animated armature"
+rig = armatures[0]
+
+
+def action_of(name):
+    # The generated script names each action after its clip; the glTF importer after its animation,
+    # with a suffix when an action of that name exists.
+    for a in bpy.data.actions:
+        if a.name == name:
+            return a
+    for a in bpy.data.actions:
+        if a.name.startswith(name):
+            return a
+    return None
+
 
 diag = sum((h - l) ** 2 for h, l in zip(rest_hi, rest_lo)) ** 0.5  # of frame 0, close to the rest
-checked = sorted(set([0, samples // 3, samples // 2, samples - 1]))
 worst = 0.0
-for k in checked:
-    scene.frame_set(first + k)
-    depsgraph = bpy.context.evaluated_depsgraph_get()
-    evaluated = obj.evaluated_get(depsgraph)
-    mesh = evaluated.to_mesh()
-    assert len(mesh.vertices) == points, "Blender has %d vertices, the rig %d" % (len(mesh.vertices), points)
-    ref = frames[k]
-    for i, v in enumerate(mesh.vertices):
-        p = obj.matrix_world @ v.co
-        if mode == "gltf":  # the importer turns glTF's +Y up into Blender's +Z up
-            p = (p[0], p[2], -p[1])
-        d = max(abs(p[0] - ref[3 * i]), abs(p[1] - ref[3 * i + 1]), abs(p[2] - ref[3 * i + 2]))
-        worst = max(worst, d)
-    evaluated.to_mesh_clear()
-print("ossify blender check: %s %s: worst %.3g over frames %s (%.3g of the diagonal, tolerance %.3g)"
-      % (mode, path, worst, checked, worst / diag, tolerance))
+for clip in clips:
+    action = action_of(clip["name"])
+    assert action is not None, "no action for clip %s (actions: %s)" % (clip["name"], [a.name for a in bpy.data.actions])
+    rig.animation_data.action = action
+    first = int(round(action.frame_range[0]))
+    n = clip["frames"]
+    checked = sorted(set([0, n // 3, n // 2, n - 1]))
+    clip_worst = 0.0
+    for k in checked:
+        scene.frame_set(first + k)
+        depsgraph = bpy.context.evaluated_depsgraph_get()
+        evaluated = obj.evaluated_get(depsgraph)
+        mesh = evaluated.to_mesh()
+        assert len(mesh.vertices) == points, "Blender has %d vertices, the rig %d" % (len(mesh.vertices), points)
+        ref = frames[clip["first_frame"] + k]
+        for i, v in enumerate(mesh.vertices):
+            p = obj.matrix_world @ v.co
+            if mode == "gltf":  # the importer turns glTF's +Y up into Blender's +Z up
+                p = (p[0], p[2], -p[1])
+            d = max(abs(p[0] - ref[3 * i]), abs(p[1] - ref[3 * i + 1]), abs(p[2] - ref[3 * i + 2]))
+            clip_worst = max(clip_worst, d)
+        evaluated.to_mesh_clear()
+    print("ossify blender check: %s %s: clip %s (action %s): worst %.3g over frames %s (%.3g of the diagonal, tolerance %.3g)"
+          % (mode, path, clip["name"], action.name, clip_worst, checked, clip_worst / diag, tolerance))
+    worst = max(worst, clip_worst)
 sys.exit(0 if worst <= tolerance * diag else 1)
