@@ -112,6 +112,20 @@ TEST(LoadClips, ClipAllAndSeveralInputs) {
   EXPECT_EQ(welded->clips.size(), 2u) << "welding keeps the clip table";
   auto missing = load_clips({dir / "two.glb"}, o, {"run"});
   EXPECT_FALSE(missing);
+  // Two animations of one name are still two clips, each with its own frames.
+  Rig same = test::two_clip_rig(12, 4, 6);
+  same.clips[1].name = "wave";
+  ASSERT_TRUE(write_gltf(dir / "same.glb", same));
+  o.weld = false;
+  auto both = load_clips({dir / "same.glb"}, o, {"all"});
+  ASSERT_TRUE(both) << both.message();
+  ASSERT_EQ(both->clips.size(), 2u);
+  const size_t n = both->clips[0].frame_count * both->rest.size();
+  EXPECT_FALSE(std::equal(both->frames.begin() + std::ptrdiff_t(n / both->clips[0].frame_count),
+                          both->frames.begin() + std::ptrdiff_t(n),
+                          both->frames.begin() + std::ptrdiff_t(both->clips[1].first_frame * both->rest.size() +
+                                                                n / both->clips[0].frame_count)))
+      << "the second clip must be the second animation, not the first again";
 }
 
 TEST(RigFileClips, TheClipTableRoundTripsAndOlderFilesAreOneClip) {
@@ -130,7 +144,9 @@ TEST(RigFileClips, TheClipTableRoundTripsAndOlderFilesAreOneClip) {
       EXPECT_EQ(back->clips[c].first_frame, rig.clips[c].first_frame);
       EXPECT_EQ(back->clips[c].frame_count, rig.clips[c].frame_count);
     }
-    if (lossless) EXPECT_EQ(back->rotations, rig.rotations);
+    if (lossless) {
+      EXPECT_EQ(back->rotations, rig.rotations);
+    }
     auto info = inspect_rig_file(*bytes);
     ASSERT_TRUE(info);
     EXPECT_EQ(info->clips.size(), 2u);

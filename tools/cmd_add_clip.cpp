@@ -54,12 +54,7 @@ int run_add_clip(int argc, char** argv) {
   auto fit = encoder::fit_transforms(*anim, skin, J, 100, 1e-6, threads);
   if (!fit) return fail("add-clip", inputs[0] + ": " + fit.message());
   std::vector<float> rotations(4 * F * J), translations(3 * F * J);
-  for (size_t n = 0; n < F * J; ++n) {
-    const encoder::RigidTransform& x = fit->transforms[n];
-    rotations[4 * n] = float(x.quat[1]), rotations[4 * n + 1] = float(x.quat[2]);
-    rotations[4 * n + 2] = float(x.quat[3]), rotations[4 * n + 3] = float(x.quat[0]);
-    for (int c = 0; c < 3; ++c) translations[3 * n + size_t(c)] = float(x.translation[size_t(c)]);
-  }
+  for (size_t n = 0; n < F * J; ++n) encoder::to_track(fit->transforms[n], &rotations[4 * n], &translations[3 * n]);
   const std::vector<Clip> clips = anim->clip_list();
   auto bytes = add_clips_to_rig_file(file, clips, rotations, translations);
   if (!bytes) return fail("add-clip", rig_path + ": " + bytes.message());

@@ -449,11 +449,7 @@ Result<EncodeResult> encode(const MeshAnimation& input, const EncodeOptions& o, 
   rig.translations.resize(3 * F * J);
   for (size_t k = 0; k < F; ++k)
     for (size_t n = 0; n < J; ++n) {
-      const RigidTransform& x = fit.transforms[k * J + sk.order[n]];
-      const size_t o4 = 4 * (k * J + n), o3 = 3 * (k * J + n);
-      rig.rotations[o4] = float(x.quat[1]), rig.rotations[o4 + 1] = float(x.quat[2]);
-      rig.rotations[o4 + 2] = float(x.quat[3]), rig.rotations[o4 + 3] = float(x.quat[0]);
-      for (int c = 0; c < 3; ++c) rig.translations[o3 + size_t(c)] = float(x.translation[size_t(c)]);
+      to_track(fit.transforms[k * J + sk.order[n]], &rig.rotations[4 * (k * J + n)], &rig.translations[3 * (k * J + n)]);
     }
 
   // Metrics of the rig exactly as built.

@@ -24,18 +24,17 @@ bool is_gltf(const std::string& path) {
   return ext == ".gltf" || ext == ".glb";
 }
 
-// The name of the glTF animation `which` selects (a name or an index; empty: the first), or
-// "animation N" for an unnamed one; the file's stem when it has none.
-std::string gltf_clip_name(const std::string& path, const std::string& which) {
-  auto listed = list_gltf_clips(path);
-  if (!listed || listed->empty()) return fs::path(path).stem().string();
+// The name of the glTF animation `which` selects among `listed` (list_gltf_clips: a name or an
+// index; empty: the first), "animation N" for an unnamed one, or `stem` when there are none.
+std::string gltf_clip_name(const std::vector<std::string>& listed, const std::string& which, const std::string& stem) {
+  if (listed.empty()) return stem;
   size_t at = 0;
-  for (size_t n = 0; n < listed->size(); ++n)
-    if ((*listed)[n] == which || std::to_string(n) == which) {
+  for (size_t n = 0; n < listed.size(); ++n)
+    if (listed[n] == which || std::to_string(n) == which) {
       at = n;
       break;
     }
-  return (*listed)[at].empty() ? "animation " + std::to_string(at) : (*listed)[at];
+  return listed[at].empty() ? "animation " + std::to_string(at) : listed[at];
 }
 
 }  // namespace
@@ -79,8 +78,12 @@ Result<MeshAnimation> load_clips(const std::vector<std::string>& inputs, const L
     if (!clips.empty()) o.clip = clips[0];
     auto anim = load_mesh_animation(inputs[0], o, progress);
     // A glTF animation's clip keeps its own name (the source is "file:animation").
-    if (anim && anim->clips.empty() && is_gltf(inputs[0]))
-      anim->clips = {Clip{gltf_clip_name(inputs[0], o.clip), anim->fps, 0, anim->frame_count()}};
+    if (anim && anim->clips.empty() && is_gltf(inputs[0])) {
+      auto listed = list_gltf_clips(inputs[0]);
+      const std::string name = gltf_clip_name(listed ? *listed : std::vector<std::string>{}, o.clip,
+                                              fs::path(inputs[0]).stem().string());
+      anim->clips = {Clip{name, anim->fps, 0, anim->frame_count()}};
+    }
     return anim;
   }
   LoadOptions part_options = options;
@@ -92,16 +95,21 @@ Result<MeshAnimation> load_clips(const std::vector<std::string>& inputs, const L
     const bool gltf = ext == ".gltf" || ext == ".glb";
     one_gltf = one_gltf && gltf;
     std::vector<std::string> names;  // the glTF animations to bake, "" for the default
+    std::vector<std::string> listed;  // the file's animations, read once
+    if (gltf) {
+      auto all = list_gltf_clips(input);
+      if (!all) return all.error();
+      listed = std::move(*all);
+    }
     if (gltf && !clips.empty()) {
       for (const std::string& c : clips) {
         if (c != "all") {
           names.push_back(c);
           continue;
         }
-        auto all = list_gltf_clips(input);
-        if (!all) return all.error();
-        if (all->empty()) return Error{input + ": --clip all, but the file has no animations"};
-        names.insert(names.end(), all->begin(), all->end());
+        if (listed.empty()) return Error{input + ": --clip all, but the file has no animations"};
+        // By index: unnamed animations, or two of one name, are still each their own clip.
+        for (size_t n = 0; n < listed.size(); ++n) names.push_back(std::to_string(n));
       }
     } else {
       names.push_back(options.clip);
@@ -112,7 +120,8 @@ Result<MeshAnimation> load_clips(const std::vector<std::string>& inputs, const L
       auto part = load_mesh_animation(input, o, progress);
       if (!part) return part.error();
       if (part->clips.empty()) {
-        const std::string clip_name = gltf ? gltf_clip_name(input, name) : fs::path(input).stem().string();
+        const std::string input_stem = fs::path(input).stem().string();
+        const std::string clip_name = gltf ? gltf_clip_name(listed, name, input_stem) : input_stem;
         part->clips = {Clip{clip_name, part->fps, 0, part->frame_count()}};
       }
       // A clip of another mesh, refused by its file (join_clips names only the animations).

@@ -48,6 +48,12 @@ struct RigidTransform {
   std::array<double, 3> translation{0, 0, 0};
 };
 
+// `x` as a rig track stores it (rig.h): the rotation as (x, y, z, w) and the translation, in float.
+inline void to_track(const RigidTransform& x, float rotation[4], float translation[3]) {
+  rotation[0] = float(x.quat[1]), rotation[1] = float(x.quat[2]), rotation[2] = float(x.quat[3]), rotation[3] = float(x.quat[0]);
+  for (int c = 0; c < 3; ++c) translation[c] = float(x.translation[size_t(c)]);
+}
+
 // min over rotations R and translations T of ∫ |R p0 + T - pk|², clamped at 0. Uses the quartic
 // characteristic polynomial of Horn's matrix with Newton's method (no eigen-decomposition): this is
 // the clustering's inner loop. Returns 0 for an empty record.
