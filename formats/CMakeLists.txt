@@ -11,6 +11,7 @@ add_library(ossify_rig STATIC
   src/rig_file.cpp
   src/rig_reconstruction.cpp
   src/skin_unorm16.cpp
+  src/source_link.cpp
   src/utf8_text.cpp
   src/vertex_animation_baseline.cpp
   src/weld.cpp)

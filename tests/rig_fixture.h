@@ -102,6 +102,13 @@ inline Rig seamed_rig(int n = 8, int bones = 3, int frames = 3) {
   }
   for (uint32_t& v : out.triangles) v = to(v);
   out.source_name = "seamed chain";
+  // A source of two primitives whose second repeats two vertices that were welded away.
+  out.source.path = "/models/seamed chain.glb";
+  out.source.file_bytes = 1234;
+  out.source.file_crc32 = 0xc0ffee;
+  out.source.parts = {{2, 0, 0, V}, {2, 0, 1, 2}};
+  for (uint32_t v = 0; v < V; ++v) out.source.vertices.push_back(v);
+  out.source.vertices.insert(out.source.vertices.end(), {to(2 * m), to(V0)});
   return out;
 }
 

@@ -172,8 +172,8 @@ TEST(RigFileClips, AddingAClipKeepsEveryOtherByte) {
     auto grown = add_clips_to_rig_file(*bytes, std::vector<Clip>{added}, second.rotations, second.translations);
     ASSERT_TRUE(grown) << grown.message();
     const auto before = test::sections_of(*bytes), after = test::sections_of(*grown);
-    ASSERT_EQ(after.size(), 6u);
-    for (size_t s : {1, 2, 3, 4}) EXPECT_EQ(after[s], before[s]) << "section " << s;
+    ASSERT_EQ(after.size(), 7u);
+    for (size_t s : {1, 2, 3, 4, 6}) EXPECT_EQ(after[s], before[s]) << "section " << s;
     ASSERT_GE(after[5].size(), before[5].size());
     EXPECT_TRUE(std::equal(before[5].begin(), before[5].end(), after[5].begin())) << "the old clip's tracks";
     auto back = load_rig(*grown), old = load_rig(*bytes);

@@ -17,6 +17,7 @@
 #include "golden_rig_v5.h"
 #include "golden_rig_v6.h"
 #include "golden_rig_v7.h"
+#include "golden_rig_v8.h"
 #include "ossify/formats/atomic_file.h"
 #include "ossify/formats/crc32.h"
 #include "ossify/formats/mesh_animation.h"
@@ -174,7 +175,7 @@ TEST(RigFile, InspectReportsSectionsAndQuantization) {
   std::string tags;
   for (auto& s : info->sections) total += 16 + s.bytes, tags += s.tag + " ";
   EXPECT_EQ(total, bytes->size());
-  EXPECT_EQ(tags, "META VPOS TRIS SKIN SKEL TRAK ");
+  EXPECT_EQ(tags, "META VPOS TRIS SKIN SKEL TRAK SRCE ");
   EXPECT_FALSE(info->lossless);
   EXPECT_GE(info->position_bits, 1);
   EXPECT_LE(info->position_bits, 16);
@@ -195,29 +196,29 @@ TEST(RigFile, RejectsRigsThatCannotBeStored) {
 // The current version's bytes of a tiny rig, frozen. If this fails, the format changed: bump
 // kRigFileVersion, keep loading the older versions, and freeze the new bytes beside these.
 TEST(RigFileGolden, CurrentVersionBytesAreFrozen) {
-  static_assert(kRigFileVersion == 7, "freeze the new version's bytes in a golden_rig_vN.h");
+  static_assert(kRigFileVersion == 8, "freeze the new version's bytes in a golden_rig_vN.h");
   const Rig rig = test::chain_rig(4, 2, 2);
   auto bytes = encode_rig_file(rig);
   ASSERT_TRUE(bytes);
-  const std::vector<uint8_t> golden(std::begin(test::kGoldenRigV7), std::end(test::kGoldenRigV7));
+  const std::vector<uint8_t> golden(std::begin(test::kGoldenRigV8), std::end(test::kGoldenRigV8));
   if (std::getenv("OSSIFY_PRINT_GOLDEN")) {
     for (size_t n = 0; n < bytes->size(); ++n) std::printf("0x%02x,%s", (*bytes)[n], n % 16 == 15 ? "\n" : " ");
     std::printf("\n");
   }
-  EXPECT_EQ(*bytes, golden) << "the writer no longer produces the frozen version-7 bytes";
+  EXPECT_EQ(*bytes, golden) << "the writer no longer produces the frozen version-8 bytes";
 }
 
 // The same for a rig with version 6's twins, skin copies and a scrambled vertex order.
 TEST(RigFileGolden, CurrentVersionBytesOfASeamedRigAreFrozen) {
-  static_assert(kRigFileVersion == 7, "freeze the new version's bytes in a golden_rig_vN.h");
+  static_assert(kRigFileVersion == 8, "freeze the new version's bytes in a golden_rig_vN.h");
   auto bytes = encode_rig_file(test::seamed_rig());
   ASSERT_TRUE(bytes);
-  const std::vector<uint8_t> golden(std::begin(test::kGoldenRigV7Seamed), std::end(test::kGoldenRigV7Seamed));
+  const std::vector<uint8_t> golden(std::begin(test::kGoldenRigV8Seamed), std::end(test::kGoldenRigV8Seamed));
   if (std::getenv("OSSIFY_PRINT_GOLDEN")) {
     for (size_t n = 0; n < bytes->size(); ++n) std::printf("0x%02x,%s", (*bytes)[n], n % 16 == 15 ? "\n" : " ");
     std::printf("\n");
   }
-  EXPECT_EQ(*bytes, golden) << "the writer no longer produces the frozen version-7 bytes of the seamed rig";
+  EXPECT_EQ(*bytes, golden) << "the writer no longer produces the frozen version-8 bytes of the seamed rig";
 }
 
 // Every version ever written still loads, and gives the rig it was written from.
@@ -243,7 +244,18 @@ TEST(RigFileGolden, VersionThreeFileStillLoads) { expect_golden_loads(test::kGol
 TEST(RigFileGolden, VersionFourFileStillLoads) { expect_golden_loads(test::kGoldenRigV4, 4); }
 TEST(RigFileGolden, VersionFiveFileStillLoads) { expect_golden_loads(test::kGoldenRigV5, 5); }
 TEST(RigFileGolden, VersionSixFileStillLoads) { expect_golden_loads(test::kGoldenRigV6, 6); }
-TEST(RigFileGolden, VersionSevenFileLoads) { expect_golden_loads(test::kGoldenRigV7, 7); }
+TEST(RigFileGolden, VersionSevenFileStillLoads) { expect_golden_loads(test::kGoldenRigV7, 7); }
+TEST(RigFileGolden, VersionEightFileLoads) { expect_golden_loads(test::kGoldenRigV8, 8); }
+
+// The seamed rig's version-7 file loads without a source link; version 8's keeps it exactly.
+TEST(RigFileGolden, SourceLinkIsKeptFromVersionEight) {
+  auto old = load_rig(test::kGoldenRigV7Seamed);
+  ASSERT_TRUE(old) << old.message();
+  EXPECT_TRUE(old->source.empty());
+  auto rig = load_rig(test::kGoldenRigV8Seamed);
+  ASSERT_TRUE(rig) << rig.message();
+  EXPECT_EQ(rig->source, test::seamed_rig().source);
+}
 
 // The seamed rig's version-6 file still loads to the rig it was written from.
 TEST(RigFileGolden, VersionSixSeamedFileStillLoads) {
@@ -283,10 +295,10 @@ TEST(RigFileBadBytes, TrailingDataWrongVersionAndBadMagicAreRejectedWithAReason)
   ASSERT_FALSE(r);
   EXPECT_NE(r.message().find("trailing"), std::string::npos) << r.message();
   b = *bytes;
-  b[4] = 8;  // version 8
+  b[4] = 9;  // version 9
   r = load_rig(b);
   ASSERT_FALSE(r);
-  EXPECT_NE(r.message().find("version 8"), std::string::npos) << r.message();
+  EXPECT_NE(r.message().find("version 9"), std::string::npos) << r.message();
   b = *bytes;
   b[0] = 'X';
   r = load_rig(b);
@@ -297,7 +309,7 @@ TEST(RigFileBadBytes, TrailingDataWrongVersionAndBadMagicAreRejectedWithAReason)
 TEST(RigFileBadBytes, EveryCorruptedHeaderOrTableByteIsRejected) {
   auto bytes = encode_rig_file(test::chain_rig());
   ASSERT_TRUE(bytes);
-  const size_t table_end = 24 + 16 * 6;
+  const size_t table_end = 24 + 16 * 7;
   for (size_t n = 0; n < table_end; ++n)
     for (uint8_t flip : {uint8_t(0x01), uint8_t(0x80), uint8_t(0xff)}) {
       std::vector<uint8_t> b = *bytes;
@@ -310,7 +322,7 @@ TEST(RigFileBadBytes, EveryCorruptedHeaderOrTableByteIsRejected) {
 TEST(RigFileBadBytes, CorruptedPayloadFailsItsSectionChecksum) {
   auto bytes = encode_rig_file(test::chain_rig());
   ASSERT_TRUE(bytes);
-  for (size_t n = 24 + 16 * 6; n < bytes->size(); ++n) {
+  for (size_t n = 24 + 16 * 7; n < bytes->size(); ++n) {
     std::vector<uint8_t> b = *bytes;
     b[n] ^= 0x10;
     auto r = load_rig(b);
@@ -322,7 +334,7 @@ TEST(RigFileBadBytes, CorruptedPayloadFailsItsSectionChecksum) {
 // A section cut short behind a valid checksum (the decoders see the truncation, not the CRC):
 // every length of every section is rejected, and the reason names the section.
 TEST(RigFileBadBytes, EveryTruncatedSectionBehindAValidChecksumIsRejectedWithItsName) {
-  const char* tags[] = {"META", "VPOS", "TRIS", "SKIN", "SKEL", "TRAK"};
+  const char* tags[] = {"META", "VPOS", "TRIS", "SKIN", "SKEL", "TRAK", "SRCE"};
   for (int weight_bits : {8, 12})
     for (bool lossless : {false, true}) {
       RigQuantization q;
@@ -331,7 +343,7 @@ TEST(RigFileBadBytes, EveryTruncatedSectionBehindAValidChecksumIsRejectedWithIts
       auto bytes = encode_rig_file(test::seamed_rig(), q);
       ASSERT_TRUE(bytes);
       const auto sections = test::sections_of(*bytes);
-      ASSERT_EQ(sections.size(), 6u);
+      ASSERT_EQ(sections.size(), 7u);
       for (size_t s = 1; s < sections.size(); ++s)
         for (size_t n = 0; n < sections[s].size(); ++n) {
           auto cut = sections;
@@ -353,7 +365,7 @@ TEST(RigFileBadBytes, EveryCorruptedByteBehindAValidChecksumGivesAValidRigOrARea
     auto bytes = encode_rig_file(test::seamed_rig(), q);
     ASSERT_TRUE(bytes);
     size_t rejected = 0, tried = 0;
-    for (size_t n = 24 + 16 * 6; n < bytes->size(); ++n)
+    for (size_t n = 24 + 16 * 7; n < bytes->size(); ++n)
       for (uint8_t flip : {uint8_t(0x01), uint8_t(0x80), uint8_t(0xff)}) {
         std::vector<uint8_t> b = *bytes;
         b[n] ^= flip;
@@ -380,7 +392,7 @@ TEST(RigFileBadBytes, VersionSixStreamsOfWrongContentAreRejectedWithAReason) {
   auto bytes = encode_rig_file(rig);
   ASSERT_TRUE(bytes);
   const auto sections = test::sections_of(*bytes);
-  ASSERT_EQ(sections.size(), 6u);
+  ASSERT_EQ(sections.size(), 7u);
   enum { kVpos = 1, kTris = 2, kSkin = 3, kSkel = 4 };
   auto expect_rejected = [&](size_t section, std::vector<uint8_t> replacement, const std::string& reason) {
     auto changed = sections;

@@ -407,6 +407,7 @@ Result<EncodeResult> encode(const MeshAnimation& input, const EncodeOptions& o, 
   rig.clips = a.clips;
   if (!rig.clips.empty()) rig.fps = rig.clips[0].fps;
   rig.source_name = a.name;
+  rig.source = input.source;
   {
     char settings[256], extra[128] = "";
     if (o.support_steps > 0) std::snprintf(extra, sizeof extra, " support_steps=%d", o.support_steps);

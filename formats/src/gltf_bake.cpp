@@ -181,7 +181,7 @@ struct NodePose {
 
 // One triangle primitive, appended to the baked mesh at `first_vertex`.
 struct Part {
-  int node = -1, skin = -1, mesh = -1;
+  int node = -1, skin = -1, mesh = -1, primitive = -1;
   size_t first_vertex = 0, vertex_count = 0;
   std::vector<double> positions;                 // n x 3
   std::vector<std::vector<double>> targets;      // per morph target, n x 3 position deltas
@@ -283,6 +283,7 @@ Result<MeshAnimation> bake_gltf(const std::string& path, const GltfBakeOptions& 
       Part part;
       part.node = n;
       part.mesh = node.mesh;
+      part.primitive = int(pi);
       part.first_vertex = total_vertices;
       part.vertex_count = pos->size() / 3;
       part.positions = std::move(*pos);
@@ -477,6 +478,10 @@ Result<MeshAnimation> bake_gltf(const std::string& path, const GltfBakeOptions& 
   }
   anim.fps = options.fps;
   anim.rest_is_separate = true;
+  // The source's vertex buffers, one per primitive, in the order their vertices were appended.
+  anim.source.path = path;
+  for (const Part& p : parts)
+    anim.source.parts.push_back({uint32_t(p.node), uint32_t(p.mesh), uint32_t(p.primitive), uint32_t(p.vertex_count)});
   anim.name = std::filesystem::path(path).stem().string();
   if (!clip.name.empty()) anim.name += ":" + clip.name;
 

@@ -65,6 +65,8 @@ Result<MeshAnimation> load_mesh_animation(const std::string& input, const LoadOp
     anim->rest_is_separate = true;
   }
   if (anim->frame_count() == 0) return Error{input + ": has no frames"};
+  if (!anim->source.empty())
+    if (Status st = stamp_source(anim->source, anim->source.path); !st) return Error{st.message()};
   if (options.weld) return std::move(weld_coincident_vertices(*anim).animation);
   return anim;
 }

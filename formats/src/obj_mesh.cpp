@@ -1,6 +1,9 @@
 #include "ossify/formats/obj_mesh.h"
 
+#include <algorithm>
 #include <charconv>
+#include <map>
+#include <tuple>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
@@ -47,8 +50,10 @@ std::string where(const std::string& name, size_t line) { return name + ":" + st
 
 }  // namespace
 
-Result<ObjMesh> parse_obj(std::string_view text, const std::string& source_name) {
+Result<ObjMesh> parse_obj(std::string_view text, const std::string& source_name, bool look) {
   ObjMesh mesh;
+  std::vector<uint32_t> corner_uv, corner_normal;
+  uint32_t material = kObjNone;
   mesh.positions.reserve(text.size() / 24);
   mesh.triangles.reserve(text.size() / 16);
   std::vector<uint32_t> corners;
@@ -76,8 +81,33 @@ Result<ObjMesh> parse_obj(std::string_view text, const std::string& source_name)
         mesh.positions.push_back(value);
       }
       // An optional w or vertex colour may follow; it is ignored.
+    } else if (look && (kw == "vt" || kw == "vn")) {
+      const int n = kw == "vt" ? 2 : 3;
+      std::vector<float>& out = kw == "vt" ? mesh.uvs : mesh.normals;
+      for (int axis = 0; axis < n; ++axis) {
+        std::string_view t = c.token();
+        float value = 0;
+        // A vt may give u alone; v then defaults to 0.
+        if (t.empty() && kw == "vt" && axis == 1) {
+          out.push_back(0.0f);
+          continue;
+        }
+        if (t.empty()) return Error{where(source_name, line) + std::string(kw) + " has fewer than " + std::to_string(n) + " values"};
+        if (!parse_float(t, value) || !std::isfinite(value))
+          return Error{where(source_name, line) + "malformed " + std::string(kw) + " value '" + std::string(t) + "'"};
+        out.push_back(value);
+      }
+    } else if (look && kw == "usemtl") {
+      const std::string name(c.token());
+      auto it = std::find(mesh.materials.begin(), mesh.materials.end(), name);
+      material = uint32_t(it - mesh.materials.begin());
+      if (it == mesh.materials.end()) mesh.materials.push_back(name);
+    } else if (look && kw == "mtllib") {
+      while (!c.at_end()) mesh.material_libraries.emplace_back(c.token());
     } else if (kw == "f") {
       corners.clear();
+      corner_uv.clear();
+      corner_normal.clear();
       const long vertex_count = long(mesh.positions.size() / 3);
       while (!c.at_end()) {
         std::string_view t = c.token();
@@ -91,6 +121,29 @@ Result<ObjMesh> parse_obj(std::string_view text, const std::string& source_name)
           return Error{where(source_name, line) + "face index " + std::to_string(index) +
                        " is out of range (" + std::to_string(vertex_count) + " vertices so far)"};
         corners.push_back(uint32_t(resolved));
+        if (look) {
+          // The corner's vt and vn: a/b, a//c or a/b/c; either may be absent.
+          uint32_t ids[2] = {kObjNone, kObjNone};
+          const size_t counts[2] = {mesh.uvs.size() / 2, mesh.normals.size() / 3};
+          size_t slash = t.find('/');
+          for (int part = 0; part < 2 && slash != std::string_view::npos; ++part) {
+            std::string_view rest = t.substr(slash + 1);
+            const size_t next = rest.find('/');
+            std::string_view field = rest.substr(0, next);
+            slash = next == std::string_view::npos ? next : slash + 1 + next;
+            if (field.empty()) continue;
+            long k;
+            if (!parse_int(field, k))
+              return Error{where(source_name, line) + "malformed face corner '" + std::string(t) + "'"};
+            const long r = k > 0 ? k - 1 : long(counts[part]) + k;
+            if (k == 0 || r < 0 || r >= long(counts[part]))
+              return Error{where(source_name, line) + (part ? "normal" : "texture coordinate") + " index " +
+                           std::to_string(k) + " is out of range (" + std::to_string(counts[part]) + " so far)"};
+            ids[part] = uint32_t(r);
+          }
+          corner_uv.push_back(ids[0]);
+          corner_normal.push_back(ids[1]);
+        }
       }
       if (corners.size() < 3)
         return Error{where(source_name, line) + "face has " + std::to_string(corners.size()) +
@@ -98,6 +151,11 @@ Result<ObjMesh> parse_obj(std::string_view text, const std::string& source_name)
       for (size_t m = 1; m + 1 < corners.size(); ++m) {
         mesh.triangles.insert(mesh.triangles.end(), {corners[0], corners[m], corners[m + 1]});
         mesh.triangle_lines.push_back(uint32_t(line));
+        if (look) {
+          mesh.corner_uvs.insert(mesh.corner_uvs.end(), {corner_uv[0], corner_uv[m], corner_uv[m + 1]});
+          mesh.corner_normals.insert(mesh.corner_normals.end(), {corner_normal[0], corner_normal[m], corner_normal[m + 1]});
+          mesh.triangle_materials.push_back(material);
+        }
       }
     }
     // vn, vt, vp, o, g, s, l, usemtl, mtllib and unknown statements carry nothing we need.
@@ -106,10 +164,49 @@ Result<ObjMesh> parse_obj(std::string_view text, const std::string& source_name)
   return mesh;
 }
 
-Result<ObjMesh> read_obj(const std::string& path) {
+Result<ObjMesh> read_obj(const std::string& path, bool look) {
   auto text = read_file(path);
   if (!text) return text.error();
-  return parse_obj(*text, path);
+  return parse_obj(*text, path, look);
+}
+
+ObjVertexBuffer obj_vertex_buffer(const ObjMesh& mesh) {
+  ObjVertexBuffer b;
+  const size_t V = mesh.positions.size() / 3;
+  bool plain = true;
+  for (size_t n = 0; n < mesh.corner_uvs.size() && plain; ++n) plain = mesh.corner_uvs[n] == kObjNone && mesh.corner_normals[n] == kObjNone;
+  if (plain || mesh.corner_uvs.size() != mesh.triangles.size()) {
+    b.position.resize(V);
+    for (size_t i = 0; i < V; ++i) b.position[i] = uint32_t(i);
+    b.uv.assign(V, kObjNone);
+    b.normal.assign(V, kObjNone);
+    b.corners = mesh.triangles;
+    return b;
+  }
+  std::map<std::tuple<uint32_t, uint32_t, uint32_t>, uint32_t> index;
+  b.corners.resize(mesh.triangles.size());
+  for (size_t n = 0; n < mesh.triangles.size(); ++n) {
+    const auto key = std::tuple{mesh.triangles[n], mesh.corner_uvs[n], mesh.corner_normals[n]};
+    auto [it, fresh] = index.emplace(key, uint32_t(b.position.size()));
+    if (fresh) {
+      b.position.push_back(mesh.triangles[n]);
+      b.uv.push_back(mesh.corner_uvs[n]);
+      b.normal.push_back(mesh.corner_normals[n]);
+    }
+    b.corners[n] = it->second;
+  }
+  return b;
+}
+
+SourceLink obj_source_link(const ObjMesh& mesh, const std::string& path) {
+  SourceLink link;
+  link.path = path;
+  ObjVertexBuffer b = obj_vertex_buffer(mesh);
+  link.parts = {SourcePart{0, 0, 0, uint32_t(b.position.size())}};
+  bool identity = b.position.size() == mesh.positions.size() / 3;
+  for (size_t s = 0; s < b.position.size() && identity; ++s) identity = b.position[s] == s;
+  if (!identity) link.vertices = std::move(b.position);
+  return link;
 }
 
 std::string format_obj(std::span<const float> positions, std::span<const uint32_t> triangles) {

@@ -99,7 +99,7 @@ Result<MeshAnimation> read_obj_sequence(const std::string& dir, const ProgressFn
   std::atomic<bool> cancelled{false};
   auto worker = [&] {
     for (size_t n; (n = next.fetch_add(1)) < paths.size() && !cancelled.load();) {
-      parsed[n].emplace(read_obj(paths[n]));
+      parsed[n].emplace(read_obj(paths[n], n == 0));
       done.fetch_add(1);
     }
   };
@@ -109,7 +109,7 @@ Result<MeshAnimation> read_obj_sequence(const std::string& dir, const ProgressFn
   if (progress) {
     // The calling thread reports progress while it parses its share, one file at a time.
     for (size_t n; (n = next.fetch_add(1)) < paths.size() && !cancelled.load();) {
-      parsed[n].emplace(read_obj(paths[n]));
+      parsed[n].emplace(read_obj(paths[n], n == 0));
       done.fetch_add(1);
       if (!progress("load", double(done.load()) / double(paths.size()))) cancelled = true;
     }
@@ -141,6 +141,7 @@ Result<MeshAnimation> read_obj_sequence(const std::string& dir, const ProgressFn
               anim.frames.begin() + (n - first_frame) * v3);
   anim.name = fs::path(dir).filename().string();
   if (anim.name.empty()) anim.name = fs::path(dir).parent_path().filename().string();
+  anim.source = obj_source_link(first, paths[0]);
   return anim;
 }
 

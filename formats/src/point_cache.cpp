@@ -19,7 +19,7 @@ namespace {
 
 Result<ObjMesh> read_rest(const std::string& cache, const std::string& rest_obj, size_t points) {
   if (rest_obj.empty()) return Error{cache + ": a point cache holds no triangles; give the rest mesh with --rest REST.obj"};
-  auto mesh = read_obj(rest_obj);
+  auto mesh = read_obj(rest_obj, true);
   if (!mesh) return mesh.error();
   if (mesh->positions.size() / 3 != points)
     return Error{rest_obj + ": has " + std::to_string(mesh->positions.size() / 3) + " vertices but " + cache +
@@ -67,6 +67,7 @@ Result<MeshAnimation> read_pc2(const std::string& path, const std::string& rest_
   MeshAnimation anim;
   Status s = read_positions<false>(p + 32, size_t(3 * points * samples), anim.frames, path);
   if (!s) return Error{s.message()};
+  anim.source = obj_source_link(*mesh, rest_obj);
   anim.rest = std::move(mesh->positions);
   anim.triangles = std::move(mesh->triangles);
   anim.rest_is_separate = true;
@@ -108,6 +109,7 @@ Result<MeshAnimation> read_mdd(const std::string& path, const std::string& rest_
   auto mesh = read_rest(path, rest_obj, P);
   if (!mesh) return mesh.error();
   MeshAnimation anim;
+  anim.source = obj_source_link(*mesh, rest_obj);
   const unsigned char* body = p + 8 + 4 * F;
   if (data->size() == with_rest) {
     Status s = read_positions<true>(body, size_t(3 * P), anim.rest, path);

@@ -32,14 +32,18 @@ constexpr uint32_t kFlagLossless = 1u << 0;
 constexpr uint32_t kFlagFrameMajor = 1u << 1;
 constexpr uint32_t kKnownFlags = kFlagLossless | kFlagFrameMajor;
 
-// Section tags in file order. Every v1 file has each exactly once.
-constexpr std::array<std::array<char, 4>, 6> kTags = {{{'M', 'E', 'T', 'A'},
+// Section tags in file order. Files of versions 1 to 7 have the first six, each exactly once;
+// version 8 adds SRCE (the source link).
+constexpr std::array<std::array<char, 4>, 7> kTags = {{{'M', 'E', 'T', 'A'},
                                                        {'V', 'P', 'O', 'S'},
                                                        {'T', 'R', 'I', 'S'},
                                                        {'S', 'K', 'I', 'N'},
                                                        {'S', 'K', 'E', 'L'},
-                                                       {'T', 'R', 'A', 'K'}}};
-enum SectionIndex { kMeta, kVpos, kTris, kSkin, kSkel, kTrak, kSectionCount };
+                                                       {'T', 'R', 'A', 'K'},
+                                                       {'S', 'R', 'C', 'E'}}};
+enum SectionIndex { kMeta, kVpos, kTris, kSkin, kSkel, kTrak, kSrce, kSectionCount };
+// How many sections a file of `version` has.
+constexpr size_t section_count(uint32_t version) { return version >= 8 ? 7 : 6; }
 
 uint32_t tag_value(const std::array<char, 4>& t) {
   return uint32_t(uint8_t(t[0])) | uint32_t(uint8_t(t[1])) << 8 | uint32_t(uint8_t(t[2])) << 16 |
@@ -107,6 +111,10 @@ class Reader {
     auto s = take(4, what);
     if (s.empty()) return 0;
     return uint32_t(s[0]) | uint32_t(s[1]) << 8 | uint32_t(s[2]) << 16 | uint32_t(s[3]) << 24;
+  }
+  uint64_t u64(const char* what) {
+    const uint64_t lo = u32(what);
+    return lo | uint64_t(u32(what)) << 32;
   }
   int32_t i32(const char* what) { return int32_t(u32(what)); }
   float f32(const char* what) { return std::bit_cast<float>(u32(what)); }
@@ -405,8 +413,9 @@ Result<Parsed> parse_container(std::span<const uint8_t> b) {
     return Error{"trailing data: the header says " + std::to_string(file_size) + " bytes, the file has " +
                  std::to_string(b.size())};
   const uint32_t count = u32_at(16);
-  if (count != kSectionCount)
-    return Error{"bad section count " + std::to_string(count) + " (version 1 has " + std::to_string(int(kSectionCount)) + ")"};
+  if (count != section_count(p.version))
+    return Error{"bad section count " + std::to_string(count) + " (version " + std::to_string(p.version) + " has " +
+                 std::to_string(section_count(p.version)) + ")"};
   const size_t table_end = kHeaderBytes + kTableEntryBytes * count;
   if (table_end > b.size()) return Error{"truncated section table"};
   uint32_t crc = crc32(b.subspan(0, 20));
@@ -1063,6 +1072,25 @@ std::vector<uint8_t> encode_tracks(const Rig& rig, const RigQuantization& q, flo
   return w.bytes;
 }
 
+// Version 8's SRCE: [u8 linked]; when 1: [str path][u64 bytes][u32 crc][u32 parts][parts × (u32
+// node, mesh, primitive, vertex count)][u8 map: 0 identity, 1 a stream of S u32 rig vertices].
+std::vector<uint8_t> encode_source(const SourceLink& link, StreamSink& sink) {
+  Writer w;
+  w.u8(link.empty() ? 0 : 1);
+  if (link.empty()) return std::move(w.bytes);
+  w.str(link.path);
+  w.u64(link.file_bytes);
+  w.u32(link.file_crc32);
+  w.u32(uint32_t(link.parts.size()));
+  for (const SourcePart& p : link.parts) w.u32(p.node), w.u32(p.mesh), w.u32(p.primitive), w.u32(p.vertex_count);
+  w.u8(link.vertices.empty() ? 0 : 1);
+  if (!link.vertices.empty()) {
+    w.u32(uint32_t(link.vertices.size()));
+    put_stream(w, sink, link.vertices.data(), link.vertices.size(), 4, 4);
+  }
+  return std::move(w.bytes);
+}
+
 // ---- section decoders ----
 
 // Quantized streams decode into these before dequantization. One set per thread, reused across
@@ -1528,6 +1556,41 @@ Status decode_tracks(std::span<const uint8_t> bytes, const Meta& m, Rig& rig) {
   return {};
 }
 
+Status decode_source(std::span<const uint8_t> bytes, const Meta& m, Rig& rig) {
+  rig.source = {};
+  if (m.version < 8) return {};
+  Reader r(bytes, "SRCE", true);
+  const uint8_t linked = r.u8("link flag");
+  if (r.failed()) return Error{r.error()};
+  if (linked > 1) return Error{"section SRCE: link flag " + std::to_string(linked) + " is neither 0 nor 1"};
+  if (linked) {
+    SourceLink& link = rig.source;
+    link.path = r.str("source path");
+    link.file_bytes = r.u64("source size");
+    link.file_crc32 = r.u32("source checksum");
+    const uint32_t parts = r.u32("part count");
+    if (r.failed()) return Error{r.error()};
+    if (link.path.empty()) return Error{"section SRCE: a link without a path"};
+    if (parts == 0 || parts > bytes.size() / 16) return Error{"section SRCE: " + std::to_string(parts) + " parts cannot fit"};
+    link.parts.resize(parts);
+    for (SourcePart& p : link.parts)
+      p.node = r.u32("part node"), p.mesh = r.u32("part mesh"), p.primitive = r.u32("part primitive"),
+      p.vertex_count = r.u32("part vertex count");
+    const uint8_t map = r.u8("map coding");
+    if (r.failed()) return Error{r.error()};
+    if (map > 1) return Error{"section SRCE: unknown map coding " + std::to_string(map)};
+    if (map == 1) {
+      const uint32_t S = r.u32("source vertex count");
+      if (r.failed()) return Error{r.error()};
+      if (S == 0) return Error{"section SRCE: an empty vertex map"};
+      if (!get_vertex_stream(r, link.vertices, S, 4, "vertex map", 4)) return Error{r.error()};
+    }
+    if (Status st = check_source_link(link, m.V); !st) return Error{"section SRCE: " + st.message()};
+  }
+  if (!r.at_end()) return Error{"section SRCE: unexpected bytes after the link"};
+  return {};
+}
+
 }  // namespace
 
 Status validate_rig(const Rig& rig) {
@@ -1570,6 +1633,8 @@ Status validate_rig(const Rig& rig) {
     if (std::fabs(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3] - 1.0f) > 2e-3f)
       return Error{"a track rotation is not a unit quaternion"};
   }
+  if (!rig.source.empty())
+    if (Status st = check_source_link(rig.source, V); !st) return Error{"the source link is unsound: " + st.message()};
   return {};
 }
 
@@ -1596,6 +1661,7 @@ struct EncodeCache {
   mutable std::map<std::tuple<int, double, int>, Encoded> skins;            // + weight bits
   mutable std::map<std::tuple<int, int, float>, Encoded> tracks;            // level, rotation bits, translation step
   mutable std::map<int, Encoded> skeletons;                                 // level
+  mutable std::map<int, Encoded> sources;                                   // level
 };
 
 Result<EncodeCache> encode_cache(const Rig& rig, bool lossless) {
@@ -1684,6 +1750,7 @@ Result<std::vector<uint8_t>> encode_with_cache(const Rig& rig, const RigQuantiza
   memo(cache.skeletons, level, kSkel, [&](EncodeCache::Encoded&) { return encode_skeleton(rig, sinks[kSkel]); });
   memo(cache.tracks, std::tuple{level, q.lossless ? 0 : q.rotation_bits, translation_step}, kTrak,
        [&](EncodeCache::Encoded&) { return encode_tracks(rig, q, translation_step, sinks[kTrak]); });
+  memo(cache.sources, level, kSrce, [&](EncodeCache::Encoded&) { return encode_source(rig.source, sinks[kSrce]); });
   Meta m;
   m.flags = q.lossless ? kFlagLossless : 0;  // version 7: each clip states its own track layout
   m.V = uint32_t(rig.vertex_count()), m.T = uint32_t(rig.triangle_count());
@@ -1858,7 +1925,7 @@ Result<RigFileInfo> inspect_rig_file(std::span<const uint8_t> bytes) {
   RigFileInfo info;
   info.version = parsed->version;
   info.file_bytes = bytes.size();
-  for (size_t s = 0; s < kSectionCount; ++s)
+  for (size_t s = 0; s < section_count(parsed->version); ++s)
     info.sections.push_back({tag_text(tag_value(kTags[s])), uint32_t(parsed->sections[s].size())});
   info.vertices = m.V, info.triangles = m.T, info.bones = m.J, info.frames = m.F;
   info.fps = m.fps;
@@ -1888,7 +1955,8 @@ Status load_rig_into(std::span<const uint8_t> bytes, Rig& rig) {
   // triangles before the positions (which are predicted across them).
   using Decoder = Status (*)(std::span<const uint8_t>, const Meta&, Rig&);
   const std::pair<Decoder, SectionIndex> steps[] = {
-      {decode_skeleton, kSkel}, {decode_triangles, kTris}, {decode_positions, kVpos}, {decode_skin, kSkin}, {decode_tracks, kTrak}};
+      {decode_skeleton, kSkel}, {decode_triangles, kTris}, {decode_positions, kVpos}, {decode_skin, kSkin}, {decode_tracks, kTrak},
+      {decode_source, kSrce}};
   for (auto [decode, s] : steps)
     if (Status st = decode(parsed->sections[s], m, rig); !st) return Error{st.message()};
   // The quantized decoders build a valid rig by construction (and check every index they read);
@@ -1971,6 +2039,10 @@ Result<std::vector<uint8_t>> add_clips_to_rig_file(std::span<const uint8_t> file
   m.F += uint32_t(frames);
   std::array<std::vector<uint8_t>, kSectionCount> sections;
   for (size_t s = 0; s < kSectionCount; ++s) sections[s].assign(parsed->sections[s].begin(), parsed->sections[s].end());
+  if (parsed->version < 8) {
+    StreamSink none;
+    sections[kSrce] = encode_source({}, none);
+  }
   sections[kMeta] = meta_bytes(m);
   sections[kTrak] = std::move(trak.bytes);
   auto out = assemble(sections);

@@ -59,6 +59,13 @@ WeldResult weld_coincident_vertices(const MeshAnimation& a) {
   }
   w.triangles.resize(a.triangles.size());
   for (size_t t = 0; t < a.triangles.size(); ++t) w.triangles[t] = r.original_to_welded[a.triangles[t]];
+  // Each source vertex now lands on the welded vertex its own vertex became.
+  w.source = a.source;
+  if (!a.source.empty() && W < V) {
+    const size_t S = a.source.source_vertex_count(V);
+    w.source.vertices.resize(S);
+    for (size_t s = 0; s < S; ++s) w.source.vertices[s] = r.original_to_welded[a.source.rig_vertex(s)];
+  }
   w.reference = a.reference;
   if (a.reference.vertex_joints.size() == 4 * V) {
     w.reference.vertex_joints.resize(4 * W);

@@ -10,6 +10,7 @@
 
 #include "ossify/formats/clip.h"
 #include "ossify/formats/result.h"
+#include "ossify/formats/source_link.h"
 
 namespace ossify {
 
@@ -35,6 +36,9 @@ struct MeshAnimation {
   ReferenceSkeleton reference;      // empty unless the input had a skeleton
   // Several animations of one mesh, back to back (check_clips); empty: one clip of every frame.
   std::vector<Clip> clips;
+  // The file whose look (texture coordinates, materials) the rig can carry to its exports, and how
+  // its vertices map onto these; the readers fill it, welding composes its map.
+  SourceLink source;
 
   size_t vertex_count() const { return rest.size() / 3; }
   size_t frame_count() const { return vertex_count() == 0 ? 0 : frames.size() / rest.size(); }

@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "ossify/formats/clip.h"
+#include "ossify/formats/source_link.h"
 
 namespace ossify {
 
@@ -39,6 +40,9 @@ struct Rig {
   std::vector<Clip> clips;
   std::string source_name;       // the input the rig was encoded from (its file or folder name)
   std::string encoder_settings;  // free text, for example "bones=30 refine=40 max_influences=4"
+  // The file the rig was encoded from and how its vertex buffers map onto the rig (file version 8;
+  // empty for older files and for inputs without one).
+  SourceLink source;
 
   size_t vertex_count() const { return rest_positions.size() / 3; }
   size_t triangle_count() const { return triangles.size() / 3; }

@@ -35,7 +35,8 @@ namespace ossify {
 // renumbers the vertices for the triangles and stores the renumbering (TRIS mode 2), and may
 // store SKEL as one zstd frame.
 // Version 7 ends META with a clip table and stores each clip's tracks on their own (TRAK).
-inline constexpr uint32_t kRigFileVersion = 7;
+// Version 8 adds a seventh section, SRCE: the source link (source_link.h).
+inline constexpr uint32_t kRigFileVersion = 8;
 inline constexpr uint32_t kRigFileOldestVersion = 1;
 
 // How a rig is quantized on its way into the file. Tolerances are relative to d, the diagonal of the

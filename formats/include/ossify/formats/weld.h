@@ -17,7 +17,7 @@ struct WeldResult {
 
 // Merges vertices whose positions are equal at rest and in every frame (bit-exact after folding
 // -0 into +0). Welded vertices keep the order of their first occurrence. The reference skeleton's
-// per-vertex data follows that first occurrence.
+// per-vertex data follows that first occurrence; the source link's map is composed with the weld.
 WeldResult weld_coincident_vertices(const MeshAnimation& animation);
 
 // Expands per-welded-vertex data (V' x stride) back to the input's order (V x stride).
