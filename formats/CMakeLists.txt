@@ -30,6 +30,7 @@ add_library(ossify_io STATIC
   src/point_cache.cpp
   src/gltf_bake.cpp
   src/gltf_export.cpp
+  src/source_look.cpp
   src/dcc_scripts.cpp
   src/load_animation.cpp)
 target_link_libraries(ossify_io PUBLIC ossify_rig PRIVATE TinyGLTF::TinyGLTF Threads::Threads)

@@ -106,6 +106,9 @@ inline const std::vector<CommandSpec>& command_specs() {
            {"--blender", "X.py", "a Blender Python script that builds the rig"},
            {"--obj", "DIR/", "the skinned frames as OBJ files"},
            {"--pc2", "X.pc2", "the skinned frames as a point cache"},
+           {"--source", "FILE", "the character's own mesh (.glb, .gltf, .obj) whose UVs, normals, materials and textures "
+                                "the glTF and scripts keep (default: the file the rig was encoded from, if unchanged)"},
+           {"--bare", nullptr, "export the rig's own mesh only, without the source's look"},
        })},
       {"render", "OUT.oss --frame K -o X.png", "draw one frame of a rig on the GPU, coloured by bone or by error",
        with_output_flags(with_input({

@@ -1,5 +1,7 @@
 // ossify export OUT.oss (--gltf X.glb|X.gltf | --maya X.py | --blender X.py | --obj DIR | --pc2 X.pc2)...
-// Several targets may be given at once; each is written atomically.
+//                       [--source FILE | --bare]
+// Several targets may be given at once; each is written atomically. The glTF and the scripts carry
+// the look of the rig's source (its own file, or --source) when it is there and unchanged.
 #include "commands.h"
 #include "json_writer.h"
 #include "ossify/formats/dcc_scripts.h"
@@ -8,6 +10,9 @@
 #include "ossify/formats/point_cache.h"
 #include "ossify/formats/rig_file.h"
 #include "ossify/formats/rig_reconstruction.h"
+#include "ossify/formats/source_look.h"
+
+#include <optional>
 
 namespace ossify::cli {
 namespace {
@@ -24,6 +29,32 @@ MeshAnimation reconstruction(const Rig& rig) {
   return a;
 }
 
+// The look the exports carry: --source's (an error when it is not the rig's), else the rig's own
+// source when it is still there and unchanged (a warning and the bare export when not).
+Result<std::optional<SourceLook>> pick_look(const Args& args, const Rig& rig) {
+  if (args.has("--bare")) return std::optional<SourceLook>{};
+  if (args.has("--source")) {
+    const std::string source = args.get("--source");
+    auto link = link_for(rig, source);
+    if (!link) return link.error();
+    auto look = read_source_look(source, *link, rig);
+    if (!look) return look.error();
+    return std::optional<SourceLook>(std::move(*look));
+  }
+  if (rig.source.empty()) return std::optional<SourceLook>{};
+  if (Status st = source_unchanged(rig.source); !st) {
+    std::fprintf(stderr, "ossify export: warning: %s; writing the bare mesh (give --source FILE for another copy)\n",
+                 st.message().c_str());
+    return std::optional<SourceLook>{};
+  }
+  auto look = read_source_look(rig.source.path, rig.source, rig);
+  if (!look) {
+    std::fprintf(stderr, "ossify export: warning: %s; writing the bare mesh\n", look.message().c_str());
+    return std::optional<SourceLook>{};
+  }
+  return std::optional<SourceLook>(std::move(*look));
+}
+
 }  // namespace
 
 int run_export(int argc, char** argv) {
@@ -38,19 +69,26 @@ int run_export(int argc, char** argv) {
     return 2;
   }
   const std::string path = args->positional()[0];
+  if (args->has("--source") && args->has("--bare")) {
+    std::fprintf(stderr, "ossify export: --source and --bare exclude each other\n");
+    return 2;
+  }
   auto rig = read_rig_file(path);
   if (!rig) return fail("export", rig.message());
+  auto picked = pick_look(*args, *rig);
+  if (!picked) return fail("export", picked.message());
+  const SourceLook* look = picked->has_value() ? &**picked : nullptr;
   std::vector<std::pair<std::string, std::string>> written;
   if (args->has("--gltf")) {
-    if (Status st = write_gltf(args->get("--gltf"), *rig); !st) return fail("export", st.message());
+    if (Status st = write_gltf(args->get("--gltf"), *rig, look); !st) return fail("export", st.message());
     written.push_back({"gltf", args->get("--gltf")});
   }
   if (args->has("--maya")) {
-    if (Status st = write_maya_script(args->get("--maya"), *rig); !st) return fail("export", st.message());
+    if (Status st = write_maya_script(args->get("--maya"), *rig, look); !st) return fail("export", st.message());
     written.push_back({"maya", args->get("--maya")});
   }
   if (args->has("--blender")) {
-    if (Status st = write_blender_script(args->get("--blender"), *rig); !st) return fail("export", st.message());
+    if (Status st = write_blender_script(args->get("--blender"), *rig, look); !st) return fail("export", st.message());
     written.push_back({"blender", args->get("--blender")});
   }
   if (args->has("--obj") || args->has("--pc2")) {
@@ -67,6 +105,7 @@ int run_export(int argc, char** argv) {
   if (args->has("--json")) {
     JsonWriter j;
     j.begin_object().field("rig", path).field("bones", rig->bone_count()).field("frames", rig->frame_count());
+    j.field("source", look ? look->path : std::string());
     j.key("written").begin_object();
     for (auto& [kind, out] : written) j.field(kind.c_str(), out);
     j.end_object().end_object();

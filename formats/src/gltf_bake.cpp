@@ -10,6 +10,7 @@
 #include <filesystem>
 #include <limits>
 
+#include "gltf_access.h"
 #include "gltf_math.h"
 
 namespace ossify {
@@ -25,9 +26,24 @@ bool skip_image(tinygltf::Image*, const int, std::string*, std::string*, int, in
   return true;
 }
 
-Result<tinygltf::Model> load_model(const std::string& path) {
+// Keeps each image's encoded bytes, undecoded, by image index.
+bool keep_image(tinygltf::Image*, const int index, std::string*, std::string*, int, int, const unsigned char* bytes,
+                int size, void* user) {
+  auto& images = *static_cast<std::vector<std::vector<uint8_t>>*>(user);
+  if (index < 0 || size < 0) return false;
+  if (images.size() <= size_t(index)) images.resize(size_t(index) + 1);
+  images[size_t(index)].assign(bytes, bytes + size);
+  return true;
+}
+
+}  // namespace
+
+namespace detail {
+
+Result<tinygltf::Model> load_gltf_model(const std::string& path, std::vector<std::vector<uint8_t>>* images) {
   tinygltf::TinyGLTF loader;
-  loader.SetImageLoader(skip_image, nullptr);
+  if (images) loader.SetImageLoader(keep_image, images);
+  else loader.SetImageLoader(skip_image, nullptr);
   tinygltf::Model model;
   std::string err, warn;
   std::error_code ec;
@@ -41,8 +57,15 @@ Result<tinygltf::Model> load_model(const std::string& path) {
     std::replace(err.begin(), err.end(), '\n', ' ');
     return Error{path + ": invalid glTF: " + (err.empty() ? std::string("unreadable") : err)};
   }
+  if (images) images->resize(model.images.size());
   return model;
 }
+
+}  // namespace detail
+
+namespace {
+
+Result<tinygltf::Model> load_model(const std::string& path) { return detail::load_gltf_model(path, nullptr); }
 
 int component_count(int type) {
   switch (type) {
@@ -91,7 +114,12 @@ Status read_view(const tinygltf::Model& m, int view_index, size_t byte_offset, s
 }
 
 // All elements of an accessor as doubles (count x components), sparse substitution applied.
-Result<std::vector<double>> read_accessor(const tinygltf::Model& m, int index, const std::string& what, int* comps_out = nullptr) {
+
+}  // namespace
+
+namespace detail {
+
+Result<std::vector<double>> read_accessor(const tinygltf::Model& m, int index, const std::string& what, int* comps_out) {
   if (index < 0 || size_t(index) >= m.accessors.size()) return Error{what + ": bad accessor index " + std::to_string(index)};
   const auto& acc = m.accessors[size_t(index)];
   int comps = component_count(acc.type);
@@ -120,6 +148,12 @@ Result<std::vector<double>> read_accessor(const tinygltf::Model& m, int index, c
   if (comps_out) *comps_out = comps;
   return out;
 }
+
+}  // namespace detail
+
+namespace {
+
+using detail::read_accessor;
 
 struct Channel {
   int node = -1;
