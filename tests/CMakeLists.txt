@@ -27,7 +27,7 @@ endfunction()
 
 find_package(TinyGLTF REQUIRED)
 ossify_add_test(test_formats
-  SOURCES test_obj.cpp test_point_cache.cpp test_gltf.cpp test_weld.cpp test_rig_file.cpp test_clips.cpp test_baseline.cpp test_interchange.cpp test_atomic_file.cpp
+  SOURCES test_obj.cpp test_point_cache.cpp test_gltf.cpp test_weld.cpp test_rig_file.cpp test_clips.cpp test_baseline.cpp test_interchange.cpp test_atomic_file.cpp test_source_look.cpp
   LIBS ossify_io TinyGLTF::TinyGLTF)
 ossify_add_test(test_cli SOURCES test_cli.cpp LIBS ossify_io)
 add_dependencies(test_cli ossify)
