@@ -18,6 +18,7 @@ using namespace ossify;
 using ossify::test::run_cli;
 using ossify::test::ScratchDir;
 using ossify::test::write_text;
+namespace fs = std::filesystem;
 
 namespace {
 std::string q(const std::string& s) { return "'" + s + "'"; }
@@ -527,4 +528,44 @@ TEST(CliClips, AddClipKeepsTheRigAndReportsTheNewClip) {
   EXPECT_NE(bad.err.find("tiny"), std::string::npos) << bad.err;
   EXPECT_FALSE(std::filesystem::exists(dir.path / "bad.oss"));
   EXPECT_EQ(run_cli("add-clip " + q(dir / "wave.oss") + " " + q(dir / "two.glb")).exit_code, 2);
+}
+
+// export carries the source's look when the rig's source is still there; a moved or changed
+// source is named on stderr and the bare mesh written; --source points at a copy; --bare skips it.
+TEST(CliSource, ExportKeepsTheSourcesLookAndSaysWhenItIsGone) {
+  ScratchDir dir;
+  fs::copy_file(test::bundled_cesium_man(), dir / "man.glb");
+  auto enc = run_cli("encode " + q(dir / "man.glb") + " --bones 6 --refine 3 --effort fast -o " + q(dir / "man.oss") + " --quiet");
+  ASSERT_EQ(enc.exit_code, 0) << enc.err;
+  auto info = run_cli("info " + q(dir / "man.oss") + " --json");
+  ASSERT_EQ(info.exit_code, 0) << info.err;
+  EXPECT_NE(info.out.find("\"unchanged\":true,\"parts\":1,\"vertices\":3273"), std::string::npos) << info.out;
+  auto has_uvs = [&](const std::string& glb) { return test::read_text(glb).find("TEXCOORD_0") != std::string::npos; };
+  auto look = run_cli("export " + q(dir / "man.oss") + " --gltf " + q(dir / "look.glb") + " --json");
+  ASSERT_EQ(look.exit_code, 0) << look.err;
+  EXPECT_TRUE(has_uvs(dir / "look.glb"));
+  EXPECT_EQ(look.err, "");
+  auto bare = run_cli("export " + q(dir / "man.oss") + " --gltf " + q(dir / "bare.glb") + " --bare");
+  ASSERT_EQ(bare.exit_code, 0) << bare.err;
+  EXPECT_FALSE(has_uvs(dir / "bare.glb"));
+  // Changed: a byte appended (still a loadable file, but not the one encoded).
+  fs::rename(dir / "man.glb", dir / "moved.glb");
+  auto moved = run_cli("export " + q(dir / "man.oss") + " --gltf " + q(dir / "moved_export.glb"));
+  ASSERT_EQ(moved.exit_code, 0) << moved.err;
+  EXPECT_NE(moved.err.find("man.glb: the rig's source is no longer there"), std::string::npos) << moved.err;
+  EXPECT_FALSE(has_uvs(dir / "moved_export.glb"));
+  auto pointed = run_cli("export " + q(dir / "man.oss") + " --gltf " + q(dir / "pointed.glb") + " --source " + q(dir / "moved.glb"));
+  ASSERT_EQ(pointed.exit_code, 0) << pointed.err;
+  EXPECT_TRUE(has_uvs(dir / "pointed.glb"));
+  test::write_text(dir / "man.glb", test::read_text(dir / "moved.glb") + std::string(4, '\0'));
+  auto changed = run_cli("export " + q(dir / "man.oss") + " --gltf " + q(dir / "changed.glb"));
+  ASSERT_EQ(changed.exit_code, 0) << changed.err;
+  EXPECT_NE(changed.err.find("has changed since it was encoded"), std::string::npos) << changed.err;
+  EXPECT_FALSE(has_uvs(dir / "changed.glb"));
+  // --source of another mesh: an error naming it, and nothing written.
+  write_tiny_sequence(dir, "tiny");
+  auto wrong = run_cli("export " + q(dir / "man.oss") + " --gltf " + q(dir / "wrong.glb") + " --source " + q(dir / "tiny/f1.obj"));
+  EXPECT_EQ(wrong.exit_code, 1);
+  EXPECT_NE(wrong.err.find("f1.obj"), std::string::npos) << wrong.err;
+  EXPECT_FALSE(fs::exists(dir / "wrong.glb"));
 }

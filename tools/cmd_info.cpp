@@ -65,6 +65,16 @@ int info_rig(const std::string& path, bool json) {
     for (const Clip& c : info->clips)
       j.begin_object().field("name", c.name).field("frames", c.frame_count).field("fps", double(c.fps)).field("first_frame", c.first_frame).end_object();
     j.end_array();
+    // The link to the source file: where it is, whether it is still there unchanged, and how many
+    // vertices its own buffers hold.
+    const SourceLink& link = rig->source;
+    if (link.empty()) {
+      j.key("source").null();
+    } else {
+      j.key("source").begin_object().field("path", link.path).field("unchanged", bool(source_unchanged(link)));
+      j.field("parts", link.parts.size()).field("vertices", link.source_vertex_count(rig->vertex_count()));
+      j.field("mapped", !link.vertices.empty()).end_object();
+    }
     j.field("source_name", info->source_name)
         .field("encoder_settings", info->encoder_settings)
         .field("load_s", load_s)
@@ -86,6 +96,13 @@ int info_rig(const std::string& path, bool json) {
                   info->position_bits, double(info->position_step), info->rotation_bits, double(info->translation_step),
                   info->weight_bits);
     if (!info->encoder_settings.empty()) std::printf("  %s\n", info->encoder_settings.c_str());
+    if (!rig->source.empty()) {
+      const Status here = source_unchanged(rig->source);
+      std::printf("  source: %s (%zu vertices in %zu part%s%s)%s\n", rig->source.path.c_str(),
+                  rig->source.source_vertex_count(rig->vertex_count()), rig->source.parts.size(),
+                  rig->source.parts.size() == 1 ? "" : "s", rig->source.vertices.empty() ? "" : ", mapped onto the rig's",
+                  here ? "" : "; moved or changed since");
+    }
   }
   return 0;
 }
