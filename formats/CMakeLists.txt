@@ -22,9 +22,12 @@ target_link_libraries(ossify_rig PUBLIC meshoptimizer::meshoptimizer PRIVATE zst
 ossify_set_warnings(ossify_rig)
 add_library(ossify::rig ALIAS ossify_rig)
 
-# ossify_io: mesh-animation readers and writers, glTF bake and export, DCC script export.
+# ossify_io: mesh-animation readers and writers, glTF bake and export, DCC script export; FBX and
+# Collada through assimp.
 find_package(TinyGLTF REQUIRED)
+find_package(assimp REQUIRED)
 add_library(ossify_io STATIC
+  src/assimp_bake.cpp
   src/obj_mesh.cpp
   src/obj_sequence.cpp
   src/point_cache.cpp
@@ -33,7 +36,7 @@ add_library(ossify_io STATIC
   src/source_look.cpp
   src/dcc_scripts.cpp
   src/load_animation.cpp)
-target_link_libraries(ossify_io PUBLIC ossify_rig PRIVATE TinyGLTF::TinyGLTF Threads::Threads)
+target_link_libraries(ossify_io PUBLIC ossify_rig PRIVATE TinyGLTF::TinyGLTF assimp::assimp Threads::Threads)
 ossify_set_warnings(ossify_io)
 add_library(ossify::io ALIAS ossify_io)
 

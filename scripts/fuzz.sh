@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Fuzzes with libFuzzer, each target for a bounded time (default 60 s), and prints the execution
-# counts: the .oss loader (fuzz_rig_loader), the mesh-animation readers, OBJ, PC2, MDD and glTF
+# counts: the .oss loader (fuzz_rig_loader), the mesh-animation readers, OBJ, PC2, MDD, glTF, FBX and Collada
 # (fuzz_input_readers), and the whole encoder on small decoded animations (fuzz_encoder).
 # Usage: scripts/fuzz.sh [SECONDS] [TARGET...]. Builds with clang into build/fuzz; the libraries
 # and the targets are compiled with -fsanitize=fuzzer-no-link,address,undefined so that coverage
@@ -28,7 +28,7 @@ for target in "${targets[@]}"; do
   log="$dir/$target.log"
   # The readers write each input to a scratch folder of their own under TMPDIR.
   scratch="$(mktemp -d)"
-  TMPDIR="$scratch" "$dir/tests/fuzz/$target" -max_total_time="$seconds" -timeout=10 -rss_limit_mb=2048 -print_final_stats=1 \
+  TMPDIR="$scratch" LSAN_OPTIONS="suppressions=$root/tests/lsan_suppressions.txt" "$dir/tests/fuzz/$target" -max_total_time="$seconds" -timeout=10 -rss_limit_mb=2048 -print_final_stats=1 \
     -artifact_prefix="$dir/$target-" \
     "$corpus" >"$log" 2>&1 || { tail -60 "$log" >&2; rm -rf "$scratch"; echo "ossify fuzz: $target failed, see $log" >&2; exit 1; }
   rm -rf "$scratch"

@@ -7,9 +7,9 @@ packages=(
   # toolchain
   g++ cmake make xz-utils git
   # libraries
-  libeigen3-dev libglm-dev libmeshoptimizer-dev libtinygltf-dev nlohmann-json3-dev libstb-dev libzstd-dev
-  # tests and benchmarks; clang + libclang-rt-14-dev for the libFuzzer target
-  libgtest-dev libgmock-dev libbenchmark-dev clang libclang-rt-14-dev
+  libeigen3-dev libglm-dev libmeshoptimizer-dev libtinygltf-dev nlohmann-json3-dev libstb-dev libzstd-dev libassimp-dev
+  # tests and benchmarks; clang + libclang-rt-14-dev for the libFuzzer target; FBX and Collada fixtures
+  libgtest-dev libgmock-dev libbenchmark-dev clang libclang-rt-14-dev assimp-testmodels
   # OpenGL / EGL: headers, the GL vendor-neutral dispatch, and Mesa (llvmpipe) as the driver here
   libegl-dev libopengl-dev libgl-dev libegl-mesa0 libgl1-mesa-dri
 )

@@ -9,5 +9,7 @@ export OSSIFY_DATA_DIR="${OSSIFY_DATA_DIR:-$root/../shared/data}"
 if [ ! -d "$OSSIFY_DATA_DIR" ]; then
   echo "ossify test: no data at $OSSIFY_DATA_DIR; tests that need it will be skipped" >&2
 fi
+# assimp leaks a little inside itself on files it rejects (tests/lsan_suppressions.txt).
+export LSAN_OPTIONS="suppressions=$root/tests/lsan_suppressions.txt${LSAN_OPTIONS:+:$LSAN_OPTIONS}"
 cd "$dir"
 ctest --output-on-failure -j "$(nproc 2>/dev/null || echo 2)"

@@ -26,9 +26,10 @@ function(ossify_add_test name)
 endfunction()
 
 find_package(TinyGLTF REQUIRED)
+find_package(assimp REQUIRED)
 ossify_add_test(test_formats
-  SOURCES test_obj.cpp test_point_cache.cpp test_gltf.cpp test_weld.cpp test_rig_file.cpp test_clips.cpp test_baseline.cpp test_interchange.cpp test_atomic_file.cpp test_source_look.cpp
-  LIBS ossify_io TinyGLTF::TinyGLTF)
+  SOURCES test_obj.cpp test_point_cache.cpp test_gltf.cpp test_weld.cpp test_rig_file.cpp test_clips.cpp test_baseline.cpp test_interchange.cpp test_atomic_file.cpp test_source_look.cpp test_assimp.cpp
+  LIBS ossify_io TinyGLTF::TinyGLTF assimp::assimp)
 ossify_add_test(test_cli SOURCES test_cli.cpp LIBS ossify_io)
 add_dependencies(test_cli ossify)
 

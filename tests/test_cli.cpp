@@ -517,9 +517,9 @@ TEST(CliClips, AddClipKeepsTheRigAndReportsTheNewClip) {
   ASSERT_TRUE(a && b);
   const auto sa = test::sections_of(std::span(reinterpret_cast<const uint8_t*>(a->data()), a->size()));
   const auto sb = test::sections_of(std::span(reinterpret_cast<const uint8_t*>(b->data()), b->size()));
-  ASSERT_EQ(sa.size(), 6u);
-  ASSERT_EQ(sb.size(), 6u);
-  for (size_t s : {1, 2, 3, 4}) EXPECT_EQ(sa[s], sb[s]) << "section " << s;
+  ASSERT_EQ(sa.size(), 7u);
+  ASSERT_EQ(sb.size(), 7u);
+  for (size_t s : {1, 2, 3, 4, 6}) EXPECT_EQ(sa[s], sb[s]) << "section " << s;
   EXPECT_TRUE(sb[5].size() > sa[5].size() && std::equal(sa[5].begin(), sa[5].end(), sb[5].begin())) << "the old clip's tracks";
   // A mesh of other vertices is refused, naming the input; without -o it is a usage error.
   write_tiny_sequence(dir, "tiny");
@@ -568,4 +568,30 @@ TEST(CliSource, ExportKeepsTheSourcesLookAndSaysWhenItIsGone) {
   EXPECT_EQ(wrong.exit_code, 1);
   EXPECT_NE(wrong.err.find("f1.obj"), std::string::npos) << wrong.err;
   EXPECT_FALSE(fs::exists(dir / "wrong.glb"));
+}
+
+// An animated FBX from assimp-testmodels, end to end: encode, evaluate against the file, export
+// with the file's look.
+TEST(CliSource, AnimatedFbxEncodesEvaluatesAndExports) {
+  const std::string fbx = "/usr/share/assimp/models/FBX/animation_with_skeleton.fbx";
+  if (!fs::exists(fbx)) {
+    if (test::data_required()) FAIL() << fbx << " is missing (install assimp-testmodels)";
+    GTEST_SKIP() << fbx << " is missing: install Debian's assimp-testmodels (scripts/setup.sh)";
+  }
+  ScratchDir dir;
+  auto enc = run_cli("encode " + q(fbx) + " --bones 14 -o " + q(dir / "fbx.oss") + " --json --quiet");
+  ASSERT_EQ(enc.exit_code, 0) << enc.err;
+  EXPECT_LT(json_number(enc.out, "erms"), 0.05) << enc.out;
+  auto eval = run_cli("eval " + q(dir / "fbx.oss") + " " + q(fbx) + " --cpu --json");
+  ASSERT_EQ(eval.exit_code, 0) << eval.err;
+  EXPECT_LT(json_number(eval.out, "erms"), 0.05) << eval.out;
+  auto exp = run_cli("export " + q(dir / "fbx.oss") + " --gltf " + q(dir / "fbx.glb") + " --json");
+  ASSERT_EQ(exp.exit_code, 0) << exp.err;
+  EXPECT_EQ(exp.err, "");
+  EXPECT_NE(exp.out.find("\"source\":\"" + fbx + "\""), std::string::npos) << exp.out;
+  EXPECT_NE(test::read_text(dir / "fbx.glb").find("TEXCOORD_0"), std::string::npos);
+  // The export reads back as the same animation.
+  auto again = run_cli("eval " + q(dir / "fbx.oss") + " " + q(dir / "fbx.glb") + " --cpu --json");
+  ASSERT_EQ(again.exit_code, 0) << again.err;
+  EXPECT_LT(json_number(again.out, "erms"), 0.05) << again.out;
 }

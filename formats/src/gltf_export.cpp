@@ -182,9 +182,10 @@ int add_image(tinygltf::Model& m, const LookImage& image) {
   return int(m.images.size() - 1);
 }
 
-// An OBJ source: one mesh, one vertex buffer (the OBJ's v/vt/vn corners), one primitive per
-// material; each material's colour and base colour texture as glTF PBR (metallic 0, rough 1).
-void obj_meshes(tinygltf::Model& m, const Rig& rig, const SourceLook& look, std::vector<tinygltf::Node>& mesh_nodes) {
+// An OBJ, FBX or Collada source: one mesh, one vertex buffer (the source's own: an OBJ's v/vt/vn
+// corners, assimp's meshes back to back), one primitive per material; each material's colour and
+// base colour texture as glTF PBR (metallic 0, rough 1).
+void look_meshes(tinygltf::Model& m, const Rig& rig, const SourceLook& look, std::vector<tinygltf::Node>& mesh_nodes) {
   const size_t S = look.positions.size() / 3;
   std::map<std::string, int> attributes;
   attributes["POSITION"] = put_floats(m, look.positions.data(), S, TINYGLTF_TYPE_VEC3, true);
@@ -342,7 +343,7 @@ Result<std::vector<uint8_t>> export_gltf(const Rig& rig, bool binary, const Sour
   } else if (look->gltf) {
     if (Status st = gltf_meshes(m, rig, *look, mesh_nodes); !st) return Error{st.message()};
   } else {
-    obj_meshes(m, rig, *look, mesh_nodes);
+    look_meshes(m, rig, *look, mesh_nodes);
   }
 
   // Nodes: first the skinned meshes (roots without transform, as the specification recommends),

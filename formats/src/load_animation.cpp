@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <filesystem>
 
+#include "ossify/formats/assimp_bake.h"
 #include "ossify/formats/gltf_bake.h"
 #include "ossify/formats/obj_mesh.h"
 #include "ossify/formats/obj_sequence.h"
@@ -22,6 +23,13 @@ std::string lower_extension(const std::string& path) {
 bool is_gltf(const std::string& path) {
   const std::string ext = lower_extension(path);
   return ext == ".gltf" || ext == ".glb";
+}
+
+// Inputs baked from a scene with named animations: glTF, and FBX or Collada through assimp.
+bool is_scene(const std::string& path) { return is_gltf(path) || is_assimp_input(path); }
+
+Result<std::vector<std::string>> list_clips(const std::string& path) {
+  return is_gltf(path) ? list_gltf_clips(path) : list_assimp_clips(path);
 }
 
 // The name of the glTF animation `which` selects among `listed` (list_gltf_clips: a name or an
@@ -50,7 +58,8 @@ Result<MeshAnimation> load_mesh_animation(const std::string& input, const LoadOp
   else if (ext == ".pc2") anim = read_pc2(input, options.rest_obj, options.fps);
   else if (ext == ".mdd") anim = read_mdd(input, options.rest_obj, options.fps);
   else if (ext == ".gltf" || ext == ".glb") anim = bake_gltf(input, {options.fps, options.clip});
-  else return Error{input + ": unknown input type (expected a folder of .obj frames, .pc2, .mdd, .gltf or .glb)"};
+  else if (is_assimp_input(input)) anim = bake_assimp(input, {options.fps, options.clip});
+  else return Error{input + ": unknown input type (expected a folder of .obj frames, .pc2, .mdd, .gltf, .glb, .fbx or .dae)"};
   if (!anim) return anim;
 
   // An explicit --rest replaces the rest mesh of folders and glTF files too.
@@ -80,8 +89,8 @@ Result<MeshAnimation> load_clips(const std::vector<std::string>& inputs, const L
     if (!clips.empty()) o.clip = clips[0];
     auto anim = load_mesh_animation(inputs[0], o, progress);
     // A glTF animation's clip keeps its own name (the source is "file:animation").
-    if (anim && anim->clips.empty() && is_gltf(inputs[0])) {
-      auto listed = list_gltf_clips(inputs[0]);
+    if (anim && anim->clips.empty() && is_scene(inputs[0])) {
+      auto listed = list_clips(inputs[0]);
       const std::string name = gltf_clip_name(listed ? *listed : std::vector<std::string>{}, o.clip,
                                               fs::path(inputs[0]).stem().string());
       anim->clips = {Clip{name, anim->fps, 0, anim->frame_count()}};
@@ -94,12 +103,12 @@ Result<MeshAnimation> load_clips(const std::vector<std::string>& inputs, const L
   bool one_gltf = inputs.size() == 1;
   for (const std::string& input : inputs) {
     const std::string ext = lower_extension(input);
-    const bool gltf = ext == ".gltf" || ext == ".glb";
+    const bool gltf = is_scene(input);
     one_gltf = one_gltf && gltf;
     std::vector<std::string> names;  // the glTF animations to bake, "" for the default
     std::vector<std::string> listed;  // the file's animations, read once
     if (gltf) {
-      auto all = list_gltf_clips(input);
+      auto all = list_clips(input);
       if (!all) return all.error();
       listed = std::move(*all);
     }

@@ -8,6 +8,7 @@
 #include <unordered_map>
 
 #include "gltf_access.h"
+#include "ossify/formats/assimp_bake.h"
 #include "gltf_math.h"
 #include "ossify/formats/atomic_file.h"
 #include "ossify/formats/load_animation.h"
@@ -355,7 +356,7 @@ Result<SourceLink> read_source_link(const std::string& path) {
     if (Status st = stamp_source(link, path); !st) return Error{st.message()};
     return link;
   }
-  if (!is_gltf(path)) return Error{path + ": a source must be a .gltf, .glb or .obj file"};
+  if (!is_gltf(path) && !is_assimp_input(path)) return Error{path + ": a source must be a .gltf, .glb, .obj, .fbx or .dae file"};
   auto anim = load_mesh_animation(path);
   if (!anim) return anim.error();
   return std::move(anim->source);
@@ -374,8 +375,12 @@ Result<SourceLook> read_source_look(const std::string& source, const SourceLink&
   look.gltf = is_gltf(source);
   look.link = link;
   if (Status st = check_source_link(link, rig.vertex_count()); !st) return Error{source + ": " + st.message()};
-  if (!look.gltf && lower_extension(source) != ".obj") return Error{source + ": a source must be a .gltf, .glb or .obj file"};
-  if (Status st = look.gltf ? read_gltf_look(source, look) : read_obj_look(source, look); !st) return Error{st.message()};
+  Status read;
+  if (look.gltf) read = read_gltf_look(source, look);
+  else if (is_assimp_input(source)) read = read_assimp_look(source, look);
+  else if (lower_extension(source) == ".obj") read = read_obj_look(source, look);
+  else return Error{source + ": a source must be a .gltf, .glb, .obj, .fbx or .dae file"};
+  if (!read) return Error{read.message()};
   const size_t S = look.positions.size() / 3;
   if (S != link.source_vertex_count(rig.vertex_count()))
     return Error{source + ": has " + std::to_string(S) + " vertices, where the rig's link has " +

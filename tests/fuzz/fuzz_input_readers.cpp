@@ -1,4 +1,5 @@
-// libFuzzer target for the mesh-animation readers: OBJ, PC2, MDD, .glb and .gltf. The first byte
+// libFuzzer target for the mesh-animation readers: OBJ, PC2, MDD, .glb, .gltf, and FBX and Collada
+// through assimp. The first byte
 // picks the reader (low six bits), whether to weld (0x80) and, for OBJ, a sequence of two frames
 // (0x40); the rest is the file, written to a scratch folder so that the readers run exactly as the
 // CLI calls them (extension dispatch included). A point cache holds no triangles, so its input
@@ -55,8 +56,8 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   if (size < 1) return 0;
   const uint8_t selector = data[0];
   ++data, --size;
-  static const char* const kExtensions[] = {".obj", ".pc2", ".mdd", ".glb", ".gltf"};
-  const size_t format = (selector & 0x3f) % 5;
+  static const char* const kExtensions[] = {".obj", ".pc2", ".mdd", ".glb", ".gltf", ".fbx", ".dae"};
+  const size_t format = (selector & 0x3f) % 7;
   ossify::LoadOptions options;
   options.weld = (selector & 0x80) != 0;
   const std::string& dir = scratch_dir();

@@ -1,6 +1,6 @@
 // Writes the fuzzers' seed corpora. `make_seed_corpus DIR`: the rig loader's (test rigs in every
-// mode, and the frozen v1-v7 files). `make_seed_corpus --inputs DIR`: the input readers' (a small
-// animated strip as OBJ, PC2, MDD, .glb and .gltf, and a triangle under each glTF sampler, each behind
+// mode, and the frozen v1-v8 files). `make_seed_corpus --inputs DIR`: the input readers' (a small
+// animated strip as OBJ, PC2, MDD, .glb and .gltf, the small FBX and Collada files of assimp-testmodels, and a triangle under each glTF sampler, each behind
 // fuzz_input_readers' selector byte).
 // `make_seed_corpus --encoder DIR`: the encoder's (pseudo-random animations at the largest sizes
 // fuzz_encoder decodes, under several settings).
@@ -16,6 +16,7 @@
 #include "../golden_rig_v5.h"
 #include "../golden_rig_v6.h"
 #include "../golden_rig_v7.h"
+#include "../golden_rig_v8.h"
 #include "../gltf_sampler_fixture.h"
 #include "../rig_fixture.h"
 #include "ossify/formats/atomic_file.h"
@@ -79,6 +80,12 @@ int write_input_seeds(const std::string& dir) {
   // The animation samplers the exports never write: STEP and CUBICSPLINE (and LINEAR beside them),
   // each a self-contained .gltf.
   for (const char* interpolation : {"STEP", "LINEAR", "CUBICSPLINE"}) put(4, "", text(test::sampled_triangle(interpolation).gltf));
+  // FBX and Collada: the small animated files of Debian's assimp-testmodels, where installed.
+  for (auto [selector, file] : {std::pair{5, "FBX/huesitos.fbx"}, {5, "FBX/embedded_ascii/box.FBX"},
+                                {6, "Collada/box_nested_animation.dae"}, {6, "Collada/cube_tristrips.dae"}}) {
+    auto bytes = read_file(std::string("/usr/share/assimp/models/") + file);
+    if (bytes) put(uint8_t(selector), "", text(*bytes));
+  }
   std::printf("%d seeds in %s\n", n, dir.c_str());
   return 0;
 }
@@ -121,6 +128,8 @@ int main(int argc, char** argv) {
   put(ossify::test::kGoldenRigV6Seamed);
   put(ossify::test::kGoldenRigV7);
   put(ossify::test::kGoldenRigV7Seamed);
+  put(ossify::test::kGoldenRigV8);
+  put(ossify::test::kGoldenRigV8Seamed);
   for (bool lossless : {false, true})
     for (auto [v, j, f] : {std::tuple<int, int, int>{4, 2, 2}, {12, 4, 6}, {30, 300, 3}}) {
       ossify::RigQuantization q;

@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Runs the Khronos glTF validator (npm package gltf-validator, under the machine's Node) on glTF
-# exports of CesiumMan and horse-gallop rigs: 0 errors and 0 warnings. Exit 77 (CTest skip) when
+# exports of CesiumMan (with its source's look and bare), the Fox, two FBX/Collada fixtures and
+# horse-gallop rigs: 0 errors and 0 warnings. Exit 77 (CTest skip) when
 # Node or the package cannot be had, saying why.
 # Usage: gltf_validator.sh OSSIFY_CLI SCRATCH_DIR SOURCE_DIR EXTRACTED_DATA_DIR
 set -euo pipefail
@@ -20,7 +21,18 @@ rm -rf "$work" && mkdir -p "$work"
 # A character of two clips (the one animation given twice): two named glTF animations.
 "$cli" encode "$src/samples/data/CesiumMan.glb" "$src/samples/data/CesiumMan.glb" --bones 19 --refine 5 -o "$work/two.oss" --quiet
 "$cli" export "$work/two.oss" --gltf "$work/two.glb"
-files=("$work/cesium.glb" "$work/cesium.gltf" "$work/two.glb")
+# The bare mesh beside the source's look (the default, above).
+"$cli" export "$work/cesium.oss" --gltf "$work/cesium-bare.glb" --bare
+files=("$work/cesium.glb" "$work/cesium.gltf" "$work/two.glb" "$work/cesium-bare.glb")
+# FBX and Collada from Debian's assimp-testmodels, with their own look.
+for fixture in FBX/animation_with_skeleton.fbx Collada/box_nested_animation.dae; do
+  path="/usr/share/assimp/models/$fixture"
+  [ -f "$path" ] || continue
+  name="$(basename "$fixture" | tr . -)"
+  "$cli" encode "$path" --bones 8 --refine 5 -o "$work/$name.oss" --quiet
+  "$cli" export "$work/$name.oss" --gltf "$work/$name.glb"
+  files+=("$work/$name.glb")
+done
 fox="${OSSIFY_DATA_DIR:-$src/../shared/data}/gltf-Fox/Fox.glb"
 if [ -f "$fox" ]; then
   "$cli" encode "$fox" --weld --clip all --bones 24 --refine 5 -o "$work/fox.oss" --quiet

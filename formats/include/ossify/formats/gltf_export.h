@@ -27,7 +27,8 @@ namespace ossify {
 //  - a glTF source keeps every attribute (texture coordinates, normals, tangents, colours), its
 //    materials, textures and samplers, and its images, embedded;
 //  - an OBJ source gives its v/vt/vn corners, one primitive per material, and each material's
-//    Kd and map_Kd as base colour factor and texture.
+//    Kd and map_Kd as base colour factor and texture; an FBX or Collada source the same from
+//    its meshes and materials (read_assimp_look).
 Result<std::vector<uint8_t>> export_gltf(const Rig& rig, bool binary, const SourceLook* look = nullptr);
 
 // export_gltf, written atomically to `path`; .glb gives binary, .gltf JSON. Errors name `path`.

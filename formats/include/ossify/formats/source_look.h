@@ -31,7 +31,7 @@ struct LookMaterial {
 
 struct SourceLook {
   std::string path;                 // the file read
-  bool gltf = false;                // a .gltf/.glb (else an OBJ)
+  bool gltf = false;                // a .gltf/.glb (else an OBJ, FBX or Collada file)
   SourceLink link;                  // the source's vertices → the rig's (its path is `path`)
   std::vector<float> positions;     // S x 3, the source's rest positions, as the rig's input had them
   std::vector<float> normals;       // S x 3, unit; empty when the source has none
@@ -50,7 +50,7 @@ Result<SourceLink> read_source_link(const std::string& path);
 // path) when it has one, else read_source_link(source).
 Result<SourceLink> link_for(const Rig& rig, const std::string& source);
 
-// Reads the look of `source` (.gltf, .glb or .obj) under `link` and checks that it is the rig's:
+// Reads the look of `source` (.gltf, .glb, .obj, .fbx or .dae) under `link` and checks that it is the rig's:
 // the same vertex count per part, and the source's triangles, mapped through the link, the rig's
 // triangles (in any order and rotation). Errors name the file and what differs. An OBJ's
 // materials come from its mtllib files, beside it; an image that cannot be read is an error.
