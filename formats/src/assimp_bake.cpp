@@ -5,7 +5,11 @@
 #include <assimp/material.h>
 #include <assimp/scene.h>
 
+#include <sys/wait.h>
+#include <unistd.h>
+
 #include <algorithm>
+#include <cerrno>
 #include <charconv>
 #include <cmath>
 #include <cstdio>
@@ -391,6 +395,29 @@ Result<MeshAnimation> bake_scene(const aiScene* scene, const std::string& path, 
   return anim;
 }
 
+// assimp 5.2 (Debian's libassimp5) has memory-safety bugs on some malformed files: fuzzing found
+// a double free inside its readers. So each file is read once in a child process first, and a
+// file that brings the child down is refused with a reason instead of taking the caller with it.
+// `bytes` empty: read `path`; else the bytes, with format hint `extension`.
+Status survives_assimp(const std::string& path, std::span<const uint8_t> bytes, const std::string& extension) {
+  std::fflush(nullptr);
+  const pid_t pid = ::fork();
+  if (pid < 0) return {};  // no child to spare: read it here, as before
+  if (pid == 0) {
+    Assimp::Importer importer;
+    const aiScene* scene = bytes.empty() ? importer.ReadFile(path, kImportFlags)
+                                         : importer.ReadFileFromMemory(bytes.data(), bytes.size(), kImportFlags, extension.c_str());
+    ::_exit(scene ? 0 : 3);
+  }
+  int status = 0;
+  while (::waitpid(pid, &status, 0) < 0)
+    if (errno != EINTR) return {};
+  if (WIFEXITED(status) && (WEXITSTATUS(status) == 0 || WEXITSTATUS(status) == 3)) return {};
+  return Error{path + ": invalid " + extension + " file: assimp failed on it (" +
+               (WIFSIGNALED(status) ? "signal " + std::to_string(WTERMSIG(status)) : "exit " + std::to_string(WEXITSTATUS(status))) +
+               " while reading)"};
+}
+
 std::string reason(const Assimp::Importer& importer) {
   std::string why = importer.GetErrorString();
   std::replace(why.begin(), why.end(), '\n', ' ');
@@ -407,6 +434,7 @@ bool is_assimp_input(const std::string& path) {
 Result<MeshAnimation> bake_assimp(const std::string& path, const GltfBakeOptions& options) {
   std::error_code ec;
   if (!std::filesystem::is_regular_file(path, ec)) return Error{path + ": no such file"};
+  if (Status st = survives_assimp(path, {}, lower_extension(path).substr(1)); !st) return Error{st.message()};
   Assimp::Importer importer;
   const aiScene* scene = importer.ReadFile(path, kImportFlags);
   if (!scene) return Error{path + ": invalid " + lower_extension(path).substr(1) + " file: " + reason(importer)};
@@ -415,6 +443,8 @@ Result<MeshAnimation> bake_assimp(const std::string& path, const GltfBakeOptions
 
 Result<MeshAnimation> bake_assimp_memory(std::span<const uint8_t> bytes, const std::string& extension,
                                          const std::string& name, const GltfBakeOptions& options) {
+  if (bytes.empty()) return Error{name + ": empty file"};
+  if (Status st = survives_assimp(name, bytes, extension); !st) return Error{st.message()};
   Assimp::Importer importer;
   const aiScene* scene = importer.ReadFileFromMemory(bytes.data(), bytes.size(), kImportFlags, extension.c_str());
   if (!scene) return Error{name + ": invalid " + extension + " file: " + reason(importer)};
@@ -422,6 +452,7 @@ Result<MeshAnimation> bake_assimp_memory(std::span<const uint8_t> bytes, const s
 }
 
 Status read_assimp_look(const std::string& path, SourceLook& look) {
+  if (Status st = survives_assimp(path, {}, lower_extension(path).substr(1)); !st) return st;
   Assimp::Importer importer;
   const aiScene* scene = importer.ReadFile(path, kImportFlags);
   if (!scene || !scene->mRootNode) return Error{path + ": invalid " + lower_extension(path).substr(1) + " file: " + reason(importer)};
@@ -522,6 +553,7 @@ Result<std::vector<std::string>> list_assimp_clips(const std::string& path) {
   Assimp::Importer importer;
   std::error_code ec;
   if (!std::filesystem::is_regular_file(path, ec)) return Error{path + ": no such file"};
+  if (Status st = survives_assimp(path, {}, lower_extension(path).substr(1)); !st) return Error{st.message()};
   const aiScene* scene = importer.ReadFile(path, kImportFlags);
   if (!scene) return Error{path + ": invalid " + lower_extension(path).substr(1) + " file: " + reason(importer)};
   std::vector<std::string> names;
