@@ -15,7 +15,7 @@ fi
 dir="$("$root/scripts/build.sh")"
 work="$dir/threejs-check"
 mkdir -p "$work"
-cp "$root/tests/interchange/threejs/index.html" "$work/"
+cp "$root/tests/interchange/threejs/index.html" "$root/tests/interchange/threejs/compare.html" "$work/"
 [ -d "$work/node_modules/three" ] || npm install --prefix "$work" --silent --no-audit --no-fund three@0.160.0 >/dev/null
 rig="${1:-}"
 if [ -z "$rig" ]; then
@@ -67,3 +67,28 @@ print("ossify check_threejs: clip %s: %dx%d screenshot, %.1f%% of the pixels sho
 sys.exit(0 if share > 0.01 else 1)
 PY
 done
+
+# The look: the source and its export at the same frame and camera, with their own materials.
+# The export with the source's look must match it (mean absolute difference on the character under
+# 2% of full scale, outside the silhouette's 1-pixel edge); the bare export must not.
+if [ -z "${1:-}" ]; then
+  cp "$root/samples/data/CesiumMan.glb" "$work/source.glb"
+  "$dir/tools/ossify" export "$rig" --gltf "$work/look.glb"
+  "$dir/tools/ossify" export "$rig" --gltf "$work/bare.glb" --bare
+  for which in source look bare; do
+    rm -f "$work/$which.png"
+    show=b; [ "$which" = source ] && show=a
+    b="$which"; [ "$which" = source ] && b=look
+    chromium --headless=new --no-sandbox --disable-gpu-sandbox --use-angle=swiftshader --enable-unsafe-swiftshader \
+      --window-size=640,480 --virtual-time-budget=10000 --screenshot="$work/$which.png" \
+      "http://127.0.0.1:$port/compare.html?a=source.glb&b=$b.glb&show=$show&t=0.8" >/dev/null 2>&1 || true
+    [ -f "$work/$which.png" ] || { echo "ossify check_threejs: chromium wrote no screenshot of $which" >&2; exit 1; }
+  done
+  echo -n "ossify check_threejs: source against the export with its look: "
+  python3 "$root/tests/interchange/compare_png.py" "$work/source.png" "$work/look.png" 0.02
+  echo -n "ossify check_threejs: source against the bare export: "
+  if python3 "$root/tests/interchange/compare_png.py" "$work/source.png" "$work/bare.png" 0.02; then
+    echo "ossify check_threejs: the bare export matched the source; the comparison cannot tell looks apart" >&2
+    exit 1
+  fi
+fi
