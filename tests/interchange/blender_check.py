@@ -2,8 +2,11 @@
 # loads an Ossify export, plays every clip (each an action), evaluates the deformed mesh at several
 # frames of each and compares it with the runtime's reconstruction (a PC2 of every frame, written by
 # `ossify export --pc2`). Exits 1 past the tolerance.
-# ARGS: MODE (gltf | script) FILE REFERENCE.pc2 TOLERANCE_OVER_DIAGONAL FPS CLIPS_JSON
+# ARGS: MODE (gltf | script) FILE REFERENCE.pc2 TOLERANCE_OVER_DIAGONAL FPS CLIPS_JSON [LOOK_SCRIPT]
 # CLIPS_JSON: the rig's clips as `ossify info --json` lists them.
+# LOOK_SCRIPT: a Blender script exported with the source's look; its DATA["look"] holds the UV of
+# every triangle corner, and the mesh's UVs (as a multiset, to 1e-4) and its base colour image
+# (an image texture of non-zero size feeding the material's base colour) must arrive.
 import json
 import struct
 import sys
@@ -86,4 +89,26 @@ for clip in clips:
     print("ossify blender check: %s %s: clip %s (action %s): worst %.3g over frames %s (%.3g of the diagonal, tolerance %.3g)"
           % (mode, path, clip["name"], action.name, clip_worst, checked, clip_worst / diag, tolerance))
     worst = max(worst, clip_worst)
-sys.exit(0 if worst <= tolerance * diag else 1)
+
+look_ok = True
+if len(argv) > 6:
+    text = open(argv[6]).read()
+    begin, end = "DATA = json.loads(r\'\'\'", "\'\'\')\n# --- ossify data end ---"
+    look = json.loads(text[text.index(begin) + len(begin):text.index(end)])["look"]
+    key = lambda uv: (round(uv[0], 3), round(uv[1], 3), uv[0], uv[1])
+    expected = sorted(((look["uvs"][2 * n], look["uvs"][2 * n + 1]) for n in range(len(look["uvs"]) // 2)), key=key)
+    layer = obj.data.uv_layers.active
+    got = sorted(((d.uv[0], d.uv[1]) for d in layer.data), key=key) if layer else []
+    uv_worst = max((max(abs(a[0] - b[0]), abs(a[1] - b[1])) for a, b in zip(expected, got)), default=1.0)
+    uvs_ok = len(got) == len(expected) and uv_worst <= 1e-4
+    images = []
+    for slot in obj.material_slots:
+        tree = slot.material.node_tree if slot.material and slot.material.use_nodes else None
+        for node in (tree.nodes if tree else []):
+            if node.type == "TEX_IMAGE" and node.image and node.image.size[0] > 0 and any(
+                    link.to_socket.name == "Base Color" for link in node.outputs["Color"].links):
+                images.append("%s %dx%d" % (node.image.name, node.image.size[0], node.image.size[1]))
+    look_ok = uvs_ok and bool(images)
+    print("ossify blender check: %s %s: look: %d corner UVs (worst %.3g against the source's), base colour image %s"
+          % (mode, path, len(got), uv_worst, ", ".join(images) or "missing"))
+sys.exit(0 if worst <= tolerance * diag and look_ok else 1)
