@@ -55,6 +55,33 @@ TEST(Runtime, PlayerAndCpuSkinningReproduceTheEncodedFrames) {
   EXPECT_EQ(acc.result().frames, a.frame_count());
 }
 
+// A game skins its own vertex buffer (the source's, in its order, with seams the rig welded) by
+// expanding the skin through the rig's source link: every source vertex lands where its rig
+// vertex does.
+TEST(Runtime, SkinsTheSourcesOwnVertexBufferThroughTheLink) {
+  auto loaded = load_rig(*encode_rig_file(test::seamed_rig()));
+  ASSERT_TRUE(loaded) << loaded.message();
+  const Rig& rig = *loaded;
+  const SourceLink& link = rig.source;
+  const size_t S = link.source_vertex_count(rig.vertex_count());
+  ASSERT_GT(S, rig.vertex_count()) << "the fixture's source has vertices the rig welded";
+  std::vector<float> rest(3 * S), weights(4 * S);
+  std::vector<uint16_t> bones(4 * S);
+  to_source_order<float>(link, rig.rest_positions, 3, rest);  // a game has these in its own buffer
+  to_source_order<uint16_t>(link, rig.skin_bones, 4, bones);
+  to_source_order<float>(link, rig.skin_weights, 4, weights);
+  runtime::Player player(rig);
+  std::vector<runtime::Matrix3x4> palette(rig.bone_count());
+  std::vector<float> rig_out(rig.rest_positions.size()), source_out(3 * S);
+  runtime::SkinningJob on_rig{palette, rig.rest_positions, rig.skin_bones, rig.skin_weights, rig_out};
+  runtime::SkinningJob on_source{palette, rest, bones, weights, source_out};
+  ASSERT_TRUE(on_rig.Validate() && on_source.Validate());
+  ASSERT_TRUE(player.sample(1.0 / rig.fps, runtime::PlaybackMode::kClamp, palette));
+  ASSERT_TRUE(on_rig.Run() && on_source.Run());
+  for (size_t s = 0; s < S; ++s)
+    for (size_t c = 0; c < 3; ++c) EXPECT_EQ(source_out[3 * s + c], rig_out[3 * link.rig_vertex(s) + c]) << "source vertex " << s;
+}
+
 TEST(Runtime, IntegerFramesGiveTheStoredTransformsThroughTheHierarchy) {
   MeshAnimation a;
   Rig rig = encoded_tube(a);
