@@ -20,20 +20,17 @@
 
 #include "gltf_math.h"
 #include "ossify/formats/atomic_file.h"
+#include "path_kind.h"
 
 namespace ossify {
+
+using detail::lower_extension;
 
 using detail::Mat4;
 
 namespace {
 
 constexpr unsigned kImportFlags = aiProcess_Triangulate | aiProcess_JoinIdenticalVertices | aiProcess_ValidateDataStructure;
-
-std::string lower_extension(const std::string& path) {
-  std::string ext = std::filesystem::path(path).extension().string();
-  std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return char(std::tolower(c)); });
-  return ext;
-}
 
 Mat4 to_mat4(const aiMatrix4x4& a) {
   Mat4 m{};

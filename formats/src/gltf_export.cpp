@@ -152,6 +152,15 @@ int put_indices(tinygltf::Model& m, const uint32_t* idx, size_t n, size_t vertex
                       TINYGLTF_TYPE_SCALAR, n);
 }
 
+// Adds `mesh` and a node of it, named after it, to the skinned mesh nodes.
+void add_mesh(tinygltf::Model& m, tinygltf::Mesh mesh, std::vector<tinygltf::Node>& mesh_nodes) {
+  tinygltf::Node node;
+  node.name = mesh.name;
+  node.mesh = int(m.meshes.size());
+  m.meshes.push_back(std::move(mesh));
+  mesh_nodes.push_back(node);
+}
+
 // The rig's own mesh: positions, smooth normals, the skin; one primitive, one mesh node.
 void bare_mesh(tinygltf::Model& m, const Rig& rig, std::vector<tinygltf::Node>& mesh_nodes) {
   const size_t V = rig.vertex_count();
@@ -166,11 +175,7 @@ void bare_mesh(tinygltf::Model& m, const Rig& rig, std::vector<tinygltf::Node>& 
   // Names are bytes in a rig file; glTF's JSON needs UTF-8 (its writer throws on anything else).
   mesh.name = rig.source_name.empty() ? "ossify" : valid_utf8(rig.source_name);
   mesh.primitives.push_back(prim);
-  m.meshes.push_back(mesh);
-  tinygltf::Node node;
-  node.name = mesh.name;
-  node.mesh = 0;
-  mesh_nodes.push_back(node);
+  add_mesh(m, std::move(mesh), mesh_nodes);
 }
 
 int add_image(tinygltf::Model& m, const LookImage& image) {
@@ -228,11 +233,7 @@ void look_meshes(tinygltf::Model& m, const Rig& rig, const SourceLook& look, std
     prim.mode = TINYGLTF_MODE_TRIANGLES;
     mesh.primitives.push_back(prim);
   }
-  m.meshes.push_back(mesh);
-  tinygltf::Node node;
-  node.name = mesh.name;
-  node.mesh = 0;
-  mesh_nodes.push_back(node);
+  add_mesh(m, std::move(mesh), mesh_nodes);
 }
 
 bool is_skin_attribute(const std::string& name) {

@@ -9,21 +9,16 @@
 #include "ossify/formats/obj_sequence.h"
 #include "ossify/formats/point_cache.h"
 #include "ossify/formats/weld.h"
+#include "path_kind.h"
 
 namespace fs = std::filesystem;
 
 namespace ossify {
 
+using detail::lower_extension;
+
 namespace {
-std::string lower_extension(const std::string& path) {
-  std::string ext = fs::path(path).extension().string();
-  std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return char(std::tolower(c)); });
-  return ext;
-}
-bool is_gltf(const std::string& path) {
-  const std::string ext = lower_extension(path);
-  return ext == ".gltf" || ext == ".glb";
-}
+bool is_gltf(const std::string& path) { return detail::is_gltf_path(path); }
 
 // Inputs baked from a scene with named animations: glTF, and FBX or Collada through assimp.
 bool is_scene(const std::string& path) { return is_gltf(path) || is_assimp_input(path); }

@@ -14,22 +14,16 @@
 #include "ossify/formats/load_animation.h"
 #include "ossify/formats/mesh_animation.h"
 #include "ossify/formats/obj_mesh.h"
+#include "path_kind.h"
 
 namespace fs = std::filesystem;
 
 namespace ossify {
+
+using detail::lower_extension;
 namespace {
 
-std::string lower_extension(const std::string& path) {
-  std::string ext = fs::path(path).extension().string();
-  std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return char(std::tolower(c)); });
-  return ext;
-}
-
-bool is_gltf(const std::string& path) {
-  const std::string ext = lower_extension(path);
-  return ext == ".gltf" || ext == ".glb";
-}
+bool is_gltf(const std::string& path) { return detail::is_gltf_path(path); }
 
 // The MIME type of encoded image bytes, from their signature: glTF's core takes PNG and JPEG.
 std::string sniff_image(const std::vector<uint8_t>& b) {
