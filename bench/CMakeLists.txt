@@ -13,3 +13,8 @@ ossify_set_warnings(bench_rig_file)
 add_executable(bench_runtime bench_runtime.cpp)
 target_link_libraries(bench_runtime PRIVATE ossify_runtime benchmark::benchmark)
 ossify_set_warnings(bench_runtime)
+
+add_executable(bench_interchange bench_interchange.cpp)
+target_link_libraries(bench_interchange PRIVATE ossify_io benchmark::benchmark)
+target_compile_definitions(bench_interchange PRIVATE OSSIFY_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+ossify_set_warnings(bench_interchange)
