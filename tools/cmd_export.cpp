@@ -38,6 +38,12 @@ Result<std::optional<SourceLook>> pick_look(const Args& args, const Rig& rig) {
     auto link = link_for(rig, source);
     if (!link) return link.error();
     auto look = read_source_look(source, *link, rig);
+    // A copy re-saved with the rig's mesh in another layout: its own link, when that fits.
+    if (!look && !rig.source.empty()) {
+      auto own = read_source_link(source);
+      if (own && *own != *link)
+        if (auto again = read_source_look(source, *own, rig)) look = std::move(again);
+    }
     if (!look) return look.error();
     return std::optional<SourceLook>(std::move(*look));
   }
