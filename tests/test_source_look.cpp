@@ -256,6 +256,17 @@ TEST(SourceLook, ObjSourceGivesItsCornersMaterialsAndTexture) {
   EXPECT_EQ(d["images"][0]["mime"], "image/png");
   // Rig triangle 2 is (2, 1, 4) with vt 5, 2, 4: (0.5, 0.25), (1, 0), (0, 1).
   EXPECT_EQ(std::vector<float>(d["uvs"].begin() + 12, d["uvs"].end()), (std::vector<float>{0.5f, 0.25f, 1, 0, 0, 1}));
+  // Both scripts embed that look, and stay valid Python.
+  for (const std::string name : {"maya.py", "blender.py"}) {
+    const std::string path = out_dir / name;
+    ASSERT_TRUE(name == "maya.py" ? write_maya_script(path, rig, &*look) : write_blender_script(path, rig, &*look));
+    const std::string text = test::read_text(path);
+    const std::string begin = "DATA = json.loads(r\'\'\'", end = "\'\'\')\n# --- ossify data end ---";
+    const size_t a = text.find(begin), b = text.find(end);
+    ASSERT_TRUE(a != std::string::npos && b != std::string::npos) << path;
+    EXPECT_EQ(nlohmann::json::parse(text.substr(a + begin.size(), b - a - begin.size()))["look"], d) << path;
+    EXPECT_EQ(std::system(("python3 -m py_compile '" + path + "'").c_str()), 0) << path;
+  }
 }
 
 TEST(SourceLook, AnotherMeshOrAChangedFileIsRefusedWithItsName) {
