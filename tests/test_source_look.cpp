@@ -11,6 +11,7 @@
 #include "ossify/formats/dcc_scripts.h"
 #include "ossify/formats/gltf_export.h"
 #include "ossify/formats/load_animation.h"
+#include "ossify/formats/obj_mesh.h"
 #include "ossify/formats/rig_file.h"
 #include "ossify/formats/source_look.h"
 #include "test_support.h"
@@ -267,6 +268,20 @@ TEST(SourceLook, ObjSourceGivesItsCornersMaterialsAndTexture) {
     EXPECT_EQ(nlohmann::json::parse(text.substr(a + begin.size(), b - a - begin.size()))["look"], d) << path;
     EXPECT_EQ(std::system(("python3 -m py_compile '" + path + "'").c_str()), 0) << path;
   }
+}
+
+// An OBJ whose every v has one vt and vn (no seams, as the research datasets' v//vn) keeps its v
+// order: the rig needs no map, and each vertex takes its own corner's attributes.
+TEST(SourceLook, ASeamlessObjKeepsItsVertexOrder) {
+  auto mesh = parse_obj("v 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\nvt 0 0\nvt 1 0\nvt 0 1\nvt 1 1\nvn 0 0 1\n"
+                        "f 4/4/1 3/3/1 2/2/1\nf 2/2/1 3/3/1 1/1/1\n",
+                        "seamless.obj", true);
+  ASSERT_TRUE(mesh) << mesh.message();
+  const SourceLink link = obj_source_link(*mesh, "seamless.obj");
+  EXPECT_TRUE(link.vertices.empty());
+  const ObjVertexBuffer b = obj_vertex_buffer(*mesh);
+  EXPECT_EQ(b.uv, (std::vector<uint32_t>{0, 1, 2, 3}));
+  EXPECT_EQ(b.corners, mesh->triangles);
 }
 
 TEST(SourceLook, AnotherMeshOrAChangedFileIsRefusedWithItsName) {

@@ -183,6 +183,25 @@ ObjVertexBuffer obj_vertex_buffer(const ObjMesh& mesh) {
     b.corners = mesh.triangles;
     return b;
   }
+  // No seams (each v always with the same vt and vn): the v list itself, with each v's own.
+  {
+    std::vector<uint32_t> uv(V, kObjNone), normal(V, kObjNone);
+    std::vector<char> used(V, 0);
+    bool seamless = true;
+    for (size_t n = 0; n < mesh.triangles.size() && seamless; ++n) {
+      const uint32_t v = mesh.triangles[n];
+      if (!used[v]) used[v] = 1, uv[v] = mesh.corner_uvs[n], normal[v] = mesh.corner_normals[n];
+      seamless = uv[v] == mesh.corner_uvs[n] && normal[v] == mesh.corner_normals[n];
+    }
+    if (seamless) {
+      b.position.resize(V);
+      for (size_t i = 0; i < V; ++i) b.position[i] = uint32_t(i);
+      b.uv = std::move(uv);
+      b.normal = std::move(normal);
+      b.corners = mesh.triangles;
+      return b;
+    }
+  }
   std::map<std::tuple<uint32_t, uint32_t, uint32_t>, uint32_t> index;
   b.corners.resize(mesh.triangles.size());
   for (size_t n = 0; n < mesh.triangles.size(); ++n) {

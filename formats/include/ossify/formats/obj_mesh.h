@@ -40,8 +40,8 @@ Result<ObjMesh> parse_obj(std::string_view text, const std::string& source_name,
 Result<ObjMesh> read_obj(const std::string& path, bool look = false);
 
 // The vertex buffer an importer builds from an OBJ read with `look`: one vertex per distinct
-// (v, vt, vn) corner, in order of first use. A mesh whose faces name no vt or vn keeps its v list
-// (position[s] = s).
+// (v, vt, vn) corner, in order of first use. A mesh without seams (every v always with the same
+// vt and vn, or none) keeps its v list (position[s] = s), so that it needs no map.
 struct ObjVertexBuffer {
   std::vector<uint32_t> position, uv, normal;  // S: each vertex's v, and its vt and vn or kObjNone
   std::vector<uint32_t> corners;               // T x 3: the buffer vertex of each triangle corner
