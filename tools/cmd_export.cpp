@@ -81,7 +81,9 @@ int run_export(int argc, char** argv) {
   }
   auto rig = read_rig_file(path);
   if (!rig) return fail("export", rig.message());
-  auto picked = pick_look(*args, *rig);
+  // Only the glTF and the scripts carry a look; the frame exports never read the source.
+  const bool wants_look = args->has("--gltf") || args->has("--maya") || args->has("--blender");
+  auto picked = wants_look ? pick_look(*args, *rig) : Result<std::optional<SourceLook>>(std::optional<SourceLook>{});
   if (!picked) return fail("export", picked.message());
   const SourceLook* look = picked->has_value() ? &**picked : nullptr;
   std::vector<std::pair<std::string, std::string>> written;

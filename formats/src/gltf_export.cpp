@@ -71,7 +71,6 @@ std::vector<float> vertex_normals(const Rig& rig) {
   return out;
 }
 
-
 // Encodes `values` (count × comps) as accessor `like` stores them (component type, type,
 // normalisation): lossless for every type glTF has. Vertex attributes whose element is not a
 // multiple of 4 bytes are padded to it with a byte stride, as the specification requires.

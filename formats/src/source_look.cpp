@@ -140,7 +140,7 @@ Status read_obj_look(const std::string& source, SourceLook& look) {
   if (!mesh) return Error{mesh.message()};
   const ObjVertexBuffer b = obj_vertex_buffer(*mesh);
   const size_t S = b.position.size();
-  if (S != look.link.source_vertex_count(S) || (!look.link.vertices.empty() && look.link.vertices.size() != S))
+  if (!look.link.vertices.empty() && look.link.vertices.size() != S)
     return Error{source + ": its vertex buffer has " + std::to_string(S) + " vertices, where the rig's link names " +
                  std::to_string(look.link.vertices.size())};
   look.positions.resize(3 * S);
