@@ -190,6 +190,97 @@ TEST(SourceLook, AWeldedInputMapsEverySourceVertexBackToTheVertexItBecame) {
     EXPECT_EQ(weights[4 * s + 1], stored->skin_weights[4 * size_t(stored->source.vertices[s]) + 1]);
 }
 
+// A glTF whose mesh is not skinned but sits under a rotated, animated node: the bake reads it in
+// world space, so the export brings positions, normals and tangents there too (the skinned mesh
+// node of the export has no transform of its own), and copies its UVs as they are.
+TEST(SourceLook, AnUnskinnedMeshUnderARotatedNodeIsExportedInWorldSpace) {
+  tinygltf::Model m;
+  m.asset.version = "2.0";
+  m.buffers.resize(1);
+  auto add = [&](const std::vector<float>& v, int type, bool bounds) {
+    auto& b = m.buffers[0].data;
+    tinygltf::BufferView view;
+    view.buffer = 0;
+    view.byteOffset = b.size();
+    view.byteLength = 4 * v.size();
+    const auto* bytes = reinterpret_cast<const unsigned char*>(v.data());
+    b.insert(b.end(), bytes, bytes + 4 * v.size());
+    m.bufferViews.push_back(view);
+    tinygltf::Accessor a;
+    a.bufferView = int(m.bufferViews.size() - 1);
+    a.componentType = TINYGLTF_COMPONENT_TYPE_FLOAT;
+    a.type = type;
+    a.count = v.size() / size_t(tinygltf::GetNumComponentsInType(uint32_t(type)));
+    if (bounds) a.minValues = {0, 0, 0}, a.maxValues = {1, 1, 0};
+    m.accessors.push_back(a);
+    return int(m.accessors.size() - 1);
+  };
+  tinygltf::Primitive prim;
+  prim.attributes["POSITION"] = add({0, 0, 0, 1, 0, 0, 0, 1, 0, 1, 1, 0}, TINYGLTF_TYPE_VEC3, true);
+  prim.attributes["NORMAL"] = add({0, 0, 1, 0, 0, 1, 0, 0, 1, 0, 0, 1}, TINYGLTF_TYPE_VEC3, false);
+  prim.attributes["TANGENT"] = add({1, 0, 0, 1, 1, 0, 0, 1, 1, 0, 0, 1, 1, 0, 0, 1}, TINYGLTF_TYPE_VEC4, false);
+  prim.attributes["TEXCOORD_0"] = add({0, 0, 1, 0, 0, 1, 1, 1}, TINYGLTF_TYPE_VEC2, false);
+  const int times = add({0, 1}, TINYGLTF_TYPE_SCALAR, false);
+  m.accessors.back().minValues = {0}, m.accessors.back().maxValues = {1};
+  const int moves = add({0, 0, 0, 0, 0, 2}, TINYGLTF_TYPE_VEC3, false);
+  std::vector<uint16_t> idx = {0, 1, 2, 2, 1, 3};
+  {
+    auto& b = m.buffers[0].data;
+    tinygltf::BufferView view;
+    view.buffer = 0, view.byteOffset = b.size(), view.byteLength = 12;
+    const auto* bytes = reinterpret_cast<const unsigned char*>(idx.data());
+    b.insert(b.end(), bytes, bytes + 12);
+    m.bufferViews.push_back(view);
+    tinygltf::Accessor a;
+    a.bufferView = int(m.bufferViews.size() - 1), a.componentType = TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT;
+    a.type = TINYGLTF_TYPE_SCALAR, a.count = 6;
+    m.accessors.push_back(a);
+    prim.indices = int(m.accessors.size() - 1);
+  }
+  tinygltf::Mesh mesh;
+  mesh.primitives.push_back(prim);
+  m.meshes.push_back(mesh);
+  tinygltf::Node parent, child;
+  parent.rotation = {0, 0, std::sqrt(0.5), std::sqrt(0.5)};  // 90° about z
+  parent.children = {1};
+  child.mesh = 0;
+  m.nodes = {parent, child};
+  m.scenes.push_back(tinygltf::Scene{});
+  m.scenes[0].nodes = {0};
+  tinygltf::Animation anim;
+  anim.samplers.push_back(tinygltf::AnimationSampler{});
+  anim.samplers[0].input = times, anim.samplers[0].output = moves, anim.samplers[0].interpolation = "LINEAR";
+  anim.channels.push_back(tinygltf::AnimationChannel{});
+  anim.channels[0].sampler = 0, anim.channels[0].target_node = 1, anim.channels[0].target_path = "translation";
+  m.animations.push_back(anim);
+  test::ScratchDir dir;
+  tinygltf::TinyGLTF writer;
+  ASSERT_TRUE(writer.WriteGltfSceneToFile(&m, dir / "rotated.gltf", true, true, true, false));
+
+  auto baked = load_mesh_animation(dir / "rotated.gltf");
+  ASSERT_TRUE(baked) << baked.message();
+  const Rig rig = rig_over(*baked);
+  auto look = read_source_look(dir / "rotated.gltf", rig.source, rig);
+  ASSERT_TRUE(look) << look.message();
+  ASSERT_TRUE(write_gltf(dir / "out.glb", rig, &*look));
+  const tinygltf::Model out = load(dir / "out.glb", true);
+  const auto& attributes = out.meshes[0].primitives[0].attributes;
+  const std::vector<float> p = floats(out, attributes.at("POSITION")), n = floats(out, attributes.at("NORMAL")),
+                           t = floats(out, attributes.at("TANGENT")), uv = floats(out, attributes.at("TEXCOORD_0"));
+  // The bake's rest: (x, y) → (−y, x); the normal stays +z, the tangent +x turns to +y.
+  for (size_t i = 0; i < 12; ++i) EXPECT_NEAR(p[i], baked->rest[i], 1e-6) << "position " << i / 3;
+  EXPECT_NEAR(p[3], 0.0f, 1e-6);
+  EXPECT_NEAR(p[4], 1.0f, 1e-6) << "vertex 1 (1, 0, 0) under the 90° turn";
+  for (size_t v = 0; v < 4; ++v) {
+    EXPECT_NEAR(n[3 * v + 2], 1.0f, 1e-6);
+    EXPECT_NEAR(t[4 * v], 0.0f, 1e-6);
+    EXPECT_NEAR(t[4 * v + 1], 1.0f, 1e-6);
+    EXPECT_EQ(t[4 * v + 3], 1.0f) << "the handedness is kept";
+  }
+  EXPECT_EQ(uv, (std::vector<float>{0, 0, 1, 0, 0, 1, 1, 1}));
+  EXPECT_EQ(out.nodes[0].rotation.size(), 0u) << "the exported mesh node has no transform of its own";
+}
+
 // An OBJ sequence with texture coordinates, normals and two materials, one textured.
 void write_textured_obj(const test::ScratchDir& dir) {
   fs::create_directories(dir / "seq");

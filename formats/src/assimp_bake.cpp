@@ -247,7 +247,8 @@ Result<MeshAnimation> bake_scene(const aiScene* scene, const std::string& path, 
   const double frames = std::floor(duration * options.fps + 1e-3) + 1;
   if (!(frames <= 1000000)) return Error{path + ": clip is too long to bake at this fps"};
   const size_t frame_count = size_t(frames);
-  if (b.vertex_count > (size_t(1) << 32) / 3 || frame_count * b.vertex_count > (size_t(1) << 32))
+  // 2^28 vertex-frames (3 GiB of positions): far past any character, short of exhausting memory.
+  if (b.vertex_count > (size_t(1) << 28) || frame_count * b.vertex_count > (size_t(1) << 28))
     return Error{path + ": " + std::to_string(b.vertex_count) + " vertices x " + std::to_string(frame_count) +
                  " frames is more than this reader bakes"};
 
