@@ -32,6 +32,6 @@ for target in "${targets[@]}"; do
     -artifact_prefix="$dir/$target-" \
     "$corpus" >"$log" 2>&1 || { tail -60 "$log" >&2; rm -rf "$scratch"; echo "ossify fuzz: $target failed, see $log" >&2; exit 1; }
   rm -rf "$scratch"
-  runs="$(grep -o 'stat::number_of_executed_units: *[0-9]*' "$log" | grep -o '[0-9]*$' || true)"
+  runs="$(grep -o 'stat::number_of_executed_units: *[0-9]*' "$log" | tail -1 | grep -o '[0-9]*$' || true)"
   echo "ossify fuzz: $target: ${runs:-?} executions in ${seconds} s, no crash ($(ls "$corpus" | wc -l) inputs in the corpus)"
 done

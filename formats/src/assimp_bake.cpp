@@ -5,11 +5,13 @@
 #include <assimp/material.h>
 #include <assimp/scene.h>
 
+#include <fcntl.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
 #include <algorithm>
 #include <cerrno>
+#include <csignal>
 #include <charconv>
 #include <cmath>
 #include <cstdio>
@@ -21,6 +23,9 @@
 #include "gltf_math.h"
 #include "ossify/formats/atomic_file.h"
 #include "path_kind.h"
+
+// Set by the sanitizers when a build has them (weak: absent otherwise).
+extern "C" void __sanitizer_set_death_callback(void (*callback)(void)) __attribute__((weak));
 
 namespace ossify {
 
@@ -402,6 +407,11 @@ Status survives_assimp(const std::string& path, std::span<const uint8_t> bytes, 
   const pid_t pid = ::fork();
   if (pid < 0) return {};  // no child to spare: read it here, as before
   if (pid == 0) {
+    // The child only answers with its exit status: its crash must neither print nor be handled
+    // as the parent's (a sanitizer's death callback, a fuzzer's crash handler writing artifacts).
+    if (&__sanitizer_set_death_callback) __sanitizer_set_death_callback(nullptr);
+    for (int sig : {SIGSEGV, SIGBUS, SIGABRT, SIGILL, SIGFPE}) std::signal(sig, SIG_DFL);
+    if (const int null = ::open("/dev/null", O_WRONLY); null >= 0) ::dup2(null, 1), ::dup2(null, 2);
     Assimp::Importer importer;
     const aiScene* scene = bytes.empty() ? importer.ReadFile(path, kImportFlags)
                                          : importer.ReadFileFromMemory(bytes.data(), bytes.size(), kImportFlags, extension.c_str());
