@@ -288,24 +288,29 @@ Status gltf_meshes(tinygltf::Model& m, const Rig& rig, const SourceLook& look, s
     prim.mode = TINYGLTF_MODE_TRIANGLES;
     prim.material = sp.material;
     prim.attributes["POSITION"] = put_floats(m, &look.positions[3 * first], part.vertex_count, TINYGLTF_TYPE_VEC3, true);
+    // Directions under the node's rest transform: normals by its inverse transpose, tangents by
+    // the transform itself, each renormalised (a tangent's w, its handedness, is kept).
+    detail::Mat4 inverse{}, normal_matrix = detail::identity4();
+    if (detail::invert_affine(w, inverse))
+      for (int r = 0; r < 3; ++r)
+        for (int c = 0; c < 3; ++c) normal_matrix[size_t(c * 4 + r)] = inverse[size_t(r * 4 + c)];
+    auto turn = [](const detail::Mat4& t, double* d) {
+      const double x = t[0] * d[0] + t[4] * d[1] + t[8] * d[2], y = t[1] * d[0] + t[5] * d[1] + t[9] * d[2],
+                   z = t[2] * d[0] + t[6] * d[1] + t[10] * d[2];
+      const double len = std::sqrt(x * x + y * y + z * z);
+      if (len > 1e-30) d[0] = x / len, d[1] = y / len, d[2] = z / len;
+    };
     for (const auto& [name, index] : sp.attributes) {
       if (name == "POSITION" || is_skin_attribute(name)) continue;
-      if (name == "NORMAL" && !look.normals.empty() && moved) {
-        prim.attributes[name] = put_floats(m, &look.normals[3 * first], part.vertex_count, TINYGLTF_TYPE_VEC3, false);
-        continue;
-      }
       auto values = detail::read_accessor(src, index, what + " " + name);
       if (!values) return Error{values.message()};
       const tinygltf::Accessor& like = src.accessors[size_t(index)];
       if (like.count != part.vertex_count) return Error{what + ": " + name + " has the wrong count"};
-      if (name == "TANGENT" && moved && like.type == TINYGLTF_TYPE_VEC4) {
-        for (size_t v = 0; v < part.vertex_count; ++v) {
-          double* t = &(*values)[4 * v];
-          const double x = w[0] * t[0] + w[4] * t[1] + w[8] * t[2], y = w[1] * t[0] + w[5] * t[1] + w[9] * t[2],
-                       z = w[2] * t[0] + w[6] * t[1] + w[10] * t[2];
-          const double len = std::sqrt(x * x + y * y + z * z);
-          if (len > 1e-30) t[0] = x / len, t[1] = y / len, t[2] = z / len;
-        }
+      const bool normal = name == "NORMAL" && like.type == TINYGLTF_TYPE_VEC3;
+      const bool tangent = name == "TANGENT" && like.type == TINYGLTF_TYPE_VEC4;
+      if (moved && (normal || tangent)) {
+        const size_t stride = normal ? 3 : 4;
+        for (size_t v = 0; v < part.vertex_count; ++v) turn(normal ? normal_matrix : w, &(*values)[stride * v]);
         tinygltf::Accessor as_float = like;
         as_float.componentType = TINYGLTF_COMPONENT_TYPE_FLOAT;
         as_float.normalized = false;
