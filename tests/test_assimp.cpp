@@ -4,6 +4,7 @@
 
 #include <assimp/Exporter.hpp>
 #include <assimp/Importer.hpp>
+#include <assimp/postprocess.h>
 #include <assimp/scene.h>
 
 #include <cmath>
@@ -13,6 +14,7 @@
 #include "ossify/formats/atomic_file.h"
 #include "ossify/formats/gltf_bake.h"
 #include "ossify/formats/load_animation.h"
+#include "ossify/formats/source_look.h"
 #include "test_support.h"
 
 namespace fs = std::filesystem;
@@ -52,6 +54,36 @@ TEST(AssimpBake, SkinnedFbxBakesWithItsSkeletonAndClip) {
   auto bad = load_mesh_animation(fixture, o);
   ASSERT_FALSE(bad);
   EXPECT_NE(bad.message().find("no animation 'no such' (clips: 0=Armature|ArmatureAction)"), std::string::npos) << bad.message();
+}
+
+// The look of an FBX source: its vertices in the bake's order, each with its first UV (v flipped
+// to glTF's top-left origin) and its unit normal, every triangle with its mesh's material.
+TEST(AssimpBake, FbxLookFollowsTheBakesVertices) {
+  REQUIRE_FIXTURE("FBX/animation_with_skeleton.fbx");
+  auto anim = load_mesh_animation(fixture);
+  ASSERT_TRUE(anim) << anim.message();
+  Rig rig;
+  rig.rest_positions = anim->rest;
+  rig.triangles = anim->triangles;
+  rig.source = anim->source;
+  auto look = read_source_look(fixture, anim->source, rig);
+  ASSERT_TRUE(look) << look.message();
+  ASSERT_EQ(look->positions.size(), anim->rest.size());
+  for (size_t n = 0; n < anim->rest.size(); ++n) EXPECT_FLOAT_EQ(look->positions[n], anim->rest[n]);
+  Assimp::Importer importer;
+  const aiScene* scene = importer.ReadFile(fixture, aiProcess_Triangulate | aiProcess_JoinIdenticalVertices);
+  ASSERT_NE(scene, nullptr);
+  const aiMesh* mesh = scene->mMeshes[0];
+  ASSERT_TRUE(mesh->HasTextureCoords(0));
+  ASSERT_EQ(look->uvs.size(), 2 * size_t(mesh->mNumVertices));
+  for (unsigned v = 0; v < mesh->mNumVertices; ++v) {
+    EXPECT_FLOAT_EQ(look->uvs[2 * v], mesh->mTextureCoords[0][v].x);
+    EXPECT_FLOAT_EQ(look->uvs[2 * v + 1], 1.0f - mesh->mTextureCoords[0][v].y);
+    const float* n = &look->normals[3 * v];
+    EXPECT_NEAR(n[0] * n[0] + n[1] * n[1] + n[2] * n[2], 1.0f, 1e-5f);
+  }
+  ASSERT_EQ(look->materials.size(), scene->mNumMaterials);
+  for (uint32_t m : look->triangle_materials) EXPECT_EQ(m, mesh->mMaterialIndex);
 }
 
 TEST(AssimpBake, NodeAnimatedColladaBakesEveryPiece) {
