@@ -6,7 +6,8 @@
 # CLIPS_JSON: the rig's clips as `ossify info --json` lists them.
 # LOOK_SCRIPT: a Blender script exported with the source's look; its DATA["look"] holds the UV of
 # every triangle corner, and the mesh's UVs (as a multiset, to 1e-4) and its base colour image
-# (an image texture of non-zero size feeding the material's base colour) must arrive.
+# (an image texture of non-zero size feeding the material's base colour, when the source has one)
+# must arrive.
 import json
 import struct
 import sys
@@ -108,7 +109,8 @@ if len(argv) > 6:
             if node.type == "TEX_IMAGE" and node.image and node.image.size[0] > 0 and any(
                     link.to_socket.name == "Base Color" for link in node.outputs["Color"].links):
                 images.append("%s %dx%d" % (node.image.name, node.image.size[0], node.image.size[1]))
-    look_ok = uvs_ok and bool(images)
+    needs_image = any(m["image"] >= 0 for m in look["materials"])
+    look_ok = uvs_ok and (bool(images) or not needs_image)
     print("ossify blender check: %s %s: look: %d corner UVs (worst %.3g against the source's), base colour image %s"
-          % (mode, path, len(got), uv_worst, ", ".join(images) or "missing"))
+          % (mode, path, len(got), uv_worst, ", ".join(images) or ("missing" if needs_image else "none in the source")))
 sys.exit(0 if worst <= tolerance * diag and look_ok else 1)
