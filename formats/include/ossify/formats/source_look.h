@@ -1,7 +1,7 @@
 // A source file's look, read back for the exports: its vertex buffer's texture coordinates and
 // normals, its triangles' materials, and the images of their base colour textures. The glTF
 // export of a glTF source copies the source itself (every attribute, material and texture); this
-// neutral form serves the OBJ sources and the Maya and Blender scripts.
+// neutral form serves the OBJ, FBX and Collada sources and the Maya and Blender scripts.
 // Index letters: i rig vertex, s source vertex, t triangle.
 #pragma once
 
