@@ -244,18 +244,20 @@ bool is_skin_attribute(const std::string& name) {
 // skin in place of the source's and no morph targets. A primitive that is not skinned in the
 // source is brought to world space, as the bake read it.
 Status gltf_meshes(tinygltf::Model& m, const Rig& rig, const SourceLook& look, std::vector<tinygltf::Node>& mesh_nodes) {
-  std::vector<std::vector<uint8_t>> images;
-  auto loaded = detail::load_gltf_model(look.path, &images);
+  // The look holds the images' bytes already (read_source_look); the model is read for the rest.
+  auto loaded = detail::load_gltf_model(look.path, nullptr);
   if (!loaded) return Error{loaded.message()};
   const tinygltf::Model& src = *loaded;
+  if (look.images.size() != src.images.size()) return Error{look.path + ": changed while it was being read"};
   auto world = detail::gltf_rest_world(src, look.path);
   if (!world) return Error{world.message()};
   m.samplers = src.samplers;
   m.textures = src.textures;
   m.materials = src.materials;
   for (size_t n = 0; n < src.images.size(); ++n) {
-    if (images[n].empty()) return Error{look.path + ": image " + std::to_string(n) + " (" + src.images[n].uri + ") cannot be read"};
-    LookImage image{src.images[n].name, look.images[n].mime_type, std::move(images[n])};
+    if (look.images[n].bytes.empty())
+      return Error{look.path + ": image " + std::to_string(n) + " (" + src.images[n].uri + ") cannot be read"};
+    LookImage image{src.images[n].name, look.images[n].mime_type, look.images[n].bytes};
     if (image.mime_type.empty()) image.mime_type = src.images[n].mimeType;
     add_image(m, image);
   }
