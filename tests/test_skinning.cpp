@@ -25,9 +25,11 @@
 #include "ossify/formats/rig_file.h"
 #include "ossify/formats/rig_reconstruction.h"
 #include "test_support.h"
+#include "locality_check.h"
 
 using namespace ossify;
 using namespace ossify::encoder;
+using ossify::test::weights_breaking_locality;
 
 namespace {
 
@@ -156,7 +158,7 @@ TEST(Skinning, RefinementNeverIncreasesTheError) {
 // Refines the bulging tube from its 3-bone clustering, locality on and off, straight through with
 // the default options, and again in two runs: the first with first_options(default options, the
 // straight run's report), checked by check_first, then one with the default options for the
-// iterations left. The two must end identically: same trace, same skin, same transforms.
+// iterations left, from the first's extrapolation factor. The two must end identically: same trace, same skin, same transforms.
 void expect_stopped_refinement_resumes_exactly(
     const std::function<RefineOptions(const RefineOptions&, const RefineReport&)>& first_options,
     const std::function<void(const RefineReport& whole, const RefineReport& first)>& check_first) {
@@ -182,6 +184,7 @@ void expect_stopped_refinement_resumes_exactly(
     check_first(*whole, *first);
     RefineOptions rest = ro;
     rest.max_iterations = ro.max_iterations - first->iterations;
+    rest.extrapolation_start = first->extrapolation;  // the loop's one piece of state beyond the rig
     auto second = refine_rig(a, labels2, J, tr2, skin2, rest);
     ASSERT_TRUE(second) << second.message();
     EXPECT_FALSE(second->stopped_at_error);
@@ -1235,6 +1238,36 @@ TEST(SkinningData, TwoReseedingRoundsBeatDemBonesOnEveryRow) {
   }
 }
 
+// The four rows where the defaults end above Dem Bones (docs/results.md: horse-gallop and
+// horse-collapse at 10 bones, pcow at 24, pdance at 10), with the schedule that `--effort best`
+// adds: thorough, extrapolated and merged weight steps, one re-seeding round. Measured on
+// 2026-12-25: 0.984, 0.929, 0.948 and 0.999 of Dem Bones' erms (all sixteen rows: 0.787-0.999,
+// geometric mean 0.851), in 1.8-2.4 s per row.
+TEST(SkinningData, TheAcceleratedThoroughScheduleBeatsDemBonesWhereTheDefaultsDoNot) {
+  struct Row {
+    const char* dataset;
+    int bones;
+    double dem_bones_erms;
+  };
+  const Row rows[] = {{"horse-gallop", 10, 4.15}, {"horse-collapse", 10, 3.57}, {"pcow", 24, 2.321}, {"pdance", 10, 2.029}};
+  for (const Row& row : rows) {
+    OSSIFY_REQUIRE_DATA(dir, row.dataset, true);
+    auto a = load_mesh_animation(dir);
+    ASSERT_TRUE(a) << a.message();
+    EncodeOptions o;
+    o.bones = row.bones;
+    o.thorough_refine = o.extrapolate = o.merge_failed_steps = true;
+    auto r = encode(*a, o);
+    ASSERT_TRUE(r) << r.message();
+    expect_valid_skin(r->rig);
+    std::printf("%s %d bones, thorough, extrapolated, merged: erms %.4f, Dem Bones %.3f\n", row.dataset, row.bones,
+                r->metrics.erms, row.dem_bones_erms);
+    EXPECT_LE(r->metrics.erms, row.dem_bones_erms) << row.dataset << " at " << row.bones << " bones";
+    EXPECT_NE(r->rig.encoder_settings.find("thorough extrapolate merge-failed-steps"), std::string::npos)
+        << r->rig.encoder_settings;
+  }
+}
+
 // The refinement ahead of the re-seeding stops early (reseed_after_gain). When no round is kept,
 // it must still end where the refinement alone ends: horse-collapse at 10 bones rejects its round
 // (measured on 2026-12-18: the restart refines to 125.9 against 112.0 for the rig it would
@@ -1376,41 +1409,6 @@ TEST(SkinningData, HorseGallopAtThirtyBonesBeatsDemBones) {
   expect_joints_inside_rest_box(r->rig);
 }
 
-// The locality rule checked from its definition, one bone at a time: every weight on bone j sits
-// on a vertex joined to one of j's triangles (by `labels`) through vertices that all carry j. A
-// vertex on no triangle is exempt (it is joined to nothing). Returns how many (vertex, bone)
-// weights break it.
-size_t weights_breaking_locality(const MeshAnimation& a, const std::vector<uint32_t>& labels, size_t J, const SkinWeights& skin) {
-  const size_t V = a.vertex_count();
-  std::vector<std::set<uint32_t>> next(V);
-  for (size_t f = 0; f < a.triangle_count(); ++f)
-    for (int m = 0; m < 3; ++m)
-      for (int n = 0; n < 3; ++n)
-        if (m != n) next[a.triangles[3 * f + size_t(m)]].insert(a.triangles[3 * f + size_t(n)]);
-  auto carries = [&](size_t i, size_t j) {
-    for (int s = 0; s < 4; ++s)
-      if (skin.weights[4 * i + size_t(s)] > 0 && skin.bones[4 * i + size_t(s)] == j) return true;
-    return false;
-  };
-  size_t broken = 0;
-  for (size_t j = 0; j < J; ++j) {
-    std::vector<char> reached(V, 0);
-    std::vector<size_t> stack;
-    for (size_t f = 0; f < a.triangle_count(); ++f)
-      for (int m = 0; m < 3 && labels[f] == j; ++m) {
-        const size_t i = a.triangles[3 * f + size_t(m)];
-        if (!reached[i] && carries(i, j)) reached[i] = 1, stack.push_back(i);
-      }
-    while (!stack.empty()) {
-      const size_t u = stack.back();
-      stack.pop_back();
-      for (uint32_t v : next[u])
-        if (!reached[v] && carries(v, j)) reached[v] = 1, stack.push_back(v);
-    }
-    for (size_t i = 0; i < V; ++i) broken += carries(i, j) && !reached[i] && !next[i].empty();
-  }
-  return broken;
-}
 
 // The weight step on a real mesh, from the clustering's bones and again after a few refinement
 // iterations (from the previous weights, as the refinement calls it), at 30 bones and at 80 (more

@@ -58,6 +58,8 @@ RefineOptions refine_options(const EncodeOptions& o) {
   ro.max_iterations = o.refine_iterations;
   ro.thorough = o.thorough_refine;
   ro.support_steps = o.support_steps;
+  ro.extrapolate = o.extrapolate;
+  ro.merge_failed_steps = o.merge_failed_steps;
   ro.skinning = skinning_options(o);
   return ro;
 }
@@ -69,6 +71,7 @@ void append_refinement(RefineReport& into, const RefineReport& resumed) {
   into.squared_error.insert(into.squared_error.end(), resumed.squared_error.begin() + 1, resumed.squared_error.end());
   into.stopped_at_error = resumed.stopped_at_error;
   into.resumable = resumed.resumable;
+  into.extrapolation = resumed.extrapolation;
   if (resumed.iterations > 0) into.stop = resumed.stop;
 }
 
@@ -99,6 +102,7 @@ Status refine_and_reseed(const MeshAnimation& a, size_t J, const EncodeOptions& 
   RefineOptions ro = refine_options(o);
   ro.max_iterations = o.refine_iterations - f.refine.iterations;
   ro.stop_at_error = stop_at_sq;
+  if (f.partial) ro.extrapolation_start = f.refine.extrapolation;
   // Only loops that can be resumed exactly stop early ahead of the re-seeding (RefineReport::resumable).
   if (o.reseed_rounds > 0 && !o.thorough_refine && o.support_steps == 0) ro.min_relative_improvement = o.reseed_after_gain;
   auto rep = refine_rig(a, f.labels, J, f.transforms, f.skin, ro, progress);
@@ -121,6 +125,7 @@ Status refine_and_reseed(const MeshAnimation& a, size_t J, const EncodeOptions& 
     t = std::chrono::steady_clock::now();
     RefineOptions rest = plain;
     rest.max_iterations = o.refine_iterations - f.refine.iterations;
+    rest.extrapolation_start = f.refine.extrapolation;
     auto more = refine_rig(a, f.labels, J, f.transforms, f.skin, rest, progress);
     if (!more) return more.error();
     append_refinement(f.refine, *more);
@@ -212,10 +217,20 @@ Result<EncodeResult> encode(const MeshAnimation& input, const EncodeOptions& o, 
     plain.best_of_schedules = thorough.best_of_schedules = usual.best_of_schedules = false;
     thorough.thorough_refine = true;
     usual.reseed_rounds = EncodeOptions{}.reseed_rounds, usual.thorough_refine = false;
+    EncodeOptions accelerated = usual;
+    accelerated.thorough_refine = accelerated.extrapolate = accelerated.merge_failed_steps = true;
+    auto same = [](const EncodeOptions& x, const EncodeOptions& y) {
+      return x.reseed_rounds == y.reseed_rounds && x.thorough_refine == y.thorough_refine && x.extrapolate == y.extrapolate &&
+             x.merge_failed_steps == y.merge_failed_steps;
+    };
     std::optional<EncodeResult> best;
     EncodeTimings sum;
-    for (const EncodeOptions* v : {&usual, &plain, &thorough}) {
-      if (v != &usual && v->reseed_rounds == usual.reseed_rounds && v->thorough_refine == usual.thorough_refine) continue;
+    const EncodeOptions* schedules[] = {&usual, &plain, &thorough, &accelerated};
+    for (size_t n = 0; n < std::size(schedules); ++n) {
+      const EncodeOptions* v = schedules[n];
+      bool repeated = false;
+      for (size_t m = 0; m < n; ++m) repeated |= same(*v, *schedules[m]);
+      if (repeated) continue;
       auto r = encode(input, *v, progress);
       if (!r) return r.error();
       const EncodeTimings& t = r->time;
@@ -224,7 +239,7 @@ Result<EncodeResult> encode(const MeshAnimation& input, const EncodeOptions& o, 
       sum.polish += t.polish;
       if (!best || r->metrics.erms < best->metrics.erms) best = std::move(*r);
     }
-    best->time = sum;  // every stage over the three fits
+    best->time = sum;  // every stage over the fits
     best->time.total = seconds_since(start);
     return std::move(*best);
   }
@@ -418,6 +433,8 @@ Result<EncodeResult> encode(const MeshAnimation& input, const EncodeOptions& o, 
     if (!o.polish_growth) std::snprintf(extra + std::strlen(extra), sizeof extra - std::strlen(extra), " polish-keep-bones");
     if (!o.restart_idle_bones)
       std::snprintf(extra + std::strlen(extra), sizeof extra - std::strlen(extra), " keep-idle-bones");
+    if (o.extrapolate) std::snprintf(extra + std::strlen(extra), sizeof extra - std::strlen(extra), " extrapolate");
+    if (o.merge_failed_steps) std::snprintf(extra + std::strlen(extra), sizeof extra - std::strlen(extra), " merge-failed-steps");
     std::snprintf(settings, sizeof settings, "ossify encode bones=%zu max_influences=%d refine=%d locality=%s%s%s%s", J,
                   o.max_influences, o.refine_iterations, o.enforce_locality ? "on" : "off",
                   o.thorough_refine ? " thorough" : "", extra, o.attach_joints ? " attach-joints" : "");

@@ -11,6 +11,7 @@
 #include "frame_bone_sums.h"
 #include "frame_lanes.h"
 #include "parallel.h"
+#include "weight_steps.h"
 #include "transform_math.h"
 
 namespace ossify::encoder {
@@ -304,6 +305,11 @@ namespace {
 // labels still runs.
 constexpr int kMaxFailedWeightSteps = 1;
 
+// The extrapolation's bounds (RefineOptions::extrapolate): no weight loses more than a quarter of
+// its value in one try, and the factor stays at most 16 (docs/encoder.md).
+constexpr double kExtrapolationFloor = 0.75;
+constexpr double kMaxExtrapolation = 16.0;
+
 // The weight half of a support step, after the transform step moved `tr` from `saved`: every
 // vertex's weights refitted on the bones it already has. Returns the new error, or, where rounding
 // made it higher than `current` (each half is a minimiser), restores `saved` and the old weights
@@ -323,9 +329,10 @@ std::optional<double> refit_step(const MeshAnimation& a, size_t J, std::vector<R
 // steps between. Appends the error after each iteration to `trace`.
 Result<int> alternate(const MeshAnimation& a, std::vector<uint32_t>& labels, size_t J, std::vector<RigidTransform>& tr,
                       SkinWeights& skin, const SkinningOptions& so, const MeshEdges* edges, int max_iterations, int support_steps, double min_gain,
-                      bool support_fallback, double& current, std::vector<double>& trace, const ProgressFn& progress,
+                      bool support_fallback, bool merge_failed, double& current, std::vector<double>& trace,
+                      const ProgressFn& progress,
                       double progress_from, double progress_span, RefineStop& why, double stop_at = 0,
-                      bool* stopped = nullptr, bool* resumable = nullptr) {
+                      bool* stopped = nullptr, bool* resumable = nullptr, double* extrapolation = nullptr) {
   const int threads = so.threads;
   int iterations = 0, failed = 0;
   // The last full weight step: its iteration and the error after it (the input state at first).
@@ -355,6 +362,27 @@ Result<int> alternate(const MeshAnimation& a, std::vector<uint32_t>& labels, siz
       lab = labels;
       next_skin = solve_skin_weights(a, lab, J, tr, so, &skin, edges);
       next = skinning_squared_error(a, next_skin, tr, J, threads);
+    }
+    if (!(next <= current) && so.enforce_locality && merge_failed && edges) {
+      // Both failed because vertices lost a bone's path when others dropped it: keep the new
+      // weights where they fit better and the rule allows (lab is `labels` here).
+      SkinWeights merged;
+      if (detail::merge_weight_steps(a, lab, J, *edges, tr, skin, next_skin, merged, threads) > 0) {
+        const double e = skinning_squared_error(a, merged, tr, J, threads);
+        if (e < current) next = e, next_skin = std::move(merged);
+      }
+    }
+    if (next <= current && extrapolation) {
+      SkinWeights on = detail::extrapolate_weights(next_skin, skin, *extrapolation, kExtrapolationFloor);
+      std::vector<RigidTransform> on_tr = tr;
+      update_transforms(a, on, J, on_tr, threads);
+      const double e = skinning_squared_error(a, on, on_tr, J, threads);
+      if (e < next) {
+        next = e, next_skin = std::move(on), tr = std::move(on_tr);
+        *extrapolation = std::min(*extrapolation * 1.5, kMaxExtrapolation);
+      } else {
+        *extrapolation = std::max(*extrapolation * 0.5, 1.0);
+      }
     }
     if (next <= current) {
       skin = std::move(next_skin);
@@ -497,6 +525,7 @@ Result<RefineReport> refine_rig(const MeshAnimation& a, std::vector<uint32_t>& l
                                 std::vector<RigidTransform>& tr, SkinWeights& skin, const RefineOptions& o,
                                 const ProgressFn& progress) {
   RefineReport report;
+  report.extrapolation = o.extrapolation_start;
   const int threads = o.skinning.threads;
   double current = skinning_squared_error(a, skin, tr, J, threads);
   report.squared_error.push_back(current);
@@ -514,11 +543,13 @@ Result<RefineReport> refine_rig(const MeshAnimation& a, std::vector<uint32_t>& l
     std::vector<RigidTransform> free_tr = tr;
     SkinWeights free_skin = skin;
     double free_error = current;
+    double free_factor = 1.0;  // phase 1's own extrapolation (a loop with locality resumes phase 2 only)
     report.unconstrained_error.push_back(free_error);
     auto n = alternate(a, free_labels, J, free_tr, free_skin, free, &edges, free_phase ? o.free_phase_iterations : o.max_iterations,
-                       o.support_steps, o.min_relative_improvement, o.thorough, free_error, report.unconstrained_error, progress,
+                       o.support_steps, o.min_relative_improvement, o.thorough, o.merge_failed_steps, free_error,
+                       report.unconstrained_error, progress,
                        0.0, local ? 0.5 : 1.0, report.stop, local ? 0.0 : o.stop_at_error, &report.stopped_at_error,
-                       &report.resumable);
+                       &report.resumable, !o.extrapolate ? nullptr : local ? &free_factor : &report.extrapolation);
     if (!n) return n.error();
     report.unconstrained_iterations = *n;
     if (!local) {
@@ -545,9 +576,10 @@ Result<RefineReport> refine_rig(const MeshAnimation& a, std::vector<uint32_t>& l
   }
   // Phase 2, with locality inside the loop, so that the transforms adapt to the valid weights.
   const double from = o.thorough || free_phase ? 0.5 : 0.0;
-  auto n = alternate(a, labels, J, tr, skin, o.skinning, &edges, o.max_iterations, o.support_steps, o.min_relative_improvement, o.thorough, current,
+  auto n = alternate(a, labels, J, tr, skin, o.skinning, &edges, o.max_iterations, o.support_steps, o.min_relative_improvement,
+                     o.thorough, o.merge_failed_steps, current,
                      report.squared_error, progress, from, 1.0 - from, report.stop, free_phase ? 0.0 : o.stop_at_error,
-                     &report.stopped_at_error, &report.resumable);
+                     &report.stopped_at_error, &report.resumable, o.extrapolate ? &report.extrapolation : nullptr);
   if (!n) return n.error();
   report.iterations = *n;
   if (free_phase) report.resumable = false;  // another call would run the free phase again

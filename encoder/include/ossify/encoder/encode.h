@@ -41,6 +41,8 @@ struct EncodeOptions {
   int support_steps = 0;
   bool enforce_locality = true;
   bool thorough_refine = false;  // RefineOptions::thorough
+  bool extrapolate = false;         // RefineOptions::extrapolate
+  bool merge_failed_steps = false;  // RefineOptions::merge_failed_steps
   // After refining, this many rounds of reseed_bones (each a restart of the most redundant bone on
   // the worst-fitted patch, then a short refinement that first settles without locality, kept only
   // when it fits better; then a full refinement). A rig with idle bones gets its idle restarts
@@ -78,9 +80,10 @@ struct EncodeOptions {
   // bone from a mesh neighbour that already shares a vertex with each of its bones. No bone is
   // lost and no new pair of bones comes to share a vertex, so locality and the skeleton hold.
   bool polish_growth = true;
-  // Encode three times and keep the fit with the lowest erms: the default schedule (one
-  // re-seeding round), and these options with and without thorough_refine. Ties go to the
-  // earlier. Effort::kBest sets it, with reseed_rounds = 2.
+  // Encode four times and keep the fit with the lowest erms: the default schedule (one
+  // re-seeding round), these options with and without thorough_refine, and the default schedule
+  // with thorough_refine, extrapolate and merge_failed_steps. Ties go to the earlier.
+  // Effort::kBest sets it, with reseed_rounds = 2.
   bool best_of_schedules = false;
   bool stop_after_clustering = false;  // rig has bones and one rigid bone per triangle's vertices
   int threads = 0;
@@ -124,7 +127,7 @@ struct EncodeResult {
 // set one by one afterwards. What each sets and what it measured is in docs/encoder.md, "Effort".
 //   kFast:    no re-seeding, 10 refinement iterations, 5 polish steps;
 //   kDefault: EncodeOptions as declared;
-//   kBest:    two re-seeding rounds, and best_of_schedules: the closest of three fits.
+//   kBest:    two re-seeding rounds, and best_of_schedules: the closest of four fits.
 enum class Effort { kFast, kDefault, kBest };
 
 // `base` with the switches of `effort` set; the bone count, tolerance, influences, threads and

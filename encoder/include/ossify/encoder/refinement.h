@@ -31,6 +31,21 @@ struct RefineOptions {
   // lets it reach the part it fits before the rule applies again.
   int free_phase_iterations = 0;
   double min_relative_improvement = 1e-3;
+  // After each kept full weight step, try the step carried on: every vertex's weights moved on by
+  // a factor times their last change (where its bones stay the same, no weight losing more than a
+  // quarter: extrapolate_weights in weight_steps.h), the transforms refitted, kept only where that
+  // fits better. The factor starts at extrapolation_start, grows by half after a kept try (to at
+  // most 16) and halves after a failed one (to at least 1). The alternation converges linearly,
+  // slowly where bones share vertices, and this cuts the iterations it needs (the Fox's Walk
+  // without locality: 40 of them reach what the plain loop reaches in about 150). Off by default:
+  // on the datasets it fits closer but moves the extracted joints away from the true ones
+  // (docs/encoder.md, "Extrapolated and merged weight steps").
+  bool extrapolate = false;
+  // With locality: a weight step that fails (with the new labels and the old) is merged into the
+  // skin before it (merge_weight_steps in weight_steps.h) instead of being dropped, so the loop
+  // ends on its gain, not at the first failure. Off by default, for the same reason.
+  bool merge_failed_steps = false;
+  double extrapolation_start = 1.0;  // RefineReport::extrapolation, to resume a loop exactly
   // > 0: stop once Σ_k Σ_i ‖v − v′‖² is at or below this, after a full weight step that lowered
   // it, even before the gain falls below min_relative_improvement. The bone-count search asks
   // each count only whether it meets the tolerance, and the error never rises again. Ignored with
@@ -67,6 +82,7 @@ struct RefineReport {
   // min_relative_improvement, goes on exactly as one loop with that gain would have. The
   // re-seeding's early start relies on it when no round is kept.
   bool resumable = false;
+  double extrapolation = 1.0;  // the factor the next full step's extrapolation would try
   RefineStop stop = RefineStop::kNotRun;  // why the last loop (phase 2 with locality) ended
 };
 
@@ -85,10 +101,11 @@ double skinning_squared_error(const MeshAnimation& animation, const SkinWeights&
 //      every triangle moving to the bone that carries most of its weight (the rule's seeds
 //      follow the bones).
 // A vertex keeps its previous weights where a new solve fits it worse. A weight step that would
-// raise the error is retried with the old labels, then dropped (the transform step alone is an
-// exact minimiser) or, with `thorough`, replaced by a step that keeps every vertex's bones (which
-// cannot break locality), so the error never increases within a phase. Without `thorough`, a
-// phase also ends at the first weight step that fails so.
+// raise the error is retried with the old labels (with `merge_failed_steps`, merged into the old
+// skin first, and the retry merged too), then dropped (the transform step alone is an exact
+// minimiser) or, with `thorough`, replaced by a step that keeps every vertex's bones (which cannot
+// break locality), so the error never increases within a phase. Without `thorough`, a phase also
+// ends at the first weight step that fails so.
 // Errors: cancelled via `progress`.
 Result<RefineReport> refine_rig(const MeshAnimation& animation, std::vector<uint32_t>& labels, size_t bone_count,
                                 std::vector<RigidTransform>& transforms, SkinWeights& skin, const RefineOptions& options,
