@@ -10,6 +10,7 @@ add_library(ossify_encoder STATIC
   src/joint_attachment.cpp
   src/refinement.cpp
   src/weight_steps.cpp
+  src/affine_bound.cpp
   src/bone_reseeding.cpp
   src/skeleton.cpp
   src/skeleton_evaluation.cpp

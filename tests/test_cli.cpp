@@ -499,7 +499,7 @@ TEST(CliClips, SeveralInputsAreClipsOfOneMesh) {
 }
 
 // add-clip fits only the new clip's bone motion: the mesh, skin and skeleton sections and the old
-// clip's tracks stay byte for byte, and the new clip's error is reported.
+// clip's tracks stay byte for byte, and the new clip's error is reported, with the affine bound.
 TEST(CliClips, AddClipKeepsTheRigAndReportsTheNewClip) {
   ScratchDir dir;
   ASSERT_TRUE(write_gltf(dir / "two.glb", test::two_clip_rig(20, 5, 7)));
@@ -513,6 +513,12 @@ TEST(CliClips, AddClipKeepsTheRigAndReportsTheNewClip) {
   ASSERT_NE(at, std::string::npos) << add.out;
   const double erms = std::stod(add.out.substr(add.out.find("\"erms\":", at) + 7));
   EXPECT_LT(erms, 2.0) << "the skin is the chain's own, so it carries the new motion";
+  // The bound no motion of this skin gets under: at or below the fit, and reported beside it.
+  const size_t bound_at = add.out.find("\"erms_affine_bound\":", at);
+  ASSERT_NE(bound_at, std::string::npos) << add.out;
+  const double bound = std::stod(add.out.substr(bound_at + 20));
+  EXPECT_GE(bound, 0.0);
+  EXPECT_LE(bound, erms);
   auto a = read_file(dir / "wave.oss"), b = read_file(dir / "both.oss");
   ASSERT_TRUE(a && b);
   const auto sa = test::sections_of(std::span(reinterpret_cast<const uint8_t*>(a->data()), a->size()));

@@ -2,9 +2,11 @@
 // mesh, skin and skeleton held exactly as they are, and writes the rig with the clips after its
 // own (add_clips_to_rig_file: every other byte stays). Reports each new clip's error.
 #include <chrono>
+#include <cmath>
 
 #include "commands.h"
 #include "json_writer.h"
+#include "ossify/encoder/affine_bound.h"
 #include "ossify/encoder/refinement.h"
 #include "ossify/formats/atomic_file.h"
 #include "ossify/formats/rig_file.h"
@@ -66,6 +68,17 @@ int run_add_clip(int argc, char** argv) {
   const size_t first_new = stored->clip_list().size() - clips.size();
   auto errors = clip_errors(*stored, *anim, first_new);
   if (!errors) return fail("add-clip", errors.message());
+  // What any bone motion could reach with this skin (affine_bound.h), per new clip, in erms.
+  auto bound = encoder::affine_bound_squared_errors(*anim, skin, J);
+  if (!bound) return fail("add-clip", inputs[0] + ": " + bound.message());
+  const double diag = bounding_box_diagonal(anim->rest);
+  std::vector<double> bound_erms(clips.size(), 0.0);
+  for (size_t c = 0; c < clips.size(); ++c) {
+    double sum = 0;
+    for (size_t k = clips[c].first_frame; k < clips[c].first_frame + clips[c].frame_count; ++k) sum += (*bound)[k];
+    const double n = 3.0 * double(clips[c].frame_count) * double(anim->vertex_count());
+    bound_erms[c] = n > 0 && diag > 0 ? 1000.0 * std::sqrt(sum / n) / diag : 0.0;
+  }
   if (args->has("--json")) {
     JsonWriter j;
     j.begin_object().field("rig", rig_path).field("output", output).field("file_bytes", bytes->size());
@@ -75,7 +88,7 @@ int run_add_clip(int argc, char** argv) {
       j.begin_object().field("name", all[c].name).field("frames", all[c].frame_count).field("fps", all[c].fps).field("added", c >= first_new);
       if (c >= first_new) {
         const ErrorMetrics& e = (*errors)[c - first_new];
-        j.field("erms", e.erms).field("kg", e.kg).field("max_err", e.max_err);
+        j.field("erms", e.erms).field("kg", e.kg).field("max_err", e.max_err).field("erms_affine_bound", bound_erms[c - first_new]);
       }
       j.end_object();
     }
@@ -88,8 +101,8 @@ int run_add_clip(int argc, char** argv) {
     std::printf("%s: %zu clips added, %zu bytes in %s (%.2f s)\n", rig_path.c_str(), clips.size(), bytes->size(), output.c_str(),
                 load_s + fit_s);
     for (size_t c = 0; c < clips.size(); ++c)
-      std::printf("  %s: %zu frames, erms %.4f, max_err %.6g\n", clips[c].name.c_str(), clips[c].frame_count, (*errors)[c].erms,
-                  (*errors)[c].max_err);
+      std::printf("  %s: %zu frames, erms %.4f (no motion of this skin gets under %.4f), max_err %.6g\n", clips[c].name.c_str(),
+                  clips[c].frame_count, (*errors)[c].erms, bound_erms[c], (*errors)[c].max_err);
   }
   return 0;
 }
