@@ -121,6 +121,8 @@ print("- All three together: %d bytes, %.1f%% of the three single-clip files (%d
       " %.4f, the frame-weighted RMS of the single-clip rigs' erms; encoded in %.2f s against %.2f s for the three."
       % (fox["all"]["file_bytes"], 100.0 * fox["all"]["file_bytes"] / single_bytes, single_bytes, fox["all"]["erms"], rms,
          fox["all"]["time_s"]["total"], sum(r["time_s"]["total"] for r in singles)))
-print("- add-clip: Run's erms %s against %s in the rig fitted on all three; %.2f s against %.2f s for the full encode of all"
-      " three clips." % (clip_erms(a, "Run"), clip_erms(fox["all"], "Run"), a["time_s"]["total"], fox["all"]["time_s"]["total"]))
+bound = next(c["erms_affine_bound"] for c in a["clips"] if c["name"] == "Run")
+print("- add-clip: Run's erms %s against %s in the rig fitted on all three; no motion of the Survey + Walk skin gets under"
+      " %.4f (`erms_affine_bound`: the best affine bone maps); %.2f s against %.2f s for the full encode of all three clips."
+      % (clip_erms(a, "Run"), clip_erms(fox["all"], "Run"), bound, a["time_s"]["total"], fox["all"]["time_s"]["total"]))
 PY
