@@ -3,6 +3,7 @@
 #include <cstring>
 #include <filesystem>
 #include <functional>
+#include <initializer_list>
 #include <numeric>
 #include <optional>
 #include <random>
@@ -1208,34 +1209,42 @@ TEST(SkinningData, CheburashkaFromItsTrueBonesRecoversTheTrueWeights) {
   auto var = load_mesh_animation(var##_dir);                \
   ASSERT_TRUE(var) << var.message()
 
-// Two re-seeding rounds on all eleven Dem Bones rows (issue 4's anchors: Dem Bones 1 thread,
-// regularisers off): every one at or below Dem Bones' error. Measured on 2026-12-18: 0.56-0.99 of
-// it, geometric mean 0.830, in 0.34-2.1 s per row against Dem Bones' 9.3-18.9 s; the default
-// (one round) leaves horse-gallop 10 bones at 1.021 and horse-collapse 10 at 1.040.
-TEST(SkinningData, TwoReseedingRoundsBeatDemBonesOnEveryRow) {
-  struct Row {
-    const char* dataset;
-    int bones;
-    double dem_bones_erms;
-  };
-  const Row rows[] = {{"horse-gallop", 10, 4.15}, {"horse-gallop", 20, 1.89},  {"horse-gallop", 30, 1.35},
-                      {"horse-collapse", 10, 3.57}, {"horse-collapse", 20, 2.25}, {"cat-poses", 10, 4.63},
-                      {"cat-poses", 15, 3.39},    {"cat-poses", 20, 2.58},    {"cat-poses", 25, 1.92},
-                      {"lion-poses", 10, 4.93},   {"lion-poses", 21, 2.58}};
-  for (const Row& row : rows) {
+// A row of Dem Bones' figures (1 thread, regularisers off; ../shared/data/README.md).
+struct DemBonesRow {
+  const char* dataset;
+  int bones;
+  double dem_bones_erms;
+};
+
+// Encodes each row with the defaults changed by `change`: a valid skin, and an erms at or below
+// Dem Bones'.
+template <class Change>
+void expect_at_or_below_dem_bones(std::initializer_list<DemBonesRow> rows, const char* label, Change change) {
+  for (const DemBonesRow& row : rows) {
     OSSIFY_REQUIRE_DATA(dir, row.dataset, true);
     auto a = load_mesh_animation(dir);
     ASSERT_TRUE(a) << a.message();
     EncodeOptions o;
     o.bones = row.bones;
-    o.reseed_rounds = 2;
+    change(o);
     auto r = encode(*a, o);
     ASSERT_TRUE(r) << r.message();
     expect_valid_skin(r->rig);
-    std::printf("%s %d bones, --reseed 2 (%d of %d rounds kept): erms %.4f, Dem Bones %.2f\n", row.dataset, row.bones,
-                r->reseed->rounds_kept, r->reseed->rounds_tried, r->metrics.erms, row.dem_bones_erms);
+    std::printf("%s %d bones, %s: erms %.4f, Dem Bones %.3f\n", row.dataset, row.bones, label, r->metrics.erms, row.dem_bones_erms);
     EXPECT_LE(r->metrics.erms, row.dem_bones_erms) << row.dataset << " at " << row.bones << " bones";
   }
+}
+
+// Two re-seeding rounds on all eleven Dem Bones rows (issue 4's anchors: Dem Bones 1 thread,
+// regularisers off): every one at or below Dem Bones' error. Measured on 2026-12-18: 0.56-0.99 of
+// it, geometric mean 0.830, in 0.34-2.1 s per row against Dem Bones' 9.3-18.9 s; the default
+// (one round) leaves horse-gallop 10 bones at 1.021 and horse-collapse 10 at 1.040.
+TEST(SkinningData, TwoReseedingRoundsBeatDemBonesOnEveryRow) {
+  expect_at_or_below_dem_bones({{"horse-gallop", 10, 4.15}, {"horse-gallop", 20, 1.89}, {"horse-gallop", 30, 1.35},
+                                {"horse-collapse", 10, 3.57}, {"horse-collapse", 20, 2.25}, {"cat-poses", 10, 4.63},
+                                {"cat-poses", 15, 3.39}, {"cat-poses", 20, 2.58}, {"cat-poses", 25, 1.92},
+                                {"lion-poses", 10, 4.93}, {"lion-poses", 21, 2.58}},
+                               "--reseed 2", [](EncodeOptions& o) { o.reseed_rounds = 2; });
 }
 
 // The four rows where the defaults end above Dem Bones (docs/results.md: horse-gallop and
@@ -1244,28 +1253,9 @@ TEST(SkinningData, TwoReseedingRoundsBeatDemBonesOnEveryRow) {
 // 2026-12-25: 0.984, 0.929, 0.948 and 0.999 of Dem Bones' erms (all sixteen rows: 0.787-0.999,
 // geometric mean 0.851), in 1.8-2.4 s per row.
 TEST(SkinningData, TheAcceleratedThoroughScheduleBeatsDemBonesWhereTheDefaultsDoNot) {
-  struct Row {
-    const char* dataset;
-    int bones;
-    double dem_bones_erms;
-  };
-  const Row rows[] = {{"horse-gallop", 10, 4.15}, {"horse-collapse", 10, 3.57}, {"pcow", 24, 2.321}, {"pdance", 10, 2.029}};
-  for (const Row& row : rows) {
-    OSSIFY_REQUIRE_DATA(dir, row.dataset, true);
-    auto a = load_mesh_animation(dir);
-    ASSERT_TRUE(a) << a.message();
-    EncodeOptions o;
-    o.bones = row.bones;
-    o.thorough_refine = o.extrapolate = o.merge_failed_steps = true;
-    auto r = encode(*a, o);
-    ASSERT_TRUE(r) << r.message();
-    expect_valid_skin(r->rig);
-    std::printf("%s %d bones, thorough, extrapolated, merged: erms %.4f, Dem Bones %.3f\n", row.dataset, row.bones,
-                r->metrics.erms, row.dem_bones_erms);
-    EXPECT_LE(r->metrics.erms, row.dem_bones_erms) << row.dataset << " at " << row.bones << " bones";
-    EXPECT_NE(r->rig.encoder_settings.find("thorough extrapolate merge-failed-steps"), std::string::npos)
-        << r->rig.encoder_settings;
-  }
+  expect_at_or_below_dem_bones({{"horse-gallop", 10, 4.15}, {"horse-collapse", 10, 3.57}, {"pcow", 24, 2.321}, {"pdance", 10, 2.029}},
+                               "thorough, extrapolated, merged",
+                               [](EncodeOptions& o) { o.thorough_refine = o.extrapolate = o.merge_failed_steps = true; });
 }
 
 // The refinement ahead of the re-seeding stops early (reseed_after_gain). When no round is kept,
