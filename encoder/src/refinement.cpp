@@ -11,8 +11,8 @@
 #include "frame_bone_sums.h"
 #include "frame_lanes.h"
 #include "parallel.h"
-#include "weight_steps.h"
 #include "transform_math.h"
+#include "weight_steps.h"
 
 namespace ossify::encoder {
 
