@@ -68,10 +68,14 @@ int run_add_clip(int argc, char** argv) {
   const size_t first_new = stored->clip_list().size() - clips.size();
   auto errors = clip_errors(*stored, *anim, first_new);
   if (!errors) return fail("add-clip", errors.message());
-  // What any bone motion could reach with this skin (affine_bound.h), per new clip, in erms.
+  // What any bone motion could reach with this skin (affine_bound.h), per new clip, in erms: over
+  // the rest positions the file skins, measured as clip_errors measures.
+  std::vector<float> input_rest = stored->rest_positions;
+  std::swap(anim->rest, input_rest);
   auto bound = encoder::affine_bound_squared_errors(*anim, skin, J);
+  std::swap(anim->rest, input_rest);
   if (!bound) return fail("add-clip", inputs[0] + ": " + bound.message());
-  const double diag = bounding_box_diagonal(anim->rest);
+  const double diag = bounding_box_diagonal(stored->rest_positions);
   std::vector<double> bound_erms(clips.size(), 0.0);
   for (size_t c = 0; c < clips.size(); ++c) {
     double sum = 0;
