@@ -1,7 +1,10 @@
 #include "ossify/encoder/affine_bound.h"
 
 #include <Eigen/Dense>
+#include <Eigen/Sparse>
 #include <algorithm>
+#include <cstdint>
+#include <unordered_map>
 #include <string>
 
 namespace ossify::encoder {
@@ -23,9 +26,10 @@ Result<std::vector<double>> affine_bound_squared_errors(const MeshAnimation& a, 
     const Eigen::Vector3d p = (Eigen::Vector3d(a.rest[3 * i], a.rest[3 * i + 1], a.rest[3 * i + 2]) - centre) / scale;
     return Eigen::Vector4d(p.x(), p.y(), p.z(), 1.0);
   };
-  // M = Σ_i u_i u_iᵀ with u_i = Σ_s w_is e_j ⊗ ṽ_i (4J).
+  // M = Σ_i u_i u_iᵀ with u_i = Σ_s w_is e_j ⊗ ṽ_i (4J): block-sparse, a 4x4 block for each pair
+  // of bones that share a vertex, so a sparse factorization keeps rigs of thousands of bones cheap.
   const Eigen::Index n = Eigen::Index(4 * J);
-  Eigen::MatrixXd M = Eigen::MatrixXd::Zero(n, n);
+  std::unordered_map<uint64_t, Eigen::Matrix4d> blocks;  // (bone a, bone b) -> its 4x4 block
   for (size_t i = 0; i < V; ++i) {
     const Eigen::Vector4d v = rest(i);
     const Eigen::Matrix4d vv = v * v.transpose();
@@ -35,17 +39,29 @@ Result<std::vector<double>> affine_bound_squared_errors(const MeshAnimation& a, 
       for (size_t q = 0; q < 4; ++q) {
         const double wq = skin.weights[4 * i + q];
         if (wq == 0) continue;
-        M.block<4, 4>(Eigen::Index(4 * skin.bones[4 * i + s]), Eigen::Index(4 * skin.bones[4 * i + q])) += ws * wq * vv;
+        const uint64_t key = uint64_t(skin.bones[4 * i + s]) << 32 | skin.bones[4 * i + q];
+        auto [at, fresh] = blocks.try_emplace(key, Eigen::Matrix4d::Zero());
+        at->second += ws * wq * vv;
       }
     }
   }
-  const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(M);
-  const Eigen::VectorXd& lambda = eig.eigenvalues();
-  const double top = n > 0 ? lambda(n - 1) : 0.0;
-  Eigen::VectorXd inv = Eigen::VectorXd::Zero(n);
-  for (Eigen::Index e = 0; e < n; ++e)
-    if (lambda(e) > 1e-12 * top) inv(e) = 1.0 / lambda(e);
-  const Eigen::MatrixXd pinv = eig.eigenvectors() * inv.asDiagonal() * eig.eigenvectors().transpose();
+  std::vector<Eigen::Triplet<double>> entries;
+  entries.reserve(blocks.size() * 16);
+  for (const auto& [key, block] : blocks)
+    for (Eigen::Index r = 0; r < 4; ++r)
+      for (Eigen::Index c = 0; c < 4; ++c)
+        entries.emplace_back(Eigen::Index(4 * (key >> 32)) + r, Eigen::Index(4 * (key & 0xffffffffu)) + c, block(r, c));
+  Eigen::SparseMatrix<double> M(n, n);
+  M.setFromTriplets(entries.begin(), entries.end());
+  // A ridge of 1e-12 of the largest diagonal entry: directions no vertex constrains (a bone no vertex
+  // carries, or carries in one plane only) stay at zero, and the fit is an actual affine one.
+  double top = 0;
+  for (Eigen::Index d = 0; d < n; ++d) top = std::max(top, M.coeff(d, d));
+  Eigen::SparseMatrix<double> ridge(n, n);
+  ridge.setIdentity();
+  M += (1e-12 * (top > 0 ? top : 1.0)) * ridge;
+  Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>> ldlt(M);
+  if (ldlt.info() != Eigen::Success) return Error{"the skin's normal matrix could not be factored"};
   std::vector<double> out(F, 0.0);
   Eigen::MatrixXd B(n, 3);
   for (size_t k = 0; k < F; ++k) {
@@ -58,7 +74,7 @@ Result<std::vector<double>> affine_bound_squared_errors(const MeshAnimation& a, 
         if (skin.weights[4 * i + s] != 0)
           B.block<4, 3>(Eigen::Index(4 * skin.bones[4 * i + s]), 0) += skin.weights[4 * i + s] * v * p;
     }
-    const Eigen::MatrixXd X = pinv * B;  // 4J x 3: bone j's map is the block's transpose
+    const Eigen::MatrixXd X = ldlt.solve(B);  // 4J x 3: bone j's map is the block's transpose
     double e = 0;
     for (size_t i = 0; i < V; ++i) {
       const Eigen::Vector4d v = rest(i);

@@ -16,10 +16,11 @@ namespace ossify::encoder {
 // maps, so no fit of rigid bone transforms with this skin (fit_transforms, or any other) has a
 // smaller error in any frame; where the bound itself is above a target, only another skin can
 // reach it. Each frame is a linear least-squares problem in 12J unknowns that shares one 4J x 4J
-// normal matrix over the frames; it is solved through that matrix's eigen-decomposition, with
-// directions below 1e-12 of its largest eigenvalue (bones no vertex carries, or carries in one
-// plane only) left at zero, so the value is the error of an actual affine fit, within rounding of
-// the optimum. Errors: a skin that does not match the animation or names a bone ≥ bone_count.
+// normal matrix over the frames, block-sparse (bones that share no vertex do not meet in it); it is
+// factored once (sparse LDLᵀ, with a ridge of 1e-12 of its largest diagonal entry, so that
+// directions no vertex constrains stay at zero), and the value is the error of that actual affine
+// fit, within rounding of the optimum. Errors: a skin that does not match the animation or names a
+// bone ≥ bone_count.
 Result<std::vector<double>> affine_bound_squared_errors(const MeshAnimation& animation, const SkinWeights& skin,
                                                         size_t bone_count);
 
