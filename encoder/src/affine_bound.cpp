@@ -4,8 +4,8 @@
 #include <Eigen/Sparse>
 #include <algorithm>
 #include <cstdint>
-#include <unordered_map>
 #include <string>
+#include <unordered_map>
 
 namespace ossify::encoder {
 
