@@ -12,6 +12,7 @@ add_library(ossify_rig STATIC
   src/rig_reconstruction.cpp
   src/skin_unorm16.cpp
   src/source_link.cpp
+  src/track_precision.cpp
   src/utf8_text.cpp
   src/vertex_animation_baseline.cpp
   src/weld.cpp)

@@ -45,7 +45,7 @@ add_test(NAME package_config
           "${OSSIFY_OUTSIDE_FLAGS}")
 
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
-ossify_add_test(test_encoder SOURCES test_clustering.cpp test_skinning.cpp test_skeleton.cpp test_pieces.cpp test_weight_steps.cpp test_affine_bound.cpp LIBS ossify_encoder ossify_io Eigen3::Eigen)
+ossify_add_test(test_encoder SOURCES test_clustering.cpp test_skinning.cpp test_skeleton.cpp test_pieces.cpp test_weight_steps.cpp test_affine_bound.cpp test_track_precision.cpp LIBS ossify_encoder ossify_io Eigen3::Eigen)
 ossify_add_test(test_runtime SOURCES test_runtime.cpp test_animation_jobs.cpp LIBS ossify_runtime ossify_encoder ossify_io)
 # Its own binary: it replaces the global operator new to count allocations.
 ossify_add_test(test_hot_path SOURCES test_hot_path.cpp LIBS ossify_runtime ossify_rig)

@@ -23,6 +23,7 @@
 #include "ossify/formats/mesh_animation.h"
 #include "ossify/formats/rig_file.h"
 #include "ossify/formats/rig_reconstruction.h"
+#include "ossify/formats/track_precision.h"
 #include "rig_bytes.h"
 #include "rig_fixture.h"
 #include "test_support.h"
@@ -114,11 +115,18 @@ TEST_P(QuantizedBound, DecodedErrorStaysWithinTheStatedQuantization) {
     EXPECT_EQ(sum16, 65535u) << "vertex " << i << ": quantized weights must sum to exactly 65535";
   }
 
-  // The rotation filter keeps three components at rotation_bits; the angle error is at most twice
-  // the quaternion's component error over the three stored components, plus the int16 rounding.
-  const double comp = 0.70711 / double((1 << (info->rotation_bits - 1)) - 1) + 1.0 / 32767;
-  const double theta = 2 * std::sqrt(3.0) * comp;
+  // Each bone's own precision (track_precision.h): the rotation filter keeps three components at
+  // its bits, so its angle error is at most twice the quaternion's component error over the three
+  // stored components, plus the int16 rounding; its translation step is the unit times 2^shift.
   const size_t J = rig.bone_count(), V = rig.vertex_count();
+  const TrackPrecision precision = track_precision(rig, info->rotation_bits, st, 0.0, q.per_bone_tracks);
+  ASSERT_EQ(precision.rotation_bits.size(), J);
+  std::vector<double> theta(J), step(J);
+  for (size_t j = 0; j < J; ++j) {
+    const double comp = 0.70711 / double((1 << (precision.rotation_bits[j] - 1)) - 1) + 1.0 / 32767;
+    theta[j] = 2 * std::sqrt(3.0) * comp;
+    step[j] = std::ldexp(double(st), precision.translation_shift[j]);
+  }
   std::vector<float> a(3 * V), b(3 * V);
   for (size_t k = 0; k < rig.frame_count(); ++k) {
     reconstruct_frame(rig, k, a);
@@ -133,7 +141,7 @@ TEST_P(QuantizedBound, DecodedErrorStaysWithinTheStatedQuantization) {
         const size_t j = rig.skin_bones[4 * i + size_t(s)];
         const float* jt = &rig.joints[3 * j];
         const double r = std::hypot(p[0] - jt[0], p[1] - jt[1], p[2] - jt[2]);
-        bound += w * (std::sqrt(3.0) * 0.5 * st + theta * r);
+        bound += w * (std::sqrt(3.0) * 0.5 * step[j] + theta[j] * r);
         for (int s2 = 0; s2 < 4; ++s2) {
           if (rig.skin_weights[4 * i + size_t(s2)] == 0) continue;
           const size_t j2 = rig.skin_bones[4 * i + size_t(s2)];

@@ -21,6 +21,7 @@
 #include "ossify/formats/mesh_animation.h"
 #include "ossify/formats/rig_pose.h"
 #include "ossify/formats/rig_reconstruction.h"
+#include "ossify/formats/track_precision.h"
 
 namespace ossify {
 namespace {
@@ -981,14 +982,16 @@ std::vector<uint8_t> encode_skeleton(const Rig& rig, StreamSink& sink) {
 
 // Quantized local tracks, with error compensation: each bone's local transform is taken relative
 // to its parent's *decoded* global transform, so quantization error does not accumulate down the
-// chain. `frame_major` picks the element order e = k·J + j (else j·F + k).
+// chain. Bone j's rotation has p.rotation_bits[j] bits and its translation is a multiple of
+// 2^p.translation_shift[j] units of p.translation_unit (track_precision.h).
 struct QuantizedTracks {
   std::vector<int16_t> rotations;     // F x J x 4, from meshopt_encodeFilterQuat
   std::vector<int32_t> translations;  // F x J x 3 (x, y, z, 0 padding is not needed: 12 bytes)
 };
 
-QuantizedTracks quantize_tracks(const Rig& rig, const RigQuantization& q, float translation_step) {
+QuantizedTracks quantize_tracks(const Rig& rig, const TrackPrecision& p) {
   const size_t J = rig.bone_count(), F = rig.frame_count();
+  const float translation_step = float(p.translation_unit);
   QuantizedTracks out{std::vector<int16_t>(4 * F * J), std::vector<int32_t>(3 * F * J)};
   std::vector<float> l_rot(4 * J), l_trans(3 * J), d_rot(4 * J), d_trans(3 * J);
   std::span<const int32_t> parents(rig.parents);
@@ -1001,13 +1004,14 @@ QuantizedTracks quantize_tracks(const Rig& rig, const RigQuantization& q, float 
       global_to_local_bone<float>(j, parents, joints, d_rot, d_trans, l_rot, l_trans);
       int16_t* qr = &out.rotations[4 * (k * J + j)];
       normalize4(&l_rot[4 * j]);
-      meshopt_encodeFilterQuat(qr, 1, 8, q.rotation_bits, &l_rot[4 * j]);
+      meshopt_encodeFilterQuat(qr, 1, 8, p.rotation_bits[j], &l_rot[4 * j]);
       int16_t dec[4] = {qr[0], qr[1], qr[2], qr[3]};
       meshopt_decodeFilterQuat(dec, 1, 8);
       for (int c = 0; c < 4; ++c) l_rot[4 * j + size_t(c)] = decode_quat_component(dec[c]);
       normalize4(&l_rot[4 * j]);
       for (int c = 0; c < 3; ++c) {
-        const double v = std::round(double(l_trans[3 * j + size_t(c)]) / translation_step);
+        const double multiple = std::ldexp(1.0, p.translation_shift[j]);
+        const double v = multiple * std::round(double(l_trans[3 * j + size_t(c)]) / translation_step / multiple);
         const int32_t qi = int32_t(std::clamp(v, -2147483647.0, 2147483647.0));
         out.translations[3 * (k * J + j) + size_t(c)] = qi;
         l_trans[3 * j + size_t(c)] = float(qi) * translation_step;
@@ -1055,7 +1059,7 @@ void put_clip_tracks(Writer& w, StreamSink& sink, const QuantizedTracks& t, size
 // Version 7: the clips' tracks one after another, each on its own (put_clip_tracks; lossless: the
 // layout byte 1, then the global tracks as float32), so that a clip added later leaves the bytes
 // of the others as they are.
-std::vector<uint8_t> encode_tracks(const Rig& rig, const RigQuantization& q, float translation_step, StreamSink& sink) {
+std::vector<uint8_t> encode_tracks(const Rig& rig, const RigQuantization& q, const TrackPrecision& p, StreamSink& sink) {
   const size_t J = rig.bone_count();
   Writer w;
   const std::vector<Clip> clips = rig.clip_list();
@@ -1067,7 +1071,7 @@ std::vector<uint8_t> encode_tracks(const Rig& rig, const RigQuantization& q, flo
     }
     return w.bytes;
   }
-  const QuantizedTracks t = quantize_tracks(rig, q, translation_step);
+  const QuantizedTracks t = quantize_tracks(rig, p);
   for (const Clip& c : clips) put_clip_tracks(w, sink, t, c.first_frame, c.frame_count, J);
   return w.bytes;
 }
@@ -1659,7 +1663,7 @@ struct EncodeCache {
   };
   mutable std::map<std::tuple<int, double>, Encoded> positions;             // level, position tolerance
   mutable std::map<std::tuple<int, double, int>, Encoded> skins;            // + weight bits
-  mutable std::map<std::tuple<int, int, float>, Encoded> tracks;            // level, rotation bits, translation step
+  mutable std::map<std::tuple<int, int, float, bool>, Encoded> tracks;      // level, rotation bits, translation unit, per bone
   mutable std::map<int, Encoded> skeletons;                                 // level
   mutable std::map<int, Encoded> sources;                                   // level
 };
@@ -1707,6 +1711,7 @@ Result<std::vector<uint8_t>> encode_with_cache(const Rig& rig, const RigQuantiza
   const double diag = bounding_box_diagonal(rig.rest_positions);
   const PositionGrid grid = q.lossless ? PositionGrid{} : position_grid(rig.rest_positions, q.position_tolerance);
   float translation_step = 0;
+  TrackPrecision precision;
   if (!q.lossless) {
     double step = 2 * q.translation_tolerance * diag;
     double max_abs = 0;
@@ -1718,9 +1723,11 @@ Result<std::vector<uint8_t>> encode_with_cache(const Rig& rig, const RigQuantiza
       for (float v : l_trans) max_abs = std::max(max_abs, double(std::fabs(v)));
     }
     // Leave headroom for the compensation, which shifts local translations slightly.
-    step = std::max(step, 2 * max_abs / 2147483647.0);
-    if (!(step > 0)) step = 1.0;
-    translation_step = float(step);
+    const double min_unit = 2 * max_abs / 2147483647.0;
+    if (!(std::max(step, min_unit) > 0)) step = 1.0;
+    precision = track_precision(rig, q.rotation_bits, step, min_unit, q.per_bone_tracks);
+    translation_step = float(precision.translation_unit);
+    precision.translation_unit = translation_step;  // as the file states it
   }
   std::array<std::vector<uint8_t>, kSectionCount> sections;
   std::array<StreamSink, kSectionCount> sinks;
@@ -1748,8 +1755,8 @@ Result<std::vector<uint8_t>> encode_with_cache(const Rig& rig, const RigQuantiza
     return encode_skin(rig, q, cache.storage_order, cache.storage_from, vpos.twins, cache.skin, sinks[kSkin]);
   });
   memo(cache.skeletons, level, kSkel, [&](EncodeCache::Encoded&) { return encode_skeleton(rig, sinks[kSkel]); });
-  memo(cache.tracks, std::tuple{level, q.lossless ? 0 : q.rotation_bits, translation_step}, kTrak,
-       [&](EncodeCache::Encoded&) { return encode_tracks(rig, q, translation_step, sinks[kTrak]); });
+  memo(cache.tracks, std::tuple{level, q.lossless ? 0 : q.rotation_bits, translation_step, q.per_bone_tracks}, kTrak,
+       [&](EncodeCache::Encoded&) { return encode_tracks(rig, q, precision, sinks[kTrak]); });
   memo(cache.sources, level, kSrce, [&](EncodeCache::Encoded&) { return encode_source(rig.source, sinks[kSrce]); });
   Meta m;
   m.flags = q.lossless ? kFlagLossless : 0;  // version 7: each clip states its own track layout
@@ -1853,29 +1860,40 @@ RigQuantization quantization_level(int level) {
   return q;
 }
 
-Result<LadderRigFile> encode_rig_file_smallest_within_budget(const Rig& rig, const MeshAnimation& animation, double budget) {
-  auto reference = rig_error(rig, animation);
-  if (!reference) return reference.error();
-  auto cache = encode_cache(rig, false);
-  if (!cache) return cache.error();
-  LadderRigFile out;
-  out.float_erms = reference->erms;
+namespace {
+
+// The search of encode_rig_file_smallest_within_budget, without the final encode (finish).
+Status smallest_within_budget(const Rig& rig, const MeshAnimation& animation, const EncodeCache& cache, double budget,
+                              LadderRigFile& out) {
   const double limit = (1 + budget) * out.float_erms;
   for (int level = 0; level < kQuantizationLevels; ++level) {
     out.quantization = quantization_level(level);
     out.level = level;
     out.tightenings = level;
-    if (Status st = store_and_measure(rig, animation, *cache, out); !st) return Error{st.message()};
+    if (Status st = store_and_measure(rig, animation, cache, out); !st) return st;
     if (out.stored.erms <= limit) break;
   }
-  if (!(out.stored.erms <= limit)) {
-    if (Status st = finish(rig, *cache, out); !st) return Error{st.message()};
-    return out;
+  // The tracks' layout, per bone (the ladder's) or uniform, is chosen here, at the level the walk
+  // stopped at: the per-bone precision spends bits where a bone's error shows most, which zstd does
+  // not always repay (a bone that moves less than its step costs almost nothing at any precision).
+  // Where the walk found no level within the budget (a rig near the input's own precision, at the
+  // finest level), the budget is taken from the lower erms of the two.
+  {
+    LadderRigFile uniform = out;
+    uniform.quantization.per_bone_tracks = false;
+    if (Status st = store_and_measure(rig, animation, cache, uniform); !st) return st;
+    const double bound = std::max(limit, (1 + budget) * std::min(out.stored.erms, uniform.stored.erms));
+    if (uniform.stored.erms <= bound && (!(out.stored.erms <= bound) || uniform.bytes.size() < out.bytes.size()))
+      out = std::move(uniform);
   }
+  if (!(out.stored.erms <= limit)) return {};
+  const bool per_bone = out.quantization.per_bone_tracks;
   // The ladder moves every quantity together; the level below may fail the budget for one of
   // them only: try it with each quantity in turn taken from the passing level.
   if (out.level > 0) {
-    const RigQuantization below = quantization_level(out.level - 1), pass = out.quantization;
+    RigQuantization below = quantization_level(out.level - 1);
+    below.per_bone_tracks = per_bone;
+    const RigQuantization pass = out.quantization;
     const LadderRigFile passing = out;
     for (int which = 0; which < 4; ++which) {
       LadderRigFile trial = passing;
@@ -1886,7 +1904,7 @@ Result<LadderRigFile> encode_rig_file_smallest_within_budget(const Rig& rig, con
         case 2: trial.quantization.position_tolerance = pass.position_tolerance; break;
         default: trial.quantization.translation_tolerance = pass.translation_tolerance; break;
       }
-      if (Status st = store_and_measure(rig, animation, *cache, trial); !st) return Error{st.message()};
+      if (Status st = store_and_measure(rig, animation, cache, trial); !st) return st;
       if (trial.stored.erms <= limit && trial.bytes.size() < out.bytes.size()) out = std::move(trial), out.loosenings = 1;
     }
   }
@@ -1906,7 +1924,7 @@ Result<LadderRigFile> encode_rig_file_smallest_within_budget(const Rig& rig, con
     for (int which = 0; which < 4; ++which) {
       LadderRigFile trial = out;
       trial.quantization = coarser(out.quantization, which);
-      if (Status st = store_and_measure(rig, animation, *cache, trial); !st) return Error{st.message()};
+      if (Status st = store_and_measure(rig, animation, cache, trial); !st) return st;
       if (trial.stored.erms <= limit && trial.bytes.size() < out.bytes.size()) {
         out = std::move(trial);
         ++out.loosenings;
@@ -1914,6 +1932,19 @@ Result<LadderRigFile> encode_rig_file_smallest_within_budget(const Rig& rig, con
       }
     }
   }
+  return {};
+}
+
+}  // namespace
+
+Result<LadderRigFile> encode_rig_file_smallest_within_budget(const Rig& rig, const MeshAnimation& animation, double budget) {
+  auto reference = rig_error(rig, animation);
+  if (!reference) return reference.error();
+  auto cache = encode_cache(rig, false);
+  if (!cache) return cache.error();
+  LadderRigFile out;
+  out.float_erms = reference->erms;
+  if (Status st = smallest_within_budget(rig, animation, *cache, budget, out); !st) return Error{st.message()};
   if (Status st = finish(rig, *cache, out); !st) return Error{st.message()};
   return out;
 }
@@ -2027,9 +2058,9 @@ Result<std::vector<uint8_t>> add_clips_to_rig_file(std::span<const uint8_t> file
     }
     if (max_abs / m.translation_step > 2147483647.0 / 2)
       return Error{"a new clip moves a bone farther than the file's translation step can store"};
-    RigQuantization q;
-    q.rotation_bits = m.rotation_bits;
-    const QuantizedTracks t = quantize_tracks(added, q, m.translation_step);
+    // The new clips per bone (track_precision.h), from the file's rig and settings, whichever
+    // layout the writer chose for the clips before them.
+    const QuantizedTracks t = quantize_tracks(added, track_precision(added, m.rotation_bits, m.translation_step, 0.0));
     for (const Clip& c : clips) put_clip_tracks(trak, sink, t, c.first_frame, c.frame_count, J);
   }
   for (Clip c : clips) {
