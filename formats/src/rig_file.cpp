@@ -11,6 +11,7 @@
 #include <limits>
 #include <map>
 #include <numeric>
+#include <optional>
 #include <tuple>
 #include <type_traits>
 #include <unordered_map>
@@ -1862,12 +1863,14 @@ RigQuantization quantization_level(int level) {
 
 namespace {
 
-// The search of encode_rig_file_smallest_within_budget, without the final encode (finish).
+// The search of encode_rig_file_smallest_within_budget, without the final encode (finish), with the
+// tracks' layout chosen where the ladder's walk stops or, with `layout`, that one throughout.
 Status smallest_within_budget(const Rig& rig, const MeshAnimation& animation, const EncodeCache& cache, double budget,
-                              LadderRigFile& out) {
+                              std::optional<bool> layout, LadderRigFile& out) {
   const double limit = (1 + budget) * out.float_erms;
   for (int level = 0; level < kQuantizationLevels; ++level) {
     out.quantization = quantization_level(level);
+    if (layout) out.quantization.per_bone_tracks = *layout;
     out.level = level;
     out.tightenings = level;
     if (Status st = store_and_measure(rig, animation, cache, out); !st) return st;
@@ -1878,7 +1881,7 @@ Status smallest_within_budget(const Rig& rig, const MeshAnimation& animation, co
   // not always repay (a bone that moves less than its step costs almost nothing at any precision).
   // Where the walk found no level within the budget (a rig near the input's own precision, at the
   // finest level), the budget is taken from the lower erms of the two.
-  {
+  if (!layout) {
     LadderRigFile uniform = out;
     uniform.quantization.per_bone_tracks = false;
     if (Status st = store_and_measure(rig, animation, cache, uniform); !st) return st;
@@ -1937,14 +1940,26 @@ Status smallest_within_budget(const Rig& rig, const MeshAnimation& animation, co
 
 }  // namespace
 
-Result<LadderRigFile> encode_rig_file_smallest_within_budget(const Rig& rig, const MeshAnimation& animation, double budget) {
+Result<LadderRigFile> encode_rig_file_smallest_within_budget(const Rig& rig, const MeshAnimation& animation, double budget,
+                                                             bool search_both_layouts) {
   auto reference = rig_error(rig, animation);
   if (!reference) return reference.error();
   auto cache = encode_cache(rig, false);
   if (!cache) return cache.error();
   LadderRigFile out;
   out.float_erms = reference->erms;
-  if (Status st = smallest_within_budget(rig, animation, *cache, budget, out); !st) return Error{st.message()};
+  if (!search_both_layouts) {
+    if (Status st = smallest_within_budget(rig, animation, *cache, budget, std::nullopt, out); !st) return Error{st.message()};
+  } else {
+    // The whole search once per layout; the smaller file within the budget (where neither meets
+    // it, within the budget of the lower erms of the two).
+    LadderRigFile uniform = out;
+    if (Status st = smallest_within_budget(rig, animation, *cache, budget, true, out); !st) return Error{st.message()};
+    if (Status st = smallest_within_budget(rig, animation, *cache, budget, false, uniform); !st) return Error{st.message()};
+    const double bound = std::max((1 + budget) * out.float_erms, (1 + budget) * std::min(out.stored.erms, uniform.stored.erms));
+    if (uniform.stored.erms <= bound && (!(out.stored.erms <= bound) || uniform.bytes.size() < out.bytes.size()))
+      out = std::move(uniform);
+  }
   if (Status st = finish(rig, *cache, out); !st) return Error{st.message()};
   return out;
 }

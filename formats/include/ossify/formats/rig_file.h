@@ -121,17 +121,22 @@ inline constexpr int kQuantizationLevels = 9;
 RigQuantization quantization_level(int level);
 
 // The smallest file within the budget: walks the ladder from level 0 and stops at the first level
-// whose stored rig's erms is within (1 + budget) of the float rig's (or at the last level). From
-// there it tries the level below with each quantity in turn taken from the passing level, then
-// loosens one quantity at a time (weight bits, rotation bits, position and translation
-// tolerances, one step each) while the file shrinks and stays within the budget. `level` says
-// where the ladder stopped, `loosenings` how many single-quantity changes were kept after it.
+// whose stored rig's erms is within (1 + budget) of the float rig's (or at the last level). There
+// it measures the tracks per bone (the ladder's settings) and uniform (per_bone_tracks false) and
+// goes on with the smaller (where no level meets the budget: the smaller within the budget of the
+// lower erms). From there it tries the level below with each quantity in turn taken from the
+// passing level, then loosens one quantity at a time (weight bits, rotation bits, position and
+// translation tolerances, one step each) while the file shrinks and stays within the budget.
+// `search_both_layouts` runs the whole search once per layout instead and keeps the smaller: the
+// layout that is smaller where the walk stops is not always the smaller after the loosening (up
+// to 4% on the rows of docs/results.md), for about twice the search's time. `level` says where
+// the ladder stopped, `loosenings` how many single-quantity changes were kept after it.
 struct LadderRigFile : BudgetedRigFile {
   int level = 0;
   int loosenings = 0;
 };
 Result<LadderRigFile> encode_rig_file_smallest_within_budget(const Rig& rig, const MeshAnimation& animation,
-                                                             double budget = 0.02);
+                                                             double budget = 0.02, bool search_both_layouts = false);
 
 // `file` with `clips` added after its own clips, for a character's animations made after its rig
 // (`ossify add-clip`). `rotations` (F' x J x 4) and `translations` (F' x J x 3) are the new clips'
