@@ -83,6 +83,14 @@ TEST(TrackPrecision, TheFoxsRunStoresInFewerBytesAtTheSameError) {
   EXPECT_GT(coarser, 0);
   EXPECT_LT(x->size(), y->size());
   EXPECT_LE(ex, 1.01 * ey);
+  // `encode -o`'s search: within the 2% budget either way; searched once per layout (--effort
+  // best), never a larger file than the one search.
+  auto one = encode_rig_file_smallest_within_budget(r->rig, *a, 0.02), both = encode_rig_file_smallest_within_budget(r->rig, *a, 0.02, true);
+  ASSERT_TRUE(one && both);
+  EXPECT_LE(one->stored.erms, 1.02 * one->float_erms);
+  EXPECT_LE(both->stored.erms, 1.02 * both->float_erms);
+  EXPECT_LE(both->bytes.size(), one->bytes.size());
+  EXPECT_LE(one->bytes.size(), y->size());
 }
 
 }  // namespace
