@@ -9,6 +9,7 @@ add_library(ossify_encoder STATIC
   src/row_product.cpp
   src/joint_attachment.cpp
   src/refinement.cpp
+  src/transform_newton.cpp
   src/weight_steps.cpp
   src/affine_bound.cpp
   src/bone_reseeding.cpp

@@ -76,6 +76,69 @@ TEST(AffineBound, IsBelowTheRigidFitAndExactOnAffineMotion) {
   EXPECT_FALSE(affine_bound_squared_errors(a, skin, 1));
 }
 
+// Rigid motion made through a blended skin (random rotations and translations per bone and frame,
+// every vertex of a jointed tube shared evenly by two bones) can be fitted exactly. Where bones share vertices the
+// sweeps, one bone at a time, crawl towards it; the Newton steps, every bone at once, reach it.
+TEST(TransformFit, NewtonStepsRecoverRigidMotionTheSkinCarries) {
+  const MeshAnimation tube = test::jointed_tube(5, 12);
+  const size_t J = 5, V = tube.vertex_count();
+  EncodeOptions o;
+  o.bones = int(J);
+  auto r = encode(tube, o);
+  ASSERT_TRUE(r) << r.message();
+  // Every vertex shared evenly between its heaviest bone and the next one along the tube.
+  SkinWeights skin;
+  skin.bones.assign(4 * V, 0);
+  skin.weights.assign(4 * V, 0.0);
+  for (size_t i = 0; i < V; ++i) {
+    const uint16_t j = r->rig.skin_bones[4 * i];
+    skin.bones[4 * i] = j, skin.bones[4 * i + 1] = uint16_t(j + 1 < J ? j + 1 : j - 1);
+    skin.weights[4 * i] = skin.weights[4 * i + 1] = 0.5;
+  }
+  MeshAnimation a = tube;
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<double> u(-1, 1);
+  for (size_t k = 0; k < a.frame_count(); ++k) {
+    std::vector<RigidTransform> t(J);
+    for (RigidTransform& x : t) {
+      double q[4] = {1, 0.4 * u(rng), 0.4 * u(rng), 0.4 * u(rng)};
+      const double n = std::sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]);
+      for (int c = 0; c < 4; ++c) x.quat[size_t(c)] = q[c] / n;
+      for (int c = 0; c < 3; ++c) x.translation[size_t(c)] = 0.1 * u(rng);
+    }
+    for (size_t i = 0; i < V; ++i) {
+      double p[3] = {0, 0, 0};
+      for (size_t s = 0; s < 4; ++s) {
+        const double w = skin.weights[4 * i + s];
+        if (!(w > 0)) continue;
+        float rot[4], tr[3];
+        to_track(t[skin.bones[4 * i + s]], rot, tr);
+        const double x = rot[0], y = rot[1], z = rot[2], qw = rot[3];
+        const double v[3] = {a.rest[3 * i], a.rest[3 * i + 1], a.rest[3 * i + 2]};
+        // v + 2 w (u × v) + 2 u × (u × v)
+        const double cx = 2 * (y * v[2] - z * v[1]), cy = 2 * (z * v[0] - x * v[2]), cz = 2 * (x * v[1] - y * v[0]);
+        const double out[3] = {v[0] + qw * cx + (y * cz - z * cy) + tr[0], v[1] + qw * cy + (z * cx - x * cz) + tr[1],
+                               v[2] + qw * cz + (x * cy - y * cx) + tr[2]};
+        for (int c = 0; c < 3; ++c) p[c] += w * out[c];
+      }
+      for (int c = 0; c < 3; ++c) a.frames[(k * V + i) * 3 + size_t(c)] = float(p[c]);
+    }
+  }
+  auto sweeps_only = fit_transforms(a, skin, J, 10, 1e-6, 0, 0);
+  auto with_newton = fit_transforms(a, skin, J);
+  ASSERT_TRUE(sweeps_only && with_newton);
+  const double start = with_newton->squared_error.front();
+  const double e_sweeps = erms_of(a, sweeps_only->squared_error.back(), a.frame_count());
+  const double e_newton = erms_of(a, with_newton->squared_error.back(), a.frame_count());
+  std::printf("rigid motion through a blended skin: start erms %.3f, 10 sweeps %.4f, with the Newton steps %.2e (%d steps)\n",
+              erms_of(a, start, a.frame_count()), e_sweeps, e_newton, with_newton->newton_steps);
+  EXPECT_LT(e_newton, 1e-3) << "float positions: rounding only";
+  EXPECT_GT(e_sweeps, 10 * e_newton);
+  EXPECT_GT(with_newton->newton_steps, 0);
+  // Never above the sweeps' own end.
+  EXPECT_LE(with_newton->squared_error.back(), with_newton->squared_error[with_newton->squared_error.size() - 2]);
+}
+
 // Issue 27's add-clip floor asks the skin encoded on the Fox's Survey and Walk to carry Run within
 // twice Run's erms in the rig fitted on all three (0.0196 then: 0.039). The bound says how far any
 // motion of that skin can go: with the defaults, erms 0.079 on Run, so no transform fit, rigid or

@@ -53,7 +53,7 @@ int run_add_clip(int argc, char** argv) {
   skin.bones = rig->skin_bones;
   skin.weights.assign(rig->skin_weights.begin(), rig->skin_weights.end());
   const auto t1 = std::chrono::steady_clock::now();
-  auto fit = encoder::fit_transforms(*anim, skin, J, 100, 1e-6, threads);
+  auto fit = encoder::fit_transforms(*anim, skin, J, 10, 1e-6, threads);
   if (!fit) return fail("add-clip", inputs[0] + ": " + fit.message());
   std::vector<float> rotations(4 * F * J), translations(3 * F * J);
   for (size_t n = 0; n < F * J; ++n) encoder::to_track(fit->transforms[n], &rotations[4 * n], &translations[3 * n]);
@@ -97,7 +97,7 @@ int run_add_clip(int argc, char** argv) {
       j.end_object();
     }
     j.end_array();
-    j.field("transform_sweeps", fit->sweeps);
+    j.field("transform_sweeps", fit->sweeps).field("transform_newton_steps", fit->newton_steps);
     j.key("time_s").begin_object().field("load", load_s).field("fit_and_write", fit_s).field("total", load_s + fit_s).end_object();
     j.end_object();
     std::printf("%s\n", j.str().c_str());

@@ -12,6 +12,7 @@
 #include "frame_lanes.h"
 #include "parallel.h"
 #include "transform_math.h"
+#include "transform_newton.h"
 #include "weight_steps.h"
 
 namespace ossify::encoder {
@@ -431,10 +432,14 @@ Result<int> alternate(const MeshAnimation& a, std::vector<uint32_t>& labels, siz
 // is under 0.1% (docs/encoder.md).
 constexpr int kGrowthPassesPerPolishStep = 2;
 
+// fit_transforms' Newton steps end below this relative gain per step: the frame's fit is then
+// converged far past what its float tracks store.
+constexpr double kNewtonMinGain = 1e-9;
+
 }  // namespace
 
 Result<TransformFit> fit_transforms(const MeshAnimation& a, const SkinWeights& skin, size_t J, int max_sweeps,
-                                    double min_relative_improvement, int threads) {
+                                    double min_relative_improvement, int threads, int newton_steps) {
   const size_t V = a.vertex_count(), F = a.frame_count();
   if (skin.bones.size() != 4 * V || skin.weights.size() != 4 * V) return Error{"the skin does not match the animation's vertices"};
   for (uint16_t j : skin.bones)
@@ -470,6 +475,20 @@ Result<TransformFit> fit_transforms(const MeshAnimation& a, const SkinWeights& s
     out.squared_error.push_back(e);
     ++out.sweeps;
     if (!(prev - e > min_relative_improvement * prev)) break;
+  }
+  if (newton_steps > 0) {
+    std::vector<double> per_frame(F);
+    std::vector<int> steps(F);
+    detail::parallel_for(F, threads, [&](size_t kb, size_t ke) {
+      for (size_t k = kb; k < ke; ++k) {
+        const detail::NewtonFrameFit fit = detail::newton_frame_fit(a, skin, J, k, &out.transforms[k * J], newton_steps, kNewtonMinGain);
+        per_frame[k] = fit.squared_error, steps[k] = fit.steps;
+      }
+    }, 1);
+    double total = 0;
+    for (double e : per_frame) total += e;
+    out.squared_error.push_back(total);
+    out.newton_steps = F > 0 ? *std::max_element(steps.begin(), steps.end()) : 0;
   }
   return out;
 }

@@ -131,16 +131,20 @@ Result<PolishReport> polish_rig(const MeshAnimation& animation, size_t bone_coun
 // The bone transforms (F x J) that fit `animation` with `skin` held as it is: each bone's rigid
 // fit to the vertices it carries, weighted by their weights, then sweeps of the refinement's
 // transform step (each the exact minimiser of every bone given the others) until the relative
-// gain per sweep falls below `min_relative_improvement` or after `max_sweeps`. For clips added to
-// a finished rig (`ossify add-clip`). Errors: a skin that does not match the animation or names a
-// bone ≥ bone_count.
+// gain per sweep falls below `min_relative_improvement` or after `max_sweeps`, then up to
+// `newton_steps` damped Gauss-Newton steps on each frame's bones together (every bone moves at
+// once, where the sweeps, one bone at a time, converge linearly wherever bones share vertices;
+// docs/encoder.md, "Fitting added clips"). For clips added to a finished rig (`ossify add-clip`).
+// Errors: a skin that does not match the animation or names a bone ≥ bone_count.
 struct TransformFit {
   std::vector<RigidTransform> transforms;  // F x J, frame-major
-  std::vector<double> squared_error;       // the start, then every sweep; never increasing
+  std::vector<double> squared_error;       // the start, then every sweep, then after the Newton steps; never increasing
   int sweeps = 0;
+  int newton_steps = 0;                    // the most any frame took
 };
 Result<TransformFit> fit_transforms(const MeshAnimation& animation, const SkinWeights& skin, size_t bone_count,
-                                    int max_sweeps = 50, double min_relative_improvement = 1e-5, int threads = 0);
+                                    int max_sweeps = 10, double min_relative_improvement = 1e-6, int threads = 0,
+                                    int newton_steps = 10);
 
 // Each triangle goes to the bone with the most weight over its three vertices; a bone that would
 // lose every triangle keeps its old ones (`labels`, T). The locality rule's seeds. The result
