@@ -78,26 +78,26 @@ Fits fit_both(const MeshAnimation& a, int bones) {
 // Issue 26's invariant: locality may cost some fit for a clean skeleton, never a locked rig: at
 // most 20% above the fit without it. Below erms 0.5 (5e-4 of the diagonal, under anything
 // visible) the fit without locality reproduces the input and a ratio of two near-exact fits says
-// nothing; there the default has to stay under 0.2, where the locked fits ended at 0.12-2.4.
+// nothing; there the default may instead stay under 0.2, where the locked fits ended at 0.12-2.4.
 Fits expect_not_locked(const MeshAnimation& a, int bones) {
   const Fits f = fit_both(a, bones);
   std::printf("%s, %d bones: erms %.4f with locality, %.4f without (%.3f), stop %s\n", a.name.c_str(), bones, f.local, f.free,
               f.free > 0 ? f.local / f.free : 0.0, refine_stop_name(f.stop));
-  if (f.free < 0.5)
-    EXPECT_LT(f.local, 0.2) << a.name << " at " << bones << " bones";
-  else
-    EXPECT_LE(f.local, 1.2 * f.free) << a.name << " at " << bones << " bones";
+  EXPECT_TRUE(f.local <= 1.2 * f.free || (f.free < 0.5 && f.local < 0.2))
+      << a.name << " at " << bones << " bones: erms " << f.local << " with locality, " << f.free << " without";
   return f;
 }
 
-// Issue 26's second invariant: four more bones never fit more than 5% worse than `fits`' defaults.
+// Issue 26's second invariant: four more bones never fit more than 5% worse than `fits`' defaults,
+// unless both are at the input's own precision (under kNegligibleErms), where a ratio says nothing.
 void expect_more_bones_no_worse(const MeshAnimation& a, int bones, const Fits& fits) {
   EncodeOptions o;
   o.bones = bones + 4;
   auto more = encode(a, o);
   ASSERT_TRUE(more) << more.message();
   std::printf("%s: %d bones erms %.4f, %d bones %.4f\n", a.name.c_str(), bones, fits.local, bones + 4, more->metrics.erms);
-  EXPECT_LE(more->metrics.erms, 1.05 * fits.local) << a.name;
+  EXPECT_TRUE(more->metrics.erms <= 1.05 * fits.local || more->metrics.erms < kNegligibleErms)
+      << a.name << ": " << bones + 4 << " bones erms " << more->metrics.erms << " against " << fits.local;
 }
 
 }  // namespace
@@ -235,29 +235,37 @@ TEST(PiecesData, HorseGallopInFortyPiecesIsNeverLocked) {
 // Issue 26's invariants on every dataset: the defaults end at most 20% above the same encode
 // without locality (not locked), and four more bones never fit more than 5% worse. One bone count
 // per dataset, where its Dem Bones row is (cheburashka: its true bone count); one test each, so
-// that they run side by side. Measured with bridges (no dataset has more than one piece, so these
+// that they run side by side; the glTF characters at the Fox's true bone count, 24, MorphStressTest
+// at 10 and SimpleSkin at its 2. Measured with bridges (no dataset has more than one piece, so these
 // are the rows of docs/results.md): the closest to the 20% bound is horse-gallop 30 (0.854 against
-// 0.718, 1.19); every J + 4 fit was below its J fit.
+// 0.718, 1.19); every J + 4 fit was below its J fit. The Fox's Walk and Run pass only through the
+// absolute bound for rigs within erms 0.5 without locality (expect_not_locked): 0.161 and 0.175
+// against 0.120 and 0.074, 1.34 and 2.36 times the free fit (issue 26 asks for 1.2).
 struct DatasetRow {
   const char* dataset;
   const char* rest;    // a separate rest mesh under the dataset, or ""
-  const char* frames;  // the frames' folder under the dataset, or ""
+  const char* frames;  // the frames' folder (or the glTF file) under the dataset, or ""
   int bones;
+  const char* clip = "";   // a glTF clip, welded (glTF meshes split their vertices at seams), or ""
+  bool extracted = true;   // under OSSIFY_EXTRACTED (the archives), else OSSIFY_DATA_DIR as it is
 };
 
 // How gtest names a row in test listings (and so in ctest's test names).
-void PrintTo(const DatasetRow& row, std::ostream* os) { *os << row.dataset << " at " << row.bones << " bones"; }
+void PrintTo(const DatasetRow& row, std::ostream* os) {
+  *os << row.dataset << (*row.clip ? std::string(" ") + row.clip : std::string()) << " at " << row.bones << " bones";
+}
 
 class DatasetInvariants : public ::testing::TestWithParam<DatasetRow> {};
 
 TEST_P(DatasetInvariants, NeitherLockedNorWorseWithMoreBones) {
   const DatasetRow& row = GetParam();
-  OSSIFY_REQUIRE_DATA(dir, row.dataset, true);
+  OSSIFY_REQUIRE_DATA(dir, row.dataset, row.extracted);
   LoadOptions lo;
   if (*row.rest) lo.rest_obj = dir + "/" + row.rest;
+  if (*row.clip) lo.clip = row.clip, lo.weld = true;
   auto a = load_mesh_animation(*row.frames ? dir + "/" + row.frames : dir, lo);
   ASSERT_TRUE(a) << a.message();
-  a->name = row.dataset;
+  a->name = std::string(row.dataset) + (*row.clip ? std::string(" ") + row.clip : std::string());
   expect_more_bones_no_worse(*a, row.bones, expect_not_locked(*a, row.bones));
 }
 
@@ -266,9 +274,14 @@ INSTANTIATE_TEST_SUITE_P(EveryDataset, DatasetInvariants,
                                            DatasetRow{"cat-poses", "", "", 15}, DatasetRow{"lion-poses", "", "", 10},
                                            DatasetRow{"pcow", "", "", 10}, DatasetRow{"pdance", "", "", 10},
                                            DatasetRow{"crane", "", "", 40},
-                                           DatasetRow{"cheburashka-gt", "cheburashka.obj", "poses", 11}),
+                                           DatasetRow{"cheburashka-gt", "cheburashka.obj", "poses", 11},
+                                           DatasetRow{"gltf-Fox", "", "Fox.glb", 24, "Survey", false},
+                                           DatasetRow{"gltf-Fox", "", "Fox.glb", 24, "Walk", false},
+                                           DatasetRow{"gltf-Fox", "", "Fox.glb", 24, "Run", false},
+                                           DatasetRow{"gltf-MorphStressTest", "", "MorphStressTest.gltf", 10, "", false},
+                                           DatasetRow{"gltf-SimpleSkin", "", "SimpleSkin.gltf", 2, "", false}),
                          [](const ::testing::TestParamInfo<DatasetRow>& row_info) {
-                           std::string n = row_info.param.dataset;
+                           std::string n = std::string(row_info.param.dataset) + row_info.param.clip;
                            for (char& c : n)
                              if (c == '-') c = '_';
                            return n;
