@@ -2073,8 +2073,13 @@ Result<std::vector<uint8_t>> add_clips_to_rig_file(std::span<const uint8_t> file
     }
     if (max_abs / m.translation_step > 2147483647.0 / 2)
       return Error{"a new clip moves a bone farther than the file's translation step can store"};
-    // The new clips per bone (track_precision.h), from the file's rig and settings, whichever
-    // layout the writer chose for the clips before them.
+    // The new clips per bone (track_precision.h), from the file's rest positions, skin and
+    // settings, whichever layout the writer chose for the clips before them.
+    auto stored = load_rig(file);
+    if (!stored) return stored.error();
+    added.rest_positions = std::move(stored->rest_positions);
+    added.skin_bones = std::move(stored->skin_bones);
+    added.skin_weights = std::move(stored->skin_weights);
     const QuantizedTracks t = quantize_tracks(added, track_precision(added, m.rotation_bits, m.translation_step, 0.0));
     for (const Clip& c : clips) put_clip_tracks(trak, sink, t, c.first_frame, c.frame_count, J);
   }
