@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <unordered_map>
 #include <utility>
 #include <vector>
 
@@ -68,16 +69,21 @@ NewtonFrameFit newton_frame_fit(const MeshAnimation& a, const SkinWeights& skin,
   if (J == 0 || V == 0 || !(error > 0)) return {error, step};
   // The pattern: a 6x6 block for every pair of bones that share a vertex (and every bone), summed
   // densely per pair, then written into the sparse matrix.
-  std::vector<int32_t> block(J * J, -1);
+  // Blocks 0..J-1 are the diagonal ones; each vertex's pairs of carried slots name their block.
+  std::unordered_map<uint64_t, int32_t> index;
   std::vector<std::pair<size_t, size_t>> pairs;
-  auto add_pair = [&](size_t p, size_t q) {
-    if (block[p * J + q] < 0) block[p * J + q] = int32_t(pairs.size()), pairs.emplace_back(p, q);
+  auto block_of = [&](size_t p, size_t q) {
+    const auto [it, fresh] = index.try_emplace(uint64_t(p) * J + q, int32_t(pairs.size()));
+    if (fresh) pairs.emplace_back(p, q);
+    return it->second;
   };
-  for (size_t j = 0; j < J; ++j) add_pair(j, j);
+  for (size_t j = 0; j < J; ++j) block_of(j, j);
+  std::vector<int32_t> slot_blocks(16 * V, -1);
   for (size_t i = 0; i < V; ++i)
     for (size_t s = 0; s < 4; ++s)
       for (size_t t = 0; t < 4; ++t)
-        if (skin.weights[4 * i + s] > 0 && skin.weights[4 * i + t] > 0) add_pair(skin.bones[4 * i + s], skin.bones[4 * i + t]);
+        if (skin.weights[4 * i + s] > 0 && skin.weights[4 * i + t] > 0)
+          slot_blocks[16 * i + 4 * s + t] = block_of(skin.bones[4 * i + s], skin.bones[4 * i + t]);
   std::vector<Eigen::Matrix<double, 6, 6>> sums(pairs.size());
   std::vector<Eigen::Triplet<double>> entries;
   entries.reserve(36 * pairs.size());
@@ -129,7 +135,7 @@ NewtonFrameFit newton_frame_fit(const MeshAnimation& a, const SkinWeights& skin,
     for (size_t j = 0; j < J; ++j) rotation_matrix(tr[j], &R[9 * j]);
     for (size_t i = 0; i < V; ++i) {
       Eigen::Matrix<double, 3, 6> A[4];
-      size_t bones[4], m = 0;
+      size_t bones[4], slots[4], m = 0;
       for (size_t s = 0; s < 4; ++s) {
         const double w = skin.weights[4 * i + s];
         if (!(w > 0)) continue;
@@ -142,16 +148,17 @@ NewtonFrameFit newton_frame_fit(const MeshAnimation& a, const SkinWeights& skin,
             -d[2], 0, d[0], 0, 1, 0,      //
             d[1], -d[0], 0, 0, 0, 1;
         A[m] *= w;
+        slots[m] = s;
         bones[m++] = j;
       }
       const Eigen::Vector3d r(x[3 * i] - double(f[3 * i]), x[3 * i + 1] - double(f[3 * i + 1]), x[3 * i + 2] - double(f[3 * i + 2]));
       for (size_t p = 0; p < m; ++p) {
         g.segment<6>(Eigen::Index(6 * bones[p])) += A[p].transpose() * r;
-        for (size_t q = 0; q < m; ++q) sums[size_t(block[bones[p] * J + bones[q]])].noalias() += A[p].transpose() * A[q];
+        for (size_t q = 0; q < m; ++q) sums[size_t(slot_blocks[16 * i + 4 * slots[p] + slots[q]])].noalias() += A[p].transpose() * A[q];
       }
     }
     Eigen::VectorXd diagonal(static_cast<Eigen::Index>(n));
-    for (size_t j = 0; j < J; ++j) diagonal.segment<6>(Eigen::Index(6 * j)) = sums[size_t(block[j * J + j])].diagonal();
+    for (size_t j = 0; j < J; ++j) diagonal.segment<6>(Eigen::Index(6 * j)) = sums[j].diagonal();
     const double scale = diagonal.maxCoeff();
     bool accepted = false;
     for (int attempt = 0; attempt < 12 && !accepted; ++attempt) {
