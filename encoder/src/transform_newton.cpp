@@ -15,9 +15,10 @@ namespace ossify::encoder::detail {
 
 namespace {
 
-// Σ_i ‖Σ_s w_is (R_js v_i + t_js) − v_ik‖², and each vertex's skinned position into `x` (V x 3).
+// Σ_i ‖Σ_s w_is (R_js v_i + t_js) − v_ik‖²; each vertex's skinned position into `x` (V x 3), and
+// its position under each carried slot's bone alone into `under` (V x 4 x 3).
 double frame_error(const MeshAnimation& a, const SkinWeights& skin, size_t J, size_t k, const RigidTransform* tr,
-                   std::vector<double>& x) {
+                   std::vector<double>& x, std::vector<double>& under) {
   const size_t V = a.vertex_count();
   std::vector<double> R(9 * J);
   for (size_t j = 0; j < J; ++j) rotation_matrix(tr[j], &R[9 * j]);
@@ -29,7 +30,7 @@ double frame_error(const MeshAnimation& a, const SkinWeights& skin, size_t J, si
       const double w = skin.weights[4 * i + s];
       if (!(w > 0)) continue;
       const size_t j = skin.bones[4 * i + s];
-      double q[3];
+      double* q = &under[12 * i + 3 * s];
       apply(&R[9 * j], tr[j], &a.rest[3 * i], q);
       for (int c = 0; c < 3; ++c) p[c] += w * q[c];
     }
@@ -42,7 +43,7 @@ double frame_error(const MeshAnimation& a, const SkinWeights& skin, size_t J, si
   return e;
 }
 
-// q ⊗ exp(ω) as a left rotation: the unit quaternion of rotating by |ω| about ω, times q.
+// exp(ω) ⊗ q: q followed by a turn of |ω| about ω (scene axes), renormalised.
 std::array<double, 4> rotate_by(const std::array<double, 3>& omega, const std::array<double, 4>& q) {
   const double angle = std::sqrt(omega[0] * omega[0] + omega[1] * omega[1] + omega[2] * omega[2]);
   double w = 1, x = 0, y = 0, z = 0;
@@ -63,8 +64,8 @@ NewtonFrameFit newton_frame_fit(const MeshAnimation& a, const SkinWeights& skin,
                                 int max_steps, double min_relative_gain) {
   const size_t V = a.vertex_count(), n = 6 * J;
   const auto f = a.frame(k);
-  std::vector<double> x(3 * V), trial_x(3 * V);
-  double error = frame_error(a, skin, J, k, tr, x);
+  std::vector<double> x(3 * V), trial_x(3 * V), under(12 * V), trial_under(12 * V);
+  double error = frame_error(a, skin, J, k, tr, x, under);
   int step = 0;
   if (J == 0 || V == 0 || !(error > 0)) return {error, step};
   // The pattern: a 6x6 block for every pair of bones that share a vertex (and every bone), summed
@@ -131,8 +132,6 @@ NewtonFrameFit newton_frame_fit(const MeshAnimation& a, const SkinWeights& skin,
     // x_is its position under bone j_s alone.
     for (auto& b : sums) b.setZero();
     Eigen::VectorXd g = Eigen::VectorXd::Zero(Eigen::Index(n));
-    std::vector<double> R(9 * J);
-    for (size_t j = 0; j < J; ++j) rotation_matrix(tr[j], &R[9 * j]);
     for (size_t i = 0; i < V; ++i) {
       Eigen::Matrix<double, 3, 6> A[4];
       size_t bones[4], slots[4], m = 0;
@@ -140,8 +139,7 @@ NewtonFrameFit newton_frame_fit(const MeshAnimation& a, const SkinWeights& skin,
         const double w = skin.weights[4 * i + s];
         if (!(w > 0)) continue;
         const size_t j = skin.bones[4 * i + s];
-        double q[3];
-        apply(&R[9 * j], tr[j], &a.rest[3 * i], q);
+        const double* q = &under[12 * i + 3 * s];
         const double d[3] = {q[0] - centre[3 * j], q[1] - centre[3 * j + 1], q[2] - centre[3 * j + 2]};
         // ω × d = −[d]× ω
         A[m] << 0, d[2], -d[1], 1, 0, 0,  //
@@ -197,11 +195,12 @@ NewtonFrameFit newton_frame_fit(const MeshAnimation& a, const SkinWeights& skin,
           trial[j].translation[size_t(c)] = moved + centre[3 * j + size_t(c)] + delta(Eigen::Index(6 * j + 3 + size_t(c)));
         }
       }
-      const double next = frame_error(a, skin, J, k, trial.data(), trial_x);
+      const double next = frame_error(a, skin, J, k, trial.data(), trial_x, trial_under);
       if (next < error) {
         const double gain = (error - next) / error;
         std::copy(trial.begin(), trial.end(), tr);
         x.swap(trial_x);
+        under.swap(trial_under);
         error = next;
         lambda = std::max(lambda / 3, 1e-9);
         accepted = true;
