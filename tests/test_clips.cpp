@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "golden_rig_v6.h"
+#include "golden_rig_v8.h"
 #include "ossify/formats/atomic_file.h"
 #include "ossify/formats/gltf_bake.h"
 #include "ossify/formats/gltf_export.h"
@@ -208,6 +209,20 @@ TEST(RigFileClips, AddingAClipKeepsEveryOtherByte) {
   ASSERT_TRUE(old_grown) << old_grown.message();
   EXPECT_EQ(old_grown->clip_list().size(), 2u);
   EXPECT_EQ(inspect_rig_file(*from_old)->version, kRigFileVersion);
+  // A version-8 file, which states no per-bone precision, grows in place into the current version
+  // with the table its new clip was stored at; its old clip's tracks stay as they were.
+  auto from_v8 = add_clips_to_rig_file(test::kGoldenRigV8, std::vector<Clip>{Clip{"again", 24.0f, 0, 2}}, chain.rotations,
+                                       chain.translations);
+  ASSERT_TRUE(from_v8) << from_v8.message();
+  auto v8_info = inspect_rig_file(*from_v8);
+  ASSERT_TRUE(v8_info) << v8_info.message();
+  EXPECT_EQ(v8_info->version, kRigFileVersion);
+  ASSERT_EQ(v8_info->bone_rotation_bits.size(), chain.bone_count());
+  for (int b : v8_info->bone_rotation_bits) EXPECT_LE(b, v8_info->rotation_bits);
+  const auto v8_before = test::sections_of(test::kGoldenRigV8), v8_after = test::sections_of(*from_v8);
+  ASSERT_EQ(v8_after.size(), 7u);
+  EXPECT_TRUE(std::equal(v8_before[5].begin(), v8_before[5].end(), v8_after[5].begin())) << "the old clip's tracks";
+  EXPECT_TRUE(load_rig(*from_v8));
 }
 
 // The export of a character holds one named glTF animation per clip, each playing what the

@@ -18,6 +18,7 @@
 #include "golden_rig_v6.h"
 #include "golden_rig_v7.h"
 #include "golden_rig_v8.h"
+#include "golden_rig_v9.h"
 #include "ossify/formats/atomic_file.h"
 #include "ossify/formats/crc32.h"
 #include "ossify/formats/mesh_animation.h"
@@ -119,13 +120,16 @@ TEST_P(QuantizedBound, DecodedErrorStaysWithinTheStatedQuantization) {
   // its bits, so its angle error is at most twice the quaternion's component error over the three
   // stored components, plus the int16 rounding; its translation step is the unit times 2^shift.
   const size_t J = rig.bone_count(), V = rig.vertex_count();
+  // The file states them (version 9), as track_precision allots them.
   const TrackPrecision precision = track_precision(rig, info->rotation_bits, st, 0.0, q.per_bone_tracks);
-  ASSERT_EQ(precision.rotation_bits.size(), J);
+  ASSERT_EQ(info->bone_rotation_bits.size(), J);
+  EXPECT_EQ(info->bone_rotation_bits, precision.rotation_bits);
+  EXPECT_EQ(info->bone_translation_shifts, precision.translation_shift);
   std::vector<double> theta(J), step(J);
   for (size_t j = 0; j < J; ++j) {
-    const double comp = 0.70711 / double((1 << (precision.rotation_bits[j] - 1)) - 1) + 1.0 / 32767;
+    const double comp = 0.70711 / double((1 << (info->bone_rotation_bits[j] - 1)) - 1) + 1.0 / 32767;
     theta[j] = 2 * std::sqrt(3.0) * comp;
-    step[j] = std::ldexp(double(st), precision.translation_shift[j]);
+    step[j] = std::ldexp(double(st), info->bone_translation_shifts[j]);
   }
   std::vector<float> a(3 * V), b(3 * V);
   for (size_t k = 0; k < rig.frame_count(); ++k) {
@@ -204,29 +208,29 @@ TEST(RigFile, RejectsRigsThatCannotBeStored) {
 // The current version's bytes of a tiny rig, frozen. If this fails, the format changed: bump
 // kRigFileVersion, keep loading the older versions, and freeze the new bytes beside these.
 TEST(RigFileGolden, CurrentVersionBytesAreFrozen) {
-  static_assert(kRigFileVersion == 8, "freeze the new version's bytes in a golden_rig_vN.h");
+  static_assert(kRigFileVersion == 9, "freeze the new version's bytes in a golden_rig_vN.h");
   const Rig rig = test::chain_rig(4, 2, 2);
   auto bytes = encode_rig_file(rig);
   ASSERT_TRUE(bytes);
-  const std::vector<uint8_t> golden(std::begin(test::kGoldenRigV8), std::end(test::kGoldenRigV8));
+  const std::vector<uint8_t> golden(std::begin(test::kGoldenRigV9), std::end(test::kGoldenRigV9));
   if (std::getenv("OSSIFY_PRINT_GOLDEN")) {
     for (size_t n = 0; n < bytes->size(); ++n) std::printf("0x%02x,%s", (*bytes)[n], n % 16 == 15 ? "\n" : " ");
     std::printf("\n");
   }
-  EXPECT_EQ(*bytes, golden) << "the writer no longer produces the frozen version-8 bytes";
+  EXPECT_EQ(*bytes, golden) << "the writer no longer produces the frozen version-9 bytes";
 }
 
 // The same for a rig with version 6's twins, skin copies and a scrambled vertex order.
 TEST(RigFileGolden, CurrentVersionBytesOfASeamedRigAreFrozen) {
-  static_assert(kRigFileVersion == 8, "freeze the new version's bytes in a golden_rig_vN.h");
+  static_assert(kRigFileVersion == 9, "freeze the new version's bytes in a golden_rig_vN.h");
   auto bytes = encode_rig_file(test::seamed_rig());
   ASSERT_TRUE(bytes);
-  const std::vector<uint8_t> golden(std::begin(test::kGoldenRigV8Seamed), std::end(test::kGoldenRigV8Seamed));
+  const std::vector<uint8_t> golden(std::begin(test::kGoldenRigV9Seamed), std::end(test::kGoldenRigV9Seamed));
   if (std::getenv("OSSIFY_PRINT_GOLDEN")) {
     for (size_t n = 0; n < bytes->size(); ++n) std::printf("0x%02x,%s", (*bytes)[n], n % 16 == 15 ? "\n" : " ");
     std::printf("\n");
   }
-  EXPECT_EQ(*bytes, golden) << "the writer no longer produces the frozen version-8 bytes of the seamed rig";
+  EXPECT_EQ(*bytes, golden) << "the writer no longer produces the frozen version-9 bytes of the seamed rig";
 }
 
 // Every version ever written still loads, and gives the rig it was written from.
@@ -253,7 +257,8 @@ TEST(RigFileGolden, VersionFourFileStillLoads) { expect_golden_loads(test::kGold
 TEST(RigFileGolden, VersionFiveFileStillLoads) { expect_golden_loads(test::kGoldenRigV5, 5); }
 TEST(RigFileGolden, VersionSixFileStillLoads) { expect_golden_loads(test::kGoldenRigV6, 6); }
 TEST(RigFileGolden, VersionSevenFileStillLoads) { expect_golden_loads(test::kGoldenRigV7, 7); }
-TEST(RigFileGolden, VersionEightFileLoads) { expect_golden_loads(test::kGoldenRigV8, 8); }
+TEST(RigFileGolden, VersionEightFileStillLoads) { expect_golden_loads(test::kGoldenRigV8, 8); }
+TEST(RigFileGolden, VersionNineFileLoads) { expect_golden_loads(test::kGoldenRigV9, 9); }
 
 // The seamed rig's version-7 file loads without a source link; version 8's keeps it exactly.
 TEST(RigFileGolden, SourceLinkIsKeptFromVersionEight) {
@@ -303,10 +308,10 @@ TEST(RigFileBadBytes, TrailingDataWrongVersionAndBadMagicAreRejectedWithAReason)
   ASSERT_FALSE(r);
   EXPECT_NE(r.message().find("trailing"), std::string::npos) << r.message();
   b = *bytes;
-  b[4] = 9;  // version 9
+  b[4] = 10;  // version 10
   r = load_rig(b);
   ASSERT_FALSE(r);
-  EXPECT_NE(r.message().find("version 9"), std::string::npos) << r.message();
+  EXPECT_NE(r.message().find("version 10"), std::string::npos) << r.message();
   b = *bytes;
   b[0] = 'X';
   r = load_rig(b);
@@ -390,6 +395,43 @@ TEST(RigFileBadBytes, EveryCorruptedByteBehindAValidChecksumGivesAValidRigOrARea
       }
     EXPECT_GT(rejected, tried / 4) << "the decoders check what they read";
   }
+}
+
+// Version 9's per-bone table (the last 2J bytes of META: J rotation bits, then J translation
+// shifts): a bone finer than the file states, or coarser than a rotation can be, is refused with
+// the bone named, and so is a table cut short.
+TEST(RigFileBadBytes, APerBonePrecisionOutsideItsRangeIsRejected) {
+  const Rig rig = test::chain_rig(12, 4, 6);
+  const size_t J = rig.bone_count();
+  auto bytes = encode_rig_file(rig);
+  ASSERT_TRUE(bytes);
+  const auto info = inspect_rig_file(*bytes);
+  ASSERT_TRUE(info) << info.message();
+  const auto sections = test::sections_of(*bytes);
+  ASSERT_EQ(sections.size(), 7u);
+  const size_t table = sections[0].size() - 2 * J;
+  auto with_meta = [&](std::vector<uint8_t> meta) {
+    auto changed = sections;
+    changed[0] = std::move(meta);
+    return load_rig(test::with_sections(*bytes, changed));
+  };
+  auto meta = sections[0];
+  meta[table + 1] = uint8_t(info->rotation_bits + 1);
+  auto r = with_meta(meta);
+  ASSERT_FALSE(r);
+  EXPECT_NE(r.message().find("bone 1's rotation bits"), std::string::npos) << r.message();
+  meta = sections[0];
+  meta[table] = 3;
+  EXPECT_FALSE(with_meta(meta));
+  meta = sections[0];
+  meta[table + J + 2] = 17;
+  r = with_meta(meta);
+  ASSERT_FALSE(r);
+  EXPECT_NE(r.message().find("bone 2's translation shift"), std::string::npos) << r.message();
+  meta = sections[0];
+  meta.pop_back();
+  EXPECT_FALSE(with_meta(meta));
+  EXPECT_TRUE(with_meta(sections[0])) << "the table as written loads";
 }
 
 // Version 6's own checks, each reached by a well-formed stream of wrong content (coding 5: the

@@ -1,6 +1,7 @@
 #include <algorithm>
 #include <cctype>
 #include <chrono>
+#include <cmath>
 #include <cstring>
 
 #include "commands.h"
@@ -60,6 +61,14 @@ int info_rig(const std::string& path, bool json) {
           .field("translation_step", double(info->translation_step))
           .field("weight_bits", info->weight_bits)
           .field("track_layout", info->version >= 7 ? "per clip" : info->tracks_frame_major ? "frame-major" : "track-major");
+    if (!info->bone_rotation_bits.empty()) {
+      j.key("bone_rotation_bits").begin_array();
+      for (int b : info->bone_rotation_bits) j.value(b);
+      j.end_array();
+      j.key("bone_translation_shifts").begin_array();
+      for (int b : info->bone_translation_shifts) j.value(b);
+      j.end_array();
+    }
     j.end_object();
     j.key("clips").begin_array();
     for (const Clip& c : info->clips)
@@ -95,6 +104,14 @@ int info_rig(const std::string& path, bool json) {
       std::printf("  quantization: positions %d bits (step %g), rotations %d bits, translation step %g, weights %d bits\n",
                   info->position_bits, double(info->position_step), info->rotation_bits, double(info->translation_step),
                   info->weight_bits);
+    if (!info->bone_rotation_bits.empty()) {
+      const auto [lo, hi] = std::minmax_element(info->bone_rotation_bits.begin(), info->bone_rotation_bits.end());
+      const int coarser = int(std::count_if(info->bone_rotation_bits.begin(), info->bone_rotation_bits.end(),
+                                            [&](int b) { return b < info->rotation_bits; }));
+      std::printf("  per bone: rotations %d..%d bits (%d of %zu bones coarser), translation steps up to %gx\n", *lo, *hi,
+                  coarser, info->bone_rotation_bits.size(),
+                  std::ldexp(1.0, *std::max_element(info->bone_translation_shifts.begin(), info->bone_translation_shifts.end())));
+    }
     if (!info->encoder_settings.empty()) std::printf("  %s\n", info->encoder_settings.c_str());
     if (!rig->source.empty()) {
       const Status here = source_unchanged(rig->source);

@@ -33,6 +33,8 @@ constexpr size_t kTableEntryBytes = 16;
 constexpr uint32_t kFlagLossless = 1u << 0;
 constexpr uint32_t kFlagFrameMajor = 1u << 1;
 constexpr uint32_t kKnownFlags = kFlagLossless | kFlagFrameMajor;
+// The largest per-bone translation shift a file may state (version 9); the writer's are at most 6.
+constexpr uint8_t kMaxTranslationShift = 16;
 
 // Section tags in file order. Files of versions 1 to 7 have the first six, each exactly once;
 // version 8 adds SRCE (the source link).
@@ -276,6 +278,9 @@ struct Meta {
   float translation_step = 0;
   std::string source_name, encoder_settings;
   std::vector<Clip> clips;  // version 7; empty before (one clip of every frame)
+  // Version 9, quantized files: each bone's rotation bits and translation shift (track_precision.h),
+  // the coarsest any clip stores it at. Empty before, and in lossless files.
+  std::vector<uint8_t> bone_rotation_bits, bone_translation_shifts;
 };
 
 // Version 7 ends META with the clip table: a u32 count (at least 1), then per clip its name, fps
@@ -289,7 +294,8 @@ void put_clip_table(Writer& w, const std::vector<Clip>& clips) {
   }
 }
 
-// META as parse_meta reads it (version 7). A lossless file states no quantization (zeros).
+// META as parse_meta reads it (version 9). A lossless file states no quantization (zeros) and
+// no per-bone table.
 std::vector<uint8_t> meta_bytes(const Meta& m) {
   Writer w;
   const bool lossless = m.flags & kFlagLossless;
@@ -306,6 +312,10 @@ std::vector<uint8_t> meta_bytes(const Meta& m) {
   w.str(m.source_name);
   w.str(m.encoder_settings);
   put_clip_table(w, m.clips);
+  if (!lossless) {
+    for (uint8_t b : m.bone_rotation_bits) w.u8(b);
+    for (uint8_t b : m.bone_translation_shifts) w.u8(b);
+  }
   return std::move(w.bytes);
 }
 
@@ -373,6 +383,14 @@ Status parse_meta(std::span<const uint8_t> bytes, Meta& m) {
       first += c.frame_count;
     }
   }
+  if (m.version >= 9 && !(m.flags & kFlagLossless)) {
+    if (r.failed()) return Error{r.error()};
+    if (size_t(m.J) > bytes.size()) return Error{"section META: " + std::to_string(m.J) + " bones' precision cannot fit"};
+    m.bone_rotation_bits.resize(m.J);
+    m.bone_translation_shifts.resize(m.J);
+    for (uint8_t& b : m.bone_rotation_bits) b = r.u8("a bone's rotation bits");
+    for (uint8_t& b : m.bone_translation_shifts) b = r.u8("a bone's translation shift");
+  }
   if (r.failed()) return Error{r.error()};
   if (!r.at_end()) return Error{"section META: unexpected bytes after the clip table"};
   if (Status st = check_clips(m.clips, m.F); !st) return Error{"section META: " + st.message()};
@@ -391,6 +409,12 @@ Status parse_meta(std::span<const uint8_t> bytes, Meta& m) {
     if (m.weight_bits < 1 || m.weight_bits > 16) return Error{"section META: weight bits outside 1..16"};
     if (!(std::isfinite(m.translation_step) && m.translation_step > 0))
       return Error{"section META: translation step is not a positive number"};
+    for (size_t j = 0; j < m.bone_rotation_bits.size(); ++j) {
+      if (m.bone_rotation_bits[j] < 4 || m.bone_rotation_bits[j] > m.rotation_bits)
+        return Error{"section META: bone " + std::to_string(j) + "'s rotation bits outside 4.." + std::to_string(m.rotation_bits)};
+      if (m.bone_translation_shifts[j] > kMaxTranslationShift)
+        return Error{"section META: bone " + std::to_string(j) + "'s translation shift above " + std::to_string(kMaxTranslationShift)};
+    }
   }
   return {};
 }
@@ -1767,6 +1791,8 @@ Result<std::vector<uint8_t>> encode_with_cache(const Rig& rig, const RigQuantiza
   if (!q.lossless) {
     m.grid = grid;
     m.rotation_bits = q.rotation_bits, m.weight_bits = q.weight_bits;
+    m.bone_rotation_bits.assign(precision.rotation_bits.begin(), precision.rotation_bits.end());
+    m.bone_translation_shifts.assign(precision.translation_shift.begin(), precision.translation_shift.end());
   } else {
     m.grid.step = 0, m.grid.bits = 0;
   }
@@ -1982,6 +2008,8 @@ Result<RigFileInfo> inspect_rig_file(std::span<const uint8_t> bytes) {
     info.rotation_bits = m.rotation_bits, info.translation_step = m.translation_step;
     info.weight_bits = m.weight_bits;
     info.tracks_frame_major = m.flags & kFlagFrameMajor;
+    info.bone_rotation_bits.assign(m.bone_rotation_bits.begin(), m.bone_rotation_bits.end());
+    info.bone_translation_shifts.assign(m.bone_translation_shifts.begin(), m.bone_translation_shifts.end());
   }
   info.clips = clip_table(m.clips, m.source_name, m.fps, m.F);
   return info;
@@ -2073,14 +2101,25 @@ Result<std::vector<uint8_t>> add_clips_to_rig_file(std::span<const uint8_t> file
     }
     if (max_abs / m.translation_step > 2147483647.0 / 2)
       return Error{"a new clip moves a bone farther than the file's translation step can store"};
-    // The new clips per bone (track_precision.h), from the file's rest positions, skin and
-    // settings, whichever layout the writer chose for the clips before them.
-    auto stored = load_rig(file);
-    if (!stored) return stored.error();
-    added.rest_positions = std::move(stored->rest_positions);
-    added.skin_bones = std::move(stored->skin_bones);
-    added.skin_weights = std::move(stored->skin_weights);
-    const QuantizedTracks t = quantize_tracks(added, track_precision(added, m.rotation_bits, m.translation_step, 0.0));
+    // The new clips at the precision the file states per bone (version 9); a version 8 file states
+    // none, and its new clips take the allocation of track_precision.h from the file's rest
+    // positions, skin and settings, which then becomes the file's table.
+    TrackPrecision p;
+    p.translation_unit = m.translation_step;
+    if (m.bone_rotation_bits.size() == J) {
+      p.rotation_bits.assign(m.bone_rotation_bits.begin(), m.bone_rotation_bits.end());
+      p.translation_shift.assign(m.bone_translation_shifts.begin(), m.bone_translation_shifts.end());
+    } else {
+      auto stored = load_rig(file);
+      if (!stored) return stored.error();
+      added.rest_positions = std::move(stored->rest_positions);
+      added.skin_bones = std::move(stored->skin_bones);
+      added.skin_weights = std::move(stored->skin_weights);
+      p = track_precision(added, m.rotation_bits, m.translation_step, 0.0);
+      m.bone_rotation_bits.assign(p.rotation_bits.begin(), p.rotation_bits.end());
+      m.bone_translation_shifts.assign(p.translation_shift.begin(), p.translation_shift.end());
+    }
+    const QuantizedTracks t = quantize_tracks(added, p);
     for (const Clip& c : clips) put_clip_tracks(trak, sink, t, c.first_frame, c.frame_count, J);
   }
   for (Clip c : clips) {

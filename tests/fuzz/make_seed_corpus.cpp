@@ -17,6 +17,7 @@
 #include "../golden_rig_v6.h"
 #include "../golden_rig_v7.h"
 #include "../golden_rig_v8.h"
+#include "../golden_rig_v9.h"
 #include "../gltf_sampler_fixture.h"
 #include "../rig_fixture.h"
 #include "ossify/formats/atomic_file.h"
@@ -130,6 +131,8 @@ int main(int argc, char** argv) {
   put(ossify::test::kGoldenRigV7Seamed);
   put(ossify::test::kGoldenRigV8);
   put(ossify::test::kGoldenRigV8Seamed);
+  put(ossify::test::kGoldenRigV9);
+  put(ossify::test::kGoldenRigV9Seamed);
   for (bool lossless : {false, true})
     for (auto [v, j, f] : {std::tuple<int, int, int>{4, 2, 2}, {12, 4, 6}, {30, 300, 3}}) {
       ossify::RigQuantization q;

@@ -36,7 +36,8 @@ namespace ossify {
 // store SKEL as one zstd frame.
 // Version 7 ends META with a clip table and stores each clip's tracks on their own (TRAK).
 // Version 8 adds a seventh section, SRCE: the source link (source_link.h).
-inline constexpr uint32_t kRigFileVersion = 8;
+// Version 9 ends META with each bone's track precision (track_precision.h) in quantized files.
+inline constexpr uint32_t kRigFileVersion = 9;
 inline constexpr uint32_t kRigFileOldestVersion = 1;
 
 // How a rig is quantized on its way into the file. Tolerances are relative to d, the diagonal of the
@@ -79,6 +80,9 @@ struct RigFileInfo {
   float translation_step = 0;
   int weight_bits = 0;
   bool tracks_frame_major = false;  // the track layout the writer measured to be smaller (before version 7)
+  // Version 9, quantized: each bone's rotation bits (at most rotation_bits) and translation step
+  // (translation_step · 2^shift), the coarsest any clip stores it at. Empty before version 9.
+  std::vector<int> bone_rotation_bits, bone_translation_shifts;
   std::vector<Clip> clips;          // the clip table (version 7), or the one clip of every frame
 };
 
