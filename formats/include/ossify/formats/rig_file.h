@@ -52,8 +52,9 @@ struct RigQuantization {
   int rotation_bits = 12;
   // Local translations: fixed point with step 2·tolerance·d.
   double translation_tolerance = 2e-4;
-  // The two above are the settings of a bone of mean lever arm and mean weight; each bone's own
-  // follows from its share of the error (track_precision.h). false: every bone takes them as they are.
+  // The two above are the settings of the bones of mean lever arm and weight or more; a smaller
+  // bone is stored coarser, by its share of the error (track_precision.h). false: every bone takes
+  // them as they are.
   bool per_bone_tracks = true;
   // Skin weights: each vertex's weights are rounded to multiples of 1/(2^bits − 1), 1..16 bits,
   // then stored as unorm16 that sum exactly to 65535.

@@ -14,9 +14,10 @@
 // its error on the skin). No bone is stored finer than the file's settings: spending more bits on
 // the heavy bones cost zstd about a bit per bit, more than the light ones saved (docs/rig_file.md).
 //
-// Nothing of this is stored: the rotation filter keeps each quaternion's scale in its fourth
-// component, and every translation stays an integer count of the file's translation step (the
-// unit below), so readers decode either layout unchanged.
+// The decoders need none of this (the rotation filter keeps each quaternion's scale in its fourth
+// component, and every translation stays an integer count of the file's translation step, the
+// unit below); the file states it per bone in META (version 9) so that a reader can report it and
+// `add-clip` can store new clips at it.
 #pragma once
 
 #include <vector>
