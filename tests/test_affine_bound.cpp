@@ -12,6 +12,7 @@
 #include "ossify/encoder/refinement.h"
 #include "ossify/encoder/skin_weights.h"
 #include "ossify/formats/load_animation.h"
+#include "ossify/formats/rig_pose.h"
 #include "synthetic.h"
 #include "test_support.h"
 
@@ -111,15 +112,11 @@ TEST(TransformFit, NewtonStepsRecoverRigidMotionTheSkinCarries) {
       for (size_t s = 0; s < 4; ++s) {
         const double w = skin.weights[4 * i + s];
         if (!(w > 0)) continue;
-        float rot[4], tr[3];
-        to_track(t[skin.bones[4 * i + s]], rot, tr);
-        const double x = rot[0], y = rot[1], z = rot[2], qw = rot[3];
+        const RigidTransform& x = t[skin.bones[4 * i + s]];
         const double v[3] = {a.rest[3 * i], a.rest[3 * i + 1], a.rest[3 * i + 2]};
-        // v + 2 w (u × v) + 2 u × (u × v)
-        const double cx = 2 * (y * v[2] - z * v[1]), cy = 2 * (z * v[0] - x * v[2]), cz = 2 * (x * v[1] - y * v[0]);
-        const double out[3] = {v[0] + qw * cx + (y * cz - z * cy) + tr[0], v[1] + qw * cy + (z * cx - x * cz) + tr[1],
-                               v[2] + qw * cz + (x * cy - y * cx) + tr[2]};
-        for (int c = 0; c < 3; ++c) p[c] += w * out[c];
+        double out[3];
+        quat_rotate(QuatT<double>{x.quat[1], x.quat[2], x.quat[3], x.quat[0]}, v, out);
+        for (int c = 0; c < 3; ++c) p[c] += w * (out[c] + x.translation[size_t(c)]);
       }
       for (int c = 0; c < 3; ++c) a.frames[(k * V + i) * 3 + size_t(c)] = float(p[c]);
     }
