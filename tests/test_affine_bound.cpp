@@ -93,7 +93,7 @@ TEST(TransformFit, NewtonStepsRecoverRigidMotionTheSkinCarries) {
   skin.weights.assign(4 * V, 0.0);
   for (size_t i = 0; i < V; ++i) {
     const uint16_t j = r->rig.skin_bones[4 * i];
-    skin.bones[4 * i] = j, skin.bones[4 * i + 1] = uint16_t(j + 1 < J ? j + 1 : j - 1);
+    skin.bones[4 * i] = j, skin.bones[4 * i + 1] = uint16_t(size_t(j) + 1 < J ? j + 1 : j - 1);
     skin.weights[4 * i] = skin.weights[4 * i + 1] = 0.5;
   }
   MeshAnimation a = tube;
@@ -137,10 +137,12 @@ TEST(TransformFit, NewtonStepsRecoverRigidMotionTheSkinCarries) {
 }
 
 // Issue 27's add-clip floor asks the skin encoded on the Fox's Survey and Walk to carry Run within
-// twice Run's erms in the rig fitted on all three (0.0196 then: 0.039). The bound says how far any
-// motion of that skin can go: with the defaults, erms 0.079 on Run, so no transform fit, rigid or
-// even affine, can meet the floor with that skin; add-clip's own fit is at 0.33.
-TEST(AffineBound, TheFoxSurveyAndWalkSkinCannotCarryRunToTheFloor) {
+// twice Run's erms in the rig fitted on all three (0.019 there: 0.038). The bound says how far any
+// motion of that skin can go. Until the encoder finished its restarted bones with one refinement
+// (EncodeOptions::finish_once) it was 0.079 and ruled the floor out; that skin gives 0.033, so the
+// floor is open, and the rigid fit (0.29) is what stands above it (docs/encoder.md, "Fitting added
+// clips").
+TEST(AffineBound, BoundsTheRigidFitOfTheFoxsRunOnTheSurveyAndWalkSkin) {
   LoadOptions lo;
   lo.weld = true;
   const std::string fox = std::string(OSSIFY_SOURCE_DIR) + "/samples/data/Fox.glb";
@@ -161,5 +163,4 @@ TEST(AffineBound, TheFoxSurveyAndWalkSkinCannotCarryRunToTheFloor) {
   const double f = erms_of(*run, rigid->squared_error.back(), run->frame_count());
   std::printf("Fox Run with the Survey + Walk skin: affine bound erms %.4f, rigid fit %.4f\n", b, f);
   EXPECT_LE(b, f);
-  EXPECT_GT(b, 2 * 0.0196);
 }

@@ -386,6 +386,46 @@ TEST(Skinning, ReseedingMovesARedundantBoneToTheWorstFittedPart) {
   }
 }
 
+// ReseedOptions::finish = false leaves the full refinement to the caller (the encoder runs one
+// after its last stage that restarts bones): the rounds then end where the kept trial did, and
+// that one refinement gives the rig the rounds would have finished themselves, bit for bit.
+TEST(Skinning, ReseedingLeftUnfinishedEndsAsTheFinishedRoundsDo) {
+  std::vector<int> part;
+  MeshAnimation a = test::jointed_tube(4, 12, &part);
+  const size_t T = a.triangle_count(), J = 4;
+  std::vector<uint32_t> start(T);
+  for (size_t f = 0; f < T; ++f) {
+    const int p = part[f] < 0 ? 1 : part[f];
+    const bool first_half = a.rest[3 * a.triangles[3 * f]] < 0.5f;
+    start[f] = p == 0 ? (first_half ? 0u : 1u) : p == 3 ? 3u : 2u;
+  }
+  RefineOptions ro;
+  std::vector<RigidTransform> start_tr = fit_cluster_transforms(a, start, J);
+  SkinWeights start_skin = solve_skin_weights(a, start, J, start_tr, ro.skinning);
+  ASSERT_TRUE(refine_rig(a, start, J, start_tr, start_skin, ro));
+  ReseedOptions rs;
+  rs.refine = ro;
+  std::vector<uint32_t> labels = start;
+  std::vector<RigidTransform> tr = start_tr;
+  SkinWeights skin = start_skin;
+  auto finished = reseed_bones(a, labels, J, tr, skin, rs);
+  rs.finish = false;
+  std::vector<uint32_t> labels2 = start;
+  std::vector<RigidTransform> tr2 = start_tr;
+  SkinWeights skin2 = start_skin;
+  auto unfinished = reseed_bones(a, labels2, J, tr2, skin2, rs);
+  ASSERT_TRUE(finished && unfinished);
+  ASSERT_GE(unfinished->rounds_kept, 1);
+  EXPECT_TRUE(finished->finished);
+  EXPECT_FALSE(unfinished->finished);
+  EXPECT_EQ(unfinished->rounds_kept, finished->rounds_kept);
+  EXPECT_EQ(unfinished->squared_error.back(), skinning_squared_error(a, skin2, tr2, J));
+  ASSERT_TRUE(refine_rig(a, labels2, J, tr2, skin2, ro));
+  EXPECT_EQ(skinning_squared_error(a, skin2, tr2, J), finished->squared_error.back());
+  EXPECT_EQ(skin2.weights, skin.weights);
+  EXPECT_EQ(skin2.bones, skin.bones);
+}
+
 // A bone that no vertex carries (the refinement can starve one) costs nothing to retire, so the
 // first round restarts it, before any redundant pair. Here bone 3 holds one triangle of segment 0
 // and no weight, and bone 2 spans segments 2 and 3.

@@ -249,7 +249,9 @@ Result<ReseedReport> reseed_bones(const MeshAnimation& a, std::vector<uint32_t>&
     report.restarted.push_back(retired);
     ++report.rounds_kept;
   }
-  if (report.rounds_kept > 0 && o.trial_iterations > 0 && o.trial_iterations < o.refine.max_iterations) {
+  if (report.rounds_kept > 0 && o.trial_iterations > 0 && o.trial_iterations < o.refine.max_iterations && !o.finish)
+    report.finished = false;
+  else if (report.rounds_kept > 0 && o.trial_iterations > 0 && o.trial_iterations < o.refine.max_iterations) {
     const ProgressFn last = [&](std::string_view, double f) { return !progress || progress("reseed", 1.0 - 0.01 * (1.0 - f)); };
     auto rep = refine_rig(a, labels, J, tr, skin, o.refine, last);
     if (!rep) return rep.error();

@@ -85,6 +85,7 @@ Result<ReseedReport> reseed_fit(const MeshAnimation& a, size_t J, const EncodeOp
   rs.idle_only = idle_only;
   rs.refine = refine_options(o);
   rs.stop_at_error = enough_sq;
+  rs.finish = !o.finish_once;
   auto re = reseed_bones(a, f.labels, J, f.transforms, f.skin, rs, progress);
   seconds += seconds_since(t);
   if (re) f.final_sq = re->squared_error.back();
@@ -133,43 +134,64 @@ Status refine_and_reseed(const MeshAnimation& a, size_t J, const EncodeOptions& 
     f.final_sq = f.refine.squared_error.back();
     return {};
   };
+  // With finish_once, the stage that last kept a round without a full refinement after it: the
+  // refinement that finishes the fit reports as part of it.
+  ReseedReport* unfinished = nullptr;
+  double* unfinished_seconds = nullptr;
   auto restart_idle = [&]() -> Status {
     if (!o.restart_idle_bones || f.final_sq <= enough_sq || idle_bones(f.skin, J).empty()) return {};
     auto re = reseed_fit(a, J, o, kMaxIdleRestarts, true, f, enough_sq, time.idle_restarts, progress);
     if (!re) return re.error();
+    const bool left_unfinished = !re->finished;
     if (!f.idle_restarts) {
       f.idle_restarts = std::move(*re);
+      if (left_unfinished) unfinished = &*f.idle_restarts, unfinished_seconds = &time.idle_restarts;
       return {};
     }
     ReseedReport& into = *f.idle_restarts;  // a second pass, after the re-seeding rounds
     into.rounds_tried += re->rounds_tried, into.rounds_kept += re->rounds_kept;
     into.squared_error.insert(into.squared_error.end(), re->squared_error.begin() + 1, re->squared_error.end());
     into.restarted.insert(into.restarted.end(), re->restarted.begin(), re->restarted.end());
+    if (left_unfinished) unfinished = &into, unfinished_seconds = &time.idle_restarts;
     return {};
   };
-  if (o.reseed_rounds > 0) {
-    // Idle bones first get the restarts the defaults give them, from the finished refinement; the
-    // rounds then start from that rig and are judged against it (rounds taken from the early stop
-    // spend themselves on the idle bones: docs/encoder.md).
-    const bool idle_first = o.restart_idle_bones && !idle_bones(f.skin, J).empty();
-    if (idle_first || f.final_sq <= enough_sq)
-      if (Status st = finish_refinement(); !st) return st;
-    if (idle_first)
-      if (Status st = restart_idle(); !st) return st;
-    if (f.final_sq <= enough_sq) {
-      f.reseed = ReseedReport{};  // no round was needed
-      f.reseed->squared_error = {f.final_sq};
-      return {};
+  auto stages = [&]() -> Status {
+    if (o.reseed_rounds > 0) {
+      // Idle bones first get the restarts the defaults give them, from the finished refinement; the
+      // rounds then start from that rig and are judged against it (rounds taken from the early stop
+      // spend themselves on the idle bones: docs/encoder.md).
+      const bool idle_first = o.restart_idle_bones && !idle_bones(f.skin, J).empty();
+      if (idle_first || f.final_sq <= enough_sq)
+        if (Status st = finish_refinement(); !st) return st;
+      if (idle_first)
+        if (Status st = restart_idle(); !st) return st;
+      if (f.final_sq <= enough_sq) {
+        f.reseed = ReseedReport{};  // no round was needed
+        f.reseed->squared_error = {f.final_sq};
+        return {};
+      }
+      auto re = reseed_fit(a, J, o, o.reseed_rounds, false, f, enough_sq, time.reseed, progress);
+      if (!re) return re.error();
+      f.reseed = std::move(*re);
+      if (!f.reseed->finished) unfinished = &*f.reseed, unfinished_seconds = &time.reseed;
+      // No round kept after the early stop: the rig is the refinement stopped at reseed_after_gain.
+      if (!idle_first && f.reseed->rounds_kept == 0)
+        if (Status st = finish_refinement(); !st) return st;
     }
-    auto re = reseed_fit(a, J, o, o.reseed_rounds, false, f, enough_sq, time.reseed, progress);
-    if (!re) return re.error();
-    f.reseed = std::move(*re);
-    // No round kept after the early stop: the rig is the refinement stopped at reseed_after_gain.
-    if (!idle_first && f.reseed->rounds_kept == 0)
-      if (Status st = finish_refinement(); !st) return st;
-  }
-  // Last, whatever came before: a re-seeding round can starve a bone too.
-  return restart_idle();
+    // Last, whatever came before: a re-seeding round can starve a bone too.
+    return restart_idle();
+  };
+  if (Status st = stages(); !st) return st;
+  if (!unfinished) return {};
+  // One full refinement finishes every kept round (finish_once).
+  t = std::chrono::steady_clock::now();
+  auto last = refine_rig(a, f.labels, J, f.transforms, f.skin, refine_options(o), progress);
+  if (!last) return last.error();
+  *unfinished_seconds += seconds_since(t);
+  f.final_sq = last->squared_error.back();
+  unfinished->squared_error.back() = f.final_sq;
+  unfinished->finished = true;
+  return {};
 }
 
 Result<Fit> fit_bones(const MeshAnimation& a, std::vector<uint32_t> labels, size_t J, std::vector<RigidTransform> transforms,

@@ -35,6 +35,9 @@ struct ReseedOptions {
   // > 0: no round starts once Σ_k Σ_i ‖v − v′‖² is at or below this (the rig fits within its
   // tolerance; a round could only lower the error).
   double stop_at_error = 0;
+  // false: no full refinement after the rounds (ReseedReport::finished stays false when one was
+  // kept); the caller finishes the fit once, after every stage that restarts bones.
+  bool finish = true;
 };
 
 // The idle bones of `skin` (V x 4): those whose weights sum to less than one vertex's or a tenth
@@ -48,6 +51,8 @@ struct ReseedReport {
   // entry is after the final full refinement when one ran.
   std::vector<double> squared_error;
   std::vector<uint32_t> restarted;  // the bone restarted in each kept round
+  // false: a round was kept and no full refinement followed it (ReseedOptions::finish).
+  bool finished = true;
 };
 
 // Updates `labels` (T), `transforms` (F x J) and `skin` in place when a round helps; leaves them
@@ -65,7 +70,8 @@ struct ReseedReport {
 //      `trial_iterations` per phase, with a free phase when free_phase_trials).
 // A round that does not help is dropped and the next one tries the next patch; no round starts
 // once the error is at or below `stop_at_error`. After the rounds,
-// if one was kept, a full refinement (`options.refine`) finishes the fit.
+// if one was kept, a full refinement (`options.refine`) finishes the fit (unless `options.finish`
+// is false).
 // Deterministic. Errors: cancelled via `progress`.
 Result<ReseedReport> reseed_bones(const MeshAnimation& animation, std::vector<uint32_t>& labels, size_t bone_count,
                                   std::vector<RigidTransform>& transforms, SkinWeights& skin, const ReseedOptions& options,

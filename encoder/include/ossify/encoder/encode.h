@@ -60,6 +60,9 @@ struct EncodeOptions {
   // Idle means under max(1, a tenth of an average bone's share) of weight (idle_bones).
   // CLI: --keep-idle-bones.
   bool restart_idle_bones = true;
+  // The idle restarts and the re-seeding rounds leave their kept rounds unfinished, and one full
+  // refinement after the last of them finishes the fit, instead of one after each stage.
+  bool finish_once = true;
   // With re-seeding, the refinement before the rounds stops once its relative gain per iteration
   // falls below this, instead of RefineOptions::min_relative_improvement (1e-3): the rounds and the
   // full refinement after them carry the fit on; when no round is kept, or when the rig has idle
