@@ -1740,6 +1740,28 @@ TEST(SkinningData, CesiumManRestartsItsLightBones) {
   EXPECT_LT(restarted->metrics.erms, 0.7 * kept->metrics.erms);
 }
 
+// The Fox's Run at 24 bones has idle bones whose restarts all fail, and its re-seeding round is not
+// kept either. The restarts after the round would start from the same rig and try the same patches
+// again, so they do not run: four rounds tried, not eight, and the rig is the one those four left.
+TEST(Skinning, IdleRestartsAreNotRepeatedOnAnUnchangedRig) {
+  LoadOptions lo;
+  lo.weld = true;
+  auto run = load_clips({std::string(OSSIFY_SOURCE_DIR) + "/samples/data/Fox.glb"}, lo, {"Run"});
+  ASSERT_TRUE(run) << run.message();
+  EncodeOptions o;
+  o.bones = 24;
+  auto r = encode(*run, o);
+  ASSERT_TRUE(r) << r.message();
+  ASSERT_TRUE(r->idle_restarts && r->reseed);
+  std::printf("Fox Run, 24 bones: %d of %d idle restarts kept, %d of %d re-seeding rounds, erms %.4f\n",
+              r->idle_restarts->rounds_kept, r->idle_restarts->rounds_tried, r->reseed->rounds_kept, r->reseed->rounds_tried,
+              r->metrics.erms);
+  ASSERT_EQ(r->idle_restarts->rounds_kept, 0) << "the case this test is for";
+  ASSERT_EQ(r->reseed->rounds_kept, 0);
+  EXPECT_EQ(r->idle_restarts->rounds_tried, 4);
+  EXPECT_EQ(r->idle_restarts->squared_error.size(), 1u);
+}
+
 TEST(SkinningData, CesiumManIsWeldedAndFitsWell) {
   const std::string path = ::ossify::test::bundled_cesium_man();
   auto a = load_mesh_animation(path);

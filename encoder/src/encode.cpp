@@ -177,6 +177,9 @@ Status refine_and_reseed(const MeshAnimation& a, size_t J, const EncodeOptions& 
       // No round kept after the early stop: the rig is the refinement stopped at reseed_after_gain.
       if (!idle_first && f.reseed->rounds_kept == 0)
         if (Status st = finish_refinement(); !st) return st;
+      // Neither the idle restarts nor the rounds changed the rig: a second pass would try the
+      // same patches from the same state, and reject them again.
+      if (idle_first && f.idle_restarts && f.idle_restarts->rounds_kept == 0 && f.reseed->rounds_kept == 0) return {};
     }
     // Last, whatever came before: a re-seeding round can starve a bone too.
     return restart_idle();
