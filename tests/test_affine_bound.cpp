@@ -137,12 +137,10 @@ TEST(TransformFit, NewtonStepsRecoverRigidMotionTheSkinCarries) {
 }
 
 // Issue 27's add-clip floor asks the skin encoded on the Fox's Survey and Walk to carry Run within
-// twice Run's erms in the rig fitted on all three (0.019 there: 0.038). The bound says how far any
-// motion of that skin can go. Until the encoder finished its restarted bones with one refinement
-// (EncodeOptions::finish_once) it was 0.079 and ruled the floor out; that skin gives 0.033, so the
-// floor is open, and the rigid fit (0.29) is what stands above it (docs/encoder.md, "Fitting added
-// clips").
-TEST(AffineBound, BoundsTheRigidFitOfTheFoxsRunOnTheSurveyAndWalkSkin) {
+// twice Run's erms in the rig fitted on all three (0.0196 then: 0.039). The bound says how far any
+// motion of that skin can go: with the defaults, erms 0.079 on Run, so no transform fit, rigid or
+// even affine, can meet the floor with that skin; add-clip's own fit is at 0.33.
+TEST(AffineBound, TheFoxSurveyAndWalkSkinCannotCarryRunToTheFloor) {
   LoadOptions lo;
   lo.weld = true;
   const std::string fox = std::string(OSSIFY_SOURCE_DIR) + "/samples/data/Fox.glb";
@@ -163,4 +161,5 @@ TEST(AffineBound, BoundsTheRigidFitOfTheFoxsRunOnTheSurveyAndWalkSkin) {
   const double f = erms_of(*run, rigid->squared_error.back(), run->frame_count());
   std::printf("Fox Run with the Survey + Walk skin: affine bound erms %.4f, rigid fit %.4f\n", b, f);
   EXPECT_LE(b, f);
+  EXPECT_GT(b, 2 * 0.0196);
 }

@@ -73,7 +73,7 @@ inline const std::vector<CommandSpec>& command_specs() {
            {"--polish", "N", "polish steps after the skeleton (default 20; 0 turns the polish off)"},
            {"--polish-keep-bones", nullptr, "the polish never gives a vertex another bone"},
            {"--keep-idle-bones", nullptr, "do not restart bones left with less weight than one vertex"},
-           {"--finish-each-stage", nullptr, "a full refinement after the idle restarts and after the re-seeding, not once after both"},
+           {"--finish-once", nullptr, "one full refinement after the idle restarts and the re-seeding, not one after each"},
            {"--extrapolate", nullptr, "carry each kept weight step on along its last change, kept where it fits better"},
            {"--merge-failed-steps", nullptr, "merge a weight step that locality made worse into the weights before it, instead of ending"},
            {"--joint-regularization", "R", "the joints' pull toward their shared vertices, a fraction of the largest eigenvalue (default 0.03)"},
@@ -88,7 +88,7 @@ inline const std::vector<CommandSpec>& command_specs() {
            {"--weight-bits", "B", "start the quantization search at this many bits per skin weight, 1..16"},
        })),
        {"--refine", "--no-locality", "--thorough", "--reseed", "--support-steps", "--polish", "--polish-keep-bones",
-        "--keep-idle-bones", "--finish-each-stage", "--extrapolate", "--merge-failed-steps", "--joint-regularization", "--stop-after", "--position-tolerance", "--rotation-bits",
+        "--keep-idle-bones", "--finish-once", "--extrapolate", "--merge-failed-steps", "--joint-regularization", "--stop-after", "--position-tolerance", "--rotation-bits",
         "--translation-tolerance", "--weight-bits"}},
       {"add-clip", "RIG.oss INPUT... -o OUT.oss", "add clips to a finished rig: fit their bone motion with its mesh, skin and skeleton held",
        with_output_flags(with_input({

@@ -44,7 +44,7 @@ int run_encode(int argc, char** argv) {
   eo.polish_iterations = int(args->integer("--polish", eo.polish_iterations, 0, 10000));
   eo.polish_growth = !args->has("--polish-keep-bones");
   eo.restart_idle_bones = !args->has("--keep-idle-bones");
-  eo.finish_once = eo.finish_once && !args->has("--finish-each-stage");
+  eo.finish_once = eo.finish_once || args->has("--finish-once");
   eo.extrapolate = eo.extrapolate || args->has("--extrapolate");
   eo.merge_failed_steps = eo.merge_failed_steps || args->has("--merge-failed-steps");
   eo.attach_joints = args->has("--attach-joints");

@@ -61,8 +61,10 @@ struct EncodeOptions {
   // CLI: --keep-idle-bones.
   bool restart_idle_bones = true;
   // The idle restarts and the re-seeding rounds leave their kept rounds unfinished, and one full
-  // refinement after the last of them finishes the fit, instead of one after each stage.
-  bool finish_once = true;
+  // refinement after the last of them finishes the fit, instead of one after each stage. Off by
+  // default: faster where both stages keep rounds, but the extracted joints move away from the true
+  // ones (docs/encoder.md, "Stopping rules"). CLI: --finish-once.
+  bool finish_once = false;
   // With re-seeding, the refinement before the rounds stops once its relative gain per iteration
   // falls below this, instead of RefineOptions::min_relative_improvement (1e-3): the rounds and the
   // full refinement after them carry the fit on; when no round is kept, or when the rig has idle
