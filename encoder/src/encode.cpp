@@ -458,6 +458,7 @@ Result<EncodeResult> encode(const MeshAnimation& input, const EncodeOptions& o, 
     if (!o.polish_growth) std::snprintf(extra + std::strlen(extra), sizeof extra - std::strlen(extra), " polish-keep-bones");
     if (!o.restart_idle_bones)
       std::snprintf(extra + std::strlen(extra), sizeof extra - std::strlen(extra), " keep-idle-bones");
+    if (o.finish_once) std::snprintf(extra + std::strlen(extra), sizeof extra - std::strlen(extra), " finish-once");
     if (o.extrapolate) std::snprintf(extra + std::strlen(extra), sizeof extra - std::strlen(extra), " extrapolate");
     if (o.merge_failed_steps) std::snprintf(extra + std::strlen(extra), sizeof extra - std::strlen(extra), " merge-failed-steps");
     std::snprintf(settings, sizeof settings, "ossify encode bones=%zu max_influences=%d refine=%d locality=%s%s%s%s", J,
