@@ -341,17 +341,22 @@ TEST(Skinning, SupportStepsNeverIncreaseTheError) {
 // A start that spends two bones on the first segment of a four-segment tube and one bone on the
 // middle two: refinement alone cannot move a bone across the mesh, re-seeding can. The tube is
 // exactly rigid per segment, so four bones in the right places fit it to float precision.
+// Segment 0 split between bones 0 and 1 (by ring), segments 1 and 2 on bone 2, 3 on bone 3.
+static std::vector<uint32_t> misplaced_tube_labels(const MeshAnimation& a, const std::vector<int>& part) {
+  std::vector<uint32_t> labels(a.triangle_count());
+  for (size_t f = 0; f < labels.size(); ++f) {
+    const int p = part[f] < 0 ? 1 : part[f];
+    const bool first_half = a.rest[3 * a.triangles[3 * f]] < 0.5f;
+    labels[f] = p == 0 ? (first_half ? 0u : 1u) : p == 3 ? 3u : 2u;
+  }
+  return labels;
+}
+
 TEST(Skinning, ReseedingMovesARedundantBoneToTheWorstFittedPart) {
   std::vector<int> part;
   MeshAnimation a = test::jointed_tube(4, 12, &part);
   const size_t T = a.triangle_count(), J = 4;
-  std::vector<uint32_t> labels(T);
-  for (size_t f = 0; f < T; ++f) {
-    const int p = part[f] < 0 ? 1 : part[f];
-    // Segment 0 split between bones 0 and 1 (by ring), segments 1 and 2 on bone 2, 3 on bone 3.
-    const bool first_half = a.rest[3 * a.triangles[3 * f]] < 0.5f;
-    labels[f] = p == 0 ? (first_half ? 0u : 1u) : p == 3 ? 3u : 2u;
-  }
+  std::vector<uint32_t> labels = misplaced_tube_labels(a, part);
   std::vector<RigidTransform> tr = fit_cluster_transforms(a, labels, J);
   RefineOptions ro;
   SkinWeights skin = solve_skin_weights(a, labels, J, tr, ro.skinning);
@@ -392,13 +397,8 @@ TEST(Skinning, ReseedingMovesARedundantBoneToTheWorstFittedPart) {
 TEST(Skinning, ReseedingLeftUnfinishedEndsAsTheFinishedRoundsDo) {
   std::vector<int> part;
   MeshAnimation a = test::jointed_tube(4, 12, &part);
-  const size_t T = a.triangle_count(), J = 4;
-  std::vector<uint32_t> start(T);
-  for (size_t f = 0; f < T; ++f) {
-    const int p = part[f] < 0 ? 1 : part[f];
-    const bool first_half = a.rest[3 * a.triangles[3 * f]] < 0.5f;
-    start[f] = p == 0 ? (first_half ? 0u : 1u) : p == 3 ? 3u : 2u;
-  }
+  const size_t J = 4;
+  std::vector<uint32_t> start = misplaced_tube_labels(a, part);
   RefineOptions ro;
   std::vector<RigidTransform> start_tr = fit_cluster_transforms(a, start, J);
   SkinWeights start_skin = solve_skin_weights(a, start, J, start_tr, ro.skinning);
