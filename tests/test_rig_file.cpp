@@ -623,6 +623,13 @@ TEST(RigFile, ErrorBudgetTightensQuantizationUntilItHolds) {
   // the file for the settings reported.
   EXPECT_LE(ladder->bytes.size(), encode_rig_file(rig, quantization_level(ladder->level))->size());
   EXPECT_EQ(*encode_rig_file(rig, ladder->quantization), ladder->bytes);
+  // The search's stored rigs are measured on several threads: the same file at any count.
+  for (int threads : {1, 2, 3}) {
+    auto t = encode_rig_file_smallest_within_budget(rig, a, 0.02, false, threads);
+    ASSERT_TRUE(t) << t.message();
+    EXPECT_EQ(t->bytes, ladder->bytes) << threads << " threads";
+    EXPECT_EQ(t->stored.erms, ladder->stored.erms) << threads << " threads";
+  }
   // Each level is finer than the one before.
   for (int level = 1; level < kQuantizationLevels; ++level) {
     const RigQuantization c = quantization_level(level - 1), f = quantization_level(level);
@@ -630,6 +637,64 @@ TEST(RigFile, ErrorBudgetTightensQuantizationUntilItHolds) {
     EXPECT_GE(f.rotation_bits, c.rotation_bits);
     EXPECT_GE(f.weight_bits, c.weight_bits);
   }
+}
+
+// rig_error_within is rig_error, bit for bit at any thread count, where the erms is within its
+// limit, and nothing exactly where it is above: the search's trials keep the files full
+// measurements would.
+TEST(RigError, WithinALimitIsTheFullMeasureOrNothing) {
+  const Rig rig = test::chain_rig(40, 5, 8);
+  MeshAnimation a;
+  a.rest = rig.rest_positions;
+  a.triangles = rig.triangles;
+  std::vector<float> frame(rig.rest_positions.size());
+  for (size_t k = 0; k < rig.frame_count(); ++k) {
+    reconstruct_frame(rig, k, frame);
+    for (size_t n = 0; n < frame.size(); ++n) frame[n] += 1e-3f * std::sin(float(n * 3 + 5 * k));
+    a.frames.insert(a.frames.end(), frame.begin(), frame.end());
+  }
+  auto full = rig_error(rig, a);
+  ASSERT_TRUE(full) << full.message();
+  ASSERT_GT(full->erms, 0.0);
+  for (int threads : {1, 2, 3, 0}) {
+    auto all = rig_error_within(rig, a, -1, threads);
+    ASSERT_TRUE(all && *all);
+    EXPECT_EQ((*all)->erms, full->erms) << threads << " threads";
+    EXPECT_EQ((*all)->rms, full->rms);
+    EXPECT_EQ((*all)->kg, full->kg);
+    EXPECT_EQ((*all)->max_err, full->max_err);
+    auto at = rig_error_within(rig, a, full->erms, threads);
+    ASSERT_TRUE(at && *at) << "a limit equal to the erms is met";
+    EXPECT_EQ((*at)->erms, full->erms);
+    auto below = rig_error_within(rig, a, std::nextafter(full->erms, 0.0), threads);
+    ASSERT_TRUE(below);
+    EXPECT_FALSE(*below) << threads << " threads";
+    auto far_below = rig_error_within(rig, a, 0.01 * full->erms, threads);
+    ASSERT_TRUE(far_below);
+    EXPECT_FALSE(*far_below);
+  }
+  MeshAnimation shorter = a;
+  shorter.frames.resize(shorter.frames.size() - rig.rest_positions.size());
+  EXPECT_FALSE(rig_error_within(rig, shorter, 1.0, 2));
+}
+
+// The bound the search stops on: never above the erms over all the frames, and equal to it once
+// every frame is in.
+TEST(Metrics, TheLowerBoundNeverExceedsTheErmsOverEveryFrame) {
+  std::vector<float> rest = {0, 0, 0, 2, 0, 0, 0, 2, 0};
+  ErrorAccumulator acc(3, bounding_box_diagonal(rest));
+  std::vector<float> recon = rest;
+  const size_t F = 5;
+  double bound = 0;
+  for (size_t k = 0; k < F; ++k) {
+    recon[0] = 0.1f * float(k);
+    acc.add_frame(rest, recon);
+    const double b = acc.erms_lower_bound(F);
+    EXPECT_GE(b, bound);
+    bound = b;
+  }
+  EXPECT_EQ(acc.erms_lower_bound(F), acc.result().erms);
+  EXPECT_GT(acc.erms_lower_bound(F - 1), acc.result().erms) << "fewer frames, the same error: a larger mean";
 }
 
 }  // namespace

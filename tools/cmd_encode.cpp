@@ -124,7 +124,7 @@ int run_encode(int argc, char** argv) {
       file = encode_rig_file_within_budget(rig, *anim, budget, quant);
     } else {
       // --effort best searches the file once per track layout too (rig_file.h).
-      auto ladder = encode_rig_file_smallest_within_budget(rig, *anim, budget, *effort == encoder::Effort::kBest);
+      auto ladder = encode_rig_file_smallest_within_budget(rig, *anim, budget, *effort == encoder::Effort::kBest, eo.threads);
       if (ladder) quant_level = ladder->level, file = static_cast<BudgetedRigFile>(*ladder);
       else file = ladder.error();
     }

@@ -37,6 +37,12 @@ ErrorMetrics ErrorAccumulator::result() const {
   return m;
 }
 
+double ErrorAccumulator::erms_lower_bound(size_t frame_count) const {
+  const double n = double(frame_count) * double(V_);
+  if (n == 0 || !(diag_ > 0)) return 0.0;
+  return 1000.0 * std::sqrt(sq_err_) / (std::sqrt(3.0 * n) * diag_);
+}
+
 SizeMetrics size_metrics(size_t file_bytes, size_t frames, size_t vertices, size_t triangles) {
   SizeMetrics s;
   s.file_bytes = file_bytes;

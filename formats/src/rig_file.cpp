@@ -1818,16 +1818,38 @@ namespace {
 
 // Encodes `rig` with out.quantization, loads the bytes back as the runtime would, and measures
 // them against `animation`: out.bytes and out.stored.
-Status store_and_measure(const Rig& rig, const MeshAnimation& animation, const EncodeCache& cache, BudgetedRigFile& out) {
+Status store_and_measure(const Rig& rig, const MeshAnimation& animation, const EncodeCache& cache, BudgetedRigFile& out,
+                         int threads = 1) {
   auto bytes = encode_with_cache(rig, out.quantization, cache, detail::kSearchZstdLevel);
   if (!bytes) return bytes.error();
   auto stored = load_rig(*bytes);
   if (!stored) return Error{"the encoded rig does not load back: " + stored.message()};
-  auto e = rig_error(*stored, animation);
+  auto e = rig_error_within(*stored, animation, -1, threads);
   if (!e) return e.error();
   out.bytes = std::move(*bytes);
-  out.stored = *e;
+  out.stored = **e;
   return {};
+}
+
+// The trials of the search that only ask whether a file beats the one kept: encodes `trial` with
+// its quantization and measures it only when it is smaller than `smaller_than` bytes, and only as
+// far as it takes to know whether its erms is within `limit` (rig_error_within). True, with
+// trial.bytes and trial.stored, exactly when store_and_measure would give a smaller file within
+// the limit; the search then keeps the same files as with full measurements, at a fraction of
+// the reconstructions.
+Result<bool> store_and_check(const Rig& rig, const MeshAnimation& animation, const EncodeCache& cache, BudgetedRigFile& trial,
+                             double limit, size_t smaller_than, int threads) {
+  auto bytes = encode_with_cache(rig, trial.quantization, cache, detail::kSearchZstdLevel);
+  if (!bytes) return bytes.error();
+  if (bytes->size() >= smaller_than) return false;
+  auto stored = load_rig(*bytes);
+  if (!stored) return Error{"the encoded rig does not load back: " + stored.message()};
+  auto e = rig_error_within(*stored, animation, limit, threads);
+  if (!e) return e.error();
+  if (!*e) return false;
+  trial.bytes = std::move(*bytes);
+  trial.stored = **e;
+  return true;
 }
 
 // The searches compare files at the search level; this writes the one kept at the final level
@@ -1892,14 +1914,22 @@ namespace {
 // The search of encode_rig_file_smallest_within_budget, without the final encode (finish), with the
 // tracks' layout chosen where the ladder's walk stops or, with `layout`, that one throughout.
 Status smallest_within_budget(const Rig& rig, const MeshAnimation& animation, const EncodeCache& cache, double budget,
-                              std::optional<bool> layout, LadderRigFile& out) {
+                              std::optional<bool> layout, int threads, LadderRigFile& out) {
   const double limit = (1 + budget) * out.float_erms;
   for (int level = 0; level < kQuantizationLevels; ++level) {
     out.quantization = quantization_level(level);
     if (layout) out.quantization.per_bone_tracks = *layout;
     out.level = level;
     out.tightenings = level;
-    if (Status st = store_and_measure(rig, animation, cache, out); !st) return st;
+    // Below the finest level a failing file only has to be seen to fail; the finest is kept
+    // whatever it measures, so it is measured in full.
+    if (level + 1 < kQuantizationLevels) {
+      auto passes = store_and_check(rig, animation, cache, out, limit, std::numeric_limits<size_t>::max(), threads);
+      if (!passes) return Error{passes.message()};
+      if (*passes) break;
+      continue;
+    }
+    if (Status st = store_and_measure(rig, animation, cache, out, threads); !st) return st;
     if (out.stored.erms <= limit) break;
   }
   // The tracks' layout, per bone (the ladder's) or uniform, is chosen here, at the level the walk
@@ -1910,8 +1940,9 @@ Status smallest_within_budget(const Rig& rig, const MeshAnimation& animation, co
   if (!layout) {
     LadderRigFile uniform = out;
     uniform.quantization.per_bone_tracks = false;
-    if (Status st = store_and_measure(rig, animation, cache, uniform); !st) return st;
-    const double bound = std::max(limit, (1 + budget) * std::min(out.stored.erms, uniform.stored.erms));
+    if (Status st = store_and_measure(rig, animation, cache, uniform, threads); !st) return st;
+    const double bound =
+        out.stored.erms <= limit ? limit : std::max(limit, (1 + budget) * std::min(out.stored.erms, uniform.stored.erms));
     if (uniform.stored.erms <= bound && (!(out.stored.erms <= bound) || uniform.bytes.size() < out.bytes.size()))
       out = std::move(uniform);
   }
@@ -1933,8 +1964,9 @@ Status smallest_within_budget(const Rig& rig, const MeshAnimation& animation, co
         case 2: trial.quantization.position_tolerance = pass.position_tolerance; break;
         default: trial.quantization.translation_tolerance = pass.translation_tolerance; break;
       }
-      if (Status st = store_and_measure(rig, animation, cache, trial); !st) return st;
-      if (trial.stored.erms <= limit && trial.bytes.size() < out.bytes.size()) out = std::move(trial), out.loosenings = 1;
+      auto passes = store_and_check(rig, animation, cache, trial, limit, out.bytes.size(), threads);
+      if (!passes) return Error{passes.message()};
+      if (*passes) out = std::move(trial), out.loosenings = 1;
     }
   }
   // Then loosen one quantity at a time, a step coarser, while the file shrinks and stays within
@@ -1953,8 +1985,9 @@ Status smallest_within_budget(const Rig& rig, const MeshAnimation& animation, co
     for (int which = 0; which < 4; ++which) {
       LadderRigFile trial = out;
       trial.quantization = coarser(out.quantization, which);
-      if (Status st = store_and_measure(rig, animation, cache, trial); !st) return st;
-      if (trial.stored.erms <= limit && trial.bytes.size() < out.bytes.size()) {
+      auto passes = store_and_check(rig, animation, cache, trial, limit, out.bytes.size(), threads);
+      if (!passes) return Error{passes.message()};
+      if (*passes) {
         out = std::move(trial);
         ++out.loosenings;
         improved = true;
@@ -1967,22 +2000,24 @@ Status smallest_within_budget(const Rig& rig, const MeshAnimation& animation, co
 }  // namespace
 
 Result<LadderRigFile> encode_rig_file_smallest_within_budget(const Rig& rig, const MeshAnimation& animation, double budget,
-                                                             bool search_both_layouts) {
-  auto reference = rig_error(rig, animation);
+                                                             bool search_both_layouts, int threads) {
+  auto reference = rig_error_within(rig, animation, -1, threads);
   if (!reference) return reference.error();
   auto cache = encode_cache(rig, false);
   if (!cache) return cache.error();
   LadderRigFile out;
-  out.float_erms = reference->erms;
+  out.float_erms = (*reference)->erms;
   if (!search_both_layouts) {
-    if (Status st = smallest_within_budget(rig, animation, *cache, budget, std::nullopt, out); !st) return Error{st.message()};
+    if (Status st = smallest_within_budget(rig, animation, *cache, budget, std::nullopt, threads, out); !st) return Error{st.message()};
   } else {
     // The whole search once per layout; the smaller file within the budget (where neither meets
     // it, within the budget of the lower erms of the two).
     LadderRigFile uniform = out;
-    if (Status st = smallest_within_budget(rig, animation, *cache, budget, true, out); !st) return Error{st.message()};
-    if (Status st = smallest_within_budget(rig, animation, *cache, budget, false, uniform); !st) return Error{st.message()};
-    const double bound = std::max((1 + budget) * out.float_erms, (1 + budget) * std::min(out.stored.erms, uniform.stored.erms));
+    if (Status st = smallest_within_budget(rig, animation, *cache, budget, true, threads, out); !st) return Error{st.message()};
+    if (Status st = smallest_within_budget(rig, animation, *cache, budget, false, threads, uniform); !st) return Error{st.message()};
+    const double limit = (1 + budget) * out.float_erms;
+    const bool one_meets = out.stored.erms <= limit || uniform.stored.erms <= limit;
+    const double bound = one_meets ? limit : std::max(limit, (1 + budget) * std::min(out.stored.erms, uniform.stored.erms));
     if (uniform.stored.erms <= bound && (!(out.stored.erms <= bound) || uniform.bytes.size() < out.bytes.size()))
       out = std::move(uniform);
   }

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "ossify/formats/rig_pose.h"
@@ -24,20 +25,54 @@ void reconstruct_frame(const Rig& rig, size_t k, std::span<float> out) {
     }
 }
 
-Result<ErrorMetrics> rig_error(const Rig& rig, const MeshAnimation& animation) {
+namespace {
+
+// rig_error's loop, the frames reconstructed `threads` at a time (0: every core) and added in
+// order, so the sums are the one-thread loop's bit for bit; with `limit` >= 0 it stops, returning
+// nothing, once the erms is proven above it.
+Result<std::optional<ErrorMetrics>> measure(const Rig& rig, const MeshAnimation& animation, double limit, int threads) {
   if (rig.vertex_count() != animation.vertex_count())
     return Error{"the rig has " + std::to_string(rig.vertex_count()) + " vertices, the animation " +
                  std::to_string(animation.vertex_count())};
   if (rig.frame_count() != animation.frame_count())
     return Error{"the rig has " + std::to_string(rig.frame_count()) + " frames, the animation " +
                  std::to_string(animation.frame_count())};
+  const size_t F = rig.frame_count(), n = rig.rest_positions.size();
+  const size_t T = threads > 0 ? size_t(threads) : std::max<size_t>(1, std::thread::hardware_concurrency());
+  const size_t batch = std::min<size_t>(std::max<size_t>(F, 1), T > 1 ? 8 * T : 1);
   ErrorAccumulator acc(rig.vertex_count(), bounding_box_diagonal(rig.rest_positions));
-  std::vector<float> recon(rig.rest_positions.size());
-  for (size_t k = 0; k < rig.frame_count(); ++k) {
-    reconstruct_frame(rig, k, recon);
-    acc.add_frame(animation.frame(k), recon);
+  std::vector<float> recon(batch * n);
+  for (size_t k0 = 0; k0 < F; k0 += batch) {
+    const size_t m = std::min(batch, F - k0);
+    auto work = [&](size_t t) {
+      for (size_t f = t; f < m; f += T) reconstruct_frame(rig, k0 + f, std::span<float>(recon).subspan(f * n, n));
+    };
+    if (T > 1 && m > 1) {
+      std::vector<std::thread> pool;
+      for (size_t t = 1; t < std::min(T, m); ++t) pool.emplace_back(work, t);
+      work(0);
+      for (std::thread& th : pool) th.join();
+    } else {
+      work(0);
+    }
+    for (size_t f = 0; f < m; ++f) {
+      acc.add_frame(animation.frame(k0 + f), std::span<const float>(recon).subspan(f * n, n));
+      if (limit >= 0 && acc.erms_lower_bound(F) > limit) return std::optional<ErrorMetrics>{};
+    }
   }
-  return acc.result();
+  return std::optional<ErrorMetrics>{acc.result()};
+}
+
+}  // namespace
+
+Result<ErrorMetrics> rig_error(const Rig& rig, const MeshAnimation& animation) {
+  auto m = measure(rig, animation, -1, 1);
+  if (!m) return m.error();
+  return **m;
+}
+
+Result<std::optional<ErrorMetrics>> rig_error_within(const Rig& rig, const MeshAnimation& animation, double limit, int threads) {
+  return measure(rig, animation, limit, threads);
 }
 
 Result<std::vector<ErrorMetrics>> clip_errors(const Rig& rig, const MeshAnimation& animation, size_t first_clip) {

@@ -27,6 +27,11 @@ class ErrorAccumulator {
 
   ErrorMetrics result() const;
 
+  // The erms result() would give over `frame_count` frames if the frames not added yet fitted
+  // exactly: never above the erms over all of them, in the same arithmetic (each frame only adds
+  // to the sum), and equal to it once they are all in.
+  double erms_lower_bound(size_t frame_count) const;
+
  private:
   size_t V_;
   double diag_;

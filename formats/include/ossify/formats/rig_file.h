@@ -135,13 +135,15 @@ RigQuantization quantization_level(int level);
 // `search_both_layouts` runs the whole search once per layout instead and keeps the smaller: the
 // layout that is smaller where the walk stops is not always the smaller after the loosening (up
 // to 4% on the rows of docs/results.md), for about twice the search's time. `level` says where
-// the ladder stopped, `loosenings` how many single-quantity changes were kept after it.
+// the ladder stopped, `loosenings` how many single-quantity changes were kept after it. The
+// stored rigs are measured on `threads` threads (0: every core); the file is the same at any count.
 struct LadderRigFile : BudgetedRigFile {
   int level = 0;
   int loosenings = 0;
 };
 Result<LadderRigFile> encode_rig_file_smallest_within_budget(const Rig& rig, const MeshAnimation& animation,
-                                                             double budget = 0.02, bool search_both_layouts = false);
+                                                             double budget = 0.02, bool search_both_layouts = false,
+                                                             int threads = 0);
 
 // `file` with `clips` added after its own clips, for a character's animations made after its rig
 // (`ossify add-clip`). `rotations` (F' x J x 4) and `translations` (F' x J x 3) are the new clips'
