@@ -39,7 +39,9 @@ Result<std::optional<ErrorMetrics>> measure(const Rig& rig, const MeshAnimation&
                  std::to_string(animation.frame_count())};
   const size_t F = rig.frame_count(), n = rig.rest_positions.size();
   const size_t T = threads > 0 ? size_t(threads) : std::max<size_t>(1, std::thread::hardware_concurrency());
-  const size_t batch = std::min<size_t>(std::max<size_t>(F, 1), T > 1 ? 8 * T : 1);
+  // Frames reconstructed together: enough to repay starting the threads, at most 32 MiB of them.
+  const size_t frames_in_32_mib = std::max<size_t>(1, (size_t(32) << 20) / (sizeof(float) * std::max<size_t>(n, 1)));
+  const size_t batch = std::min({std::max<size_t>(F, 1), T > 1 ? 8 * T : size_t(1), std::max(T, frames_in_32_mib)});
   ErrorAccumulator acc(rig.vertex_count(), bounding_box_diagonal(rig.rest_positions));
   std::vector<float> recon(batch * n);
   for (size_t k0 = 0; k0 < F; k0 += batch) {
