@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <string>
+#include <system_error>
 #include <thread>
 #include <vector>
 
@@ -49,14 +50,15 @@ Result<std::optional<ErrorMetrics>> measure(const Rig& rig, const MeshAnimation&
     auto work = [&](size_t t) {
       for (size_t f = t; f < m; f += T) reconstruct_frame(rig, k0 + f, std::span<float>(recon).subspan(f * n, n));
     };
-    if (T > 1 && m > 1) {
-      std::vector<std::thread> pool;
-      for (size_t t = 1; t < std::min(T, m); ++t) pool.emplace_back(work, t);
-      work(0);
-      for (std::thread& th : pool) th.join();
-    } else {
-      work(0);
+    std::vector<std::thread> pool;
+    size_t started = 1;  // thread 0 is this one; a thread the system refuses leaves its frames here
+    try {
+      for (; started < std::min(T, m); ++started) pool.emplace_back(work, started);
+    } catch (const std::system_error&) {
     }
+    for (size_t t = started; t < std::min(T, m); ++t) work(t);
+    work(0);
+    for (std::thread& th : pool) th.join();
     for (size_t f = 0; f < m; ++f) {
       acc.add_frame(animation.frame(k0 + f), std::span<const float>(recon).subspan(f * n, n));
       if (limit >= 0 && acc.erms_lower_bound(F) > limit) return std::optional<ErrorMetrics>{};
