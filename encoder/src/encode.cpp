@@ -496,10 +496,10 @@ Result<EncodeResult> encode(const MeshAnimation& input, const EncodeOptions& o, 
       to_track(fit.transforms[k * J + sk.order[n]], &rig.rotations[4 * (k * J + n)], &rig.translations[3 * (k * J + n)]);
     }
 
-  // Metrics of the rig exactly as built.
-  auto metrics = rig_error(rig, input);
+  // Metrics of the rig exactly as built (rig_error's, on the encoder's threads).
+  auto metrics = rig_error_within(rig, input, -1, o.threads);
   if (!metrics) return metrics.error();
-  out.metrics = *metrics;
+  out.metrics = **metrics;
   out.time.total = seconds_since(start);
   return out;
 }
