@@ -676,6 +676,19 @@ TEST(RigError, WithinALimitIsTheFullMeasureOrNothing) {
   MeshAnimation shorter = a;
   shorter.frames.resize(shorter.frames.size() - rig.rest_positions.size());
   EXPECT_FALSE(rig_error_within(rig, shorter, 1.0, 2));
+  // Per clip too: two clips, each measured on its own frames at any thread count.
+  Rig two = rig;
+  two.clips = {Clip{"a", rig.fps, 0, 3}, Clip{"b", rig.fps, 3, rig.frame_count() - 3}};
+  auto one_thread = clip_errors(two, a, 0, 1);
+  ASSERT_TRUE(one_thread && one_thread->size() == 2u) << (one_thread ? "" : one_thread.message());
+  for (int threads : {2, 3, 0}) {
+    auto per_clip = clip_errors(two, a, 0, threads);
+    ASSERT_TRUE(per_clip && per_clip->size() == 2u);
+    for (size_t c = 0; c < 2; ++c) {
+      EXPECT_EQ((*per_clip)[c].erms, (*one_thread)[c].erms) << threads << " threads, clip " << c;
+      EXPECT_EQ((*per_clip)[c].max_err, (*one_thread)[c].max_err);
+    }
+  }
 }
 
 // The bound the search stops on: never above the erms over all the frames, and equal to it once

@@ -66,7 +66,7 @@ int run_add_clip(int argc, char** argv) {
   auto stored = load_rig(*bytes);
   if (!stored) return fail("add-clip", output + ": " + stored.message());
   const size_t first_new = stored->clip_list().size() - clips.size();
-  auto errors = clip_errors(*stored, *anim, first_new);
+  auto errors = clip_errors(*stored, *anim, first_new, threads);
   if (!errors) return fail("add-clip", errors.message());
   // What any bone motion could reach with this skin (affine_bound.h), per new clip, in erms: over
   // the rest positions the file skins, measured as clip_errors measures.

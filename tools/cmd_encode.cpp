@@ -211,7 +211,7 @@ int run_encode(int argc, char** argv) {
       // Each clip's own figures, of the stored file when there is one.
       const Rig& measured = output.empty() ? rig : stored_rig;
       const std::vector<Clip> clips = measured.clip_list();
-      auto per_clip = clip_errors(measured, *anim);
+      auto per_clip = clip_errors(measured, *anim, 0, eo.threads);
       j.key("clips").begin_array();
       for (size_t c = 0; c < clips.size(); ++c) {
         j.begin_object().field("name", clips[c].name).field("frames", clips[c].frame_count).field("fps", clips[c].fps);

@@ -28,25 +28,21 @@ void reconstruct_frame(const Rig& rig, size_t k, std::span<float> out) {
 
 namespace {
 
-// rig_error's loop, the frames reconstructed `threads` at a time (0: every core) and added in
-// order, so the sums are the one-thread loop's bit for bit; with `limit` >= 0 it stops, returning
-// nothing, once the erms is proven above it.
-Result<std::optional<ErrorMetrics>> measure(const Rig& rig, const MeshAnimation& animation, double limit, int threads) {
-  if (rig.vertex_count() != animation.vertex_count())
-    return Error{"the rig has " + std::to_string(rig.vertex_count()) + " vertices, the animation " +
-                 std::to_string(animation.vertex_count())};
-  if (rig.frame_count() != animation.frame_count())
-    return Error{"the rig has " + std::to_string(rig.frame_count()) + " frames, the animation " +
-                 std::to_string(animation.frame_count())};
-  const size_t F = rig.frame_count(), n = rig.rest_positions.size();
+// The metrics of the rig's frames [k_begin, k_end) against the animation's frames from
+// k_begin - offset: the frames reconstructed `threads` at a time (0: every core) and added in
+// order, so the sums are the one-thread loop's bit for bit. With `limit` >= 0 it stops, returning
+// nothing, once the erms is proven above it. The counts are the caller's to check.
+std::optional<ErrorMetrics> measure_frames(const Rig& rig, const MeshAnimation& animation, size_t k_begin, size_t k_end,
+                                           size_t offset, double limit, int threads) {
+  const size_t F = k_end - k_begin, n = rig.rest_positions.size();
   const size_t T = threads > 0 ? size_t(threads) : std::max<size_t>(1, std::thread::hardware_concurrency());
   // Frames reconstructed together: enough to repay starting the threads, at most 32 MiB of them.
   const size_t frames_in_32_mib = std::max<size_t>(1, (size_t(32) << 20) / (sizeof(float) * std::max<size_t>(n, 1)));
   const size_t batch = std::min({std::max<size_t>(F, 1), T > 1 ? 8 * T : size_t(1), std::max(T, frames_in_32_mib)});
   ErrorAccumulator acc(rig.vertex_count(), bounding_box_diagonal(rig.rest_positions));
   std::vector<float> recon(batch * n);
-  for (size_t k0 = 0; k0 < F; k0 += batch) {
-    const size_t m = std::min(batch, F - k0);
+  for (size_t f0 = 0; f0 < F; f0 += batch) {
+    const size_t m = std::min(batch, F - f0), k0 = k_begin + f0;
     auto work = [&](size_t t) {
       for (size_t f = t; f < m; f += T) reconstruct_frame(rig, k0 + f, std::span<float>(recon).subspan(f * n, n));
     };
@@ -60,26 +56,36 @@ Result<std::optional<ErrorMetrics>> measure(const Rig& rig, const MeshAnimation&
     work(0);
     for (std::thread& th : pool) th.join();
     for (size_t f = 0; f < m; ++f) {
-      acc.add_frame(animation.frame(k0 + f), std::span<const float>(recon).subspan(f * n, n));
-      if (limit >= 0 && acc.erms_lower_bound(F) > limit) return std::optional<ErrorMetrics>{};
+      acc.add_frame(animation.frame(k0 + f - offset), std::span<const float>(recon).subspan(f * n, n));
+      if (limit >= 0 && acc.erms_lower_bound(F) > limit) return std::nullopt;
     }
   }
-  return std::optional<ErrorMetrics>{acc.result()};
+  return acc.result();
+}
+
+Status same_counts(const Rig& rig, const MeshAnimation& animation) {
+  if (rig.vertex_count() != animation.vertex_count())
+    return Error{"the rig has " + std::to_string(rig.vertex_count()) + " vertices, the animation " +
+                 std::to_string(animation.vertex_count())};
+  if (rig.frame_count() != animation.frame_count())
+    return Error{"the rig has " + std::to_string(rig.frame_count()) + " frames, the animation " +
+                 std::to_string(animation.frame_count())};
+  return {};
 }
 
 }  // namespace
 
 Result<ErrorMetrics> rig_error(const Rig& rig, const MeshAnimation& animation) {
-  auto m = measure(rig, animation, -1, 1);
-  if (!m) return m.error();
-  return **m;
+  if (Status st = same_counts(rig, animation); !st) return Error{st.message()};
+  return *measure_frames(rig, animation, 0, rig.frame_count(), 0, -1, 1);
 }
 
 Result<std::optional<ErrorMetrics>> rig_error_within(const Rig& rig, const MeshAnimation& animation, double limit, int threads) {
-  return measure(rig, animation, limit, threads);
+  if (Status st = same_counts(rig, animation); !st) return Error{st.message()};
+  return measure_frames(rig, animation, 0, rig.frame_count(), 0, limit, threads);
 }
 
-Result<std::vector<ErrorMetrics>> clip_errors(const Rig& rig, const MeshAnimation& animation, size_t first_clip) {
+Result<std::vector<ErrorMetrics>> clip_errors(const Rig& rig, const MeshAnimation& animation, size_t first_clip, int threads) {
   if (rig.vertex_count() != animation.vertex_count())
     return Error{"the rig has " + std::to_string(rig.vertex_count()) + " vertices, the animation " +
                  std::to_string(animation.vertex_count())};
@@ -89,17 +95,10 @@ Result<std::vector<ErrorMetrics>> clip_errors(const Rig& rig, const MeshAnimatio
   if (rig.frame_count() - offset != animation.frame_count())
     return Error{"the rig's clips from " + std::to_string(first_clip) + " have " + std::to_string(rig.frame_count() - offset) +
                  " frames, the animation " + std::to_string(animation.frame_count())};
-  const double d = bounding_box_diagonal(rig.rest_positions);
-  std::vector<float> recon(rig.rest_positions.size());
   std::vector<ErrorMetrics> out;
-  for (size_t c = first_clip; c < clips.size(); ++c) {
-    ErrorAccumulator acc(rig.vertex_count(), d);
-    for (size_t k = clips[c].first_frame; k < clips[c].first_frame + clips[c].frame_count; ++k) {
-      reconstruct_frame(rig, k, recon);
-      acc.add_frame(animation.frame(k - offset), recon);
-    }
-    out.push_back(acc.result());
-  }
+  for (size_t c = first_clip; c < clips.size(); ++c)
+    out.push_back(*measure_frames(rig, animation, clips[c].first_frame, clips[c].first_frame + clips[c].frame_count, offset, -1,
+                                  threads));
   return out;
 }
 

@@ -34,6 +34,9 @@ Result<std::optional<ErrorMetrics>> rig_error_within(const Rig& rig, const MeshA
 // each over that clip's frames only. `first_clip` (optional) takes the animation's frame 0 as
 // the rig's frame at that clip's start: for measuring the clips an animation holds against the
 // last ones of a rig (add-clip), the animation then covering clips first_clip and on.
-Result<std::vector<ErrorMetrics>> clip_errors(const Rig& rig, const MeshAnimation& animation, size_t first_clip = 0);
+// The frames are reconstructed on `threads` threads (0: every core), the figures the same at any
+// count.
+Result<std::vector<ErrorMetrics>> clip_errors(const Rig& rig, const MeshAnimation& animation, size_t first_clip = 0,
+                                              int threads = 1);
 
 }  // namespace ossify
