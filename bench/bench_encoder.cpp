@@ -14,6 +14,7 @@
 #include "ossify/encoder/face_clustering.h"
 #include "ossify/encoder/rigid_record.h"
 #include "ossify/formats/load_animation.h"
+#include "ossify/formats/rig_file.h"
 
 using namespace ossify;
 
@@ -231,6 +232,41 @@ void BM_EncodeHorse85kFaces30NoReseed(benchmark::State& state) {
   if (a) encode_case(state, centroid_split(subdivided(*a), 8800), 0);
 }
 BENCHMARK(BM_EncodeHorse85kFaces30NoReseed)->Unit(benchmark::kMillisecond)->Iterations(1)->UseRealTime();
+
+// The writer's search for the smallest file within 2% of the float rig's erms (what `encode -o`
+// runs after the encoder) on a dataset's rig, encoded once per process, with the stored rigs
+// measured on 1 and 2 threads; the file is the same at either count. Most of the search is
+// measuring, so rows with many frames gain most (pdance: 201).
+void file_search(benchmark::State& state, const char* folder, int bones) {
+  const MeshAnimation* a = dataset(state, folder);
+  if (!a) return;
+  static std::map<std::string, Rig> rigs;
+  const std::string key = std::string(folder) + "/" + std::to_string(bones);
+  if (!rigs.count(key)) {
+    encoder::EncodeOptions options;
+    options.bones = bones;
+    auto r = encoder::encode(*a, options);
+    if (!r) {
+      state.SkipWithError(r.message().c_str());
+      return;
+    }
+    rigs[key] = std::move(r->rig);
+  }
+  size_t bytes = 0;
+  for (auto _ : state) {
+    auto file = encode_rig_file_smallest_within_budget(rigs[key], *a, 0.02, false, int(state.range(0)));
+    if (!file) {
+      state.SkipWithError(file.message().c_str());
+      return;
+    }
+    bytes = file->bytes.size();
+  }
+  state.counters["file_bytes"] = double(bytes);
+}
+void BM_FileSearchHorseGallop30(benchmark::State& s) { file_search(s, "horse-gallop", 30); }
+void BM_FileSearchPdance24(benchmark::State& s) { file_search(s, "pdance", 24); }
+BENCHMARK(BM_FileSearchHorseGallop30)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->Iterations(3)->UseRealTime();
+BENCHMARK(BM_FileSearchPdance24)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->Iterations(3)->UseRealTime();
 
 void BM_ClusterHorseGallop29(benchmark::State& s) { cluster_dataset(s, "horse-gallop", 29); }
 void BM_ClusterCat24(benchmark::State& s) { cluster_dataset(s, "cat-poses", 24); }
