@@ -584,18 +584,24 @@ TEST(RigFile, ManyBonesUseSixteenBitIndices) {
 namespace ossify {
 namespace {
 
-TEST(RigFile, ErrorBudgetTightensQuantizationUntilItHolds) {
-  const Rig rig = test::chain_rig(40, 5, 8);
-  // The animation the rig approximates: its own frames plus a small, fixed wobble.
-  MeshAnimation a;
-  a.rest = rig.rest_positions;
-  a.triangles = rig.triangles;
+// The animation `rig` approximates: its own frames plus a small, fixed wobble of `amplitude`
+// (vertex coordinate n of frame k moves by amplitude · sin(a·n + b·k)).
+MeshAnimation wobbled(const Rig& rig, float amplitude, unsigned a, unsigned b) {
+  MeshAnimation out;
+  out.rest = rig.rest_positions;
+  out.triangles = rig.triangles;
   std::vector<float> frame(rig.rest_positions.size());
   for (size_t k = 0; k < rig.frame_count(); ++k) {
     reconstruct_frame(rig, k, frame);
-    for (size_t n = 0; n < frame.size(); ++n) frame[n] += 2e-4f * std::sin(float(n * 7 + k));
-    a.frames.insert(a.frames.end(), frame.begin(), frame.end());
+    for (size_t n = 0; n < frame.size(); ++n) frame[n] += amplitude * std::sin(float(a * n + b * k));
+    out.frames.insert(out.frames.end(), frame.begin(), frame.end());
   }
+  return out;
+}
+
+TEST(RigFile, ErrorBudgetTightensQuantizationUntilItHolds) {
+  const Rig rig = test::chain_rig(40, 5, 8);
+  const MeshAnimation a = wobbled(rig, 2e-4f, 7, 1);
   RigQuantization coarse;
   coarse.position_tolerance = coarse.translation_tolerance = 2e-3;
   coarse.rotation_bits = 8;
@@ -644,15 +650,7 @@ TEST(RigFile, ErrorBudgetTightensQuantizationUntilItHolds) {
 // measurements would.
 TEST(RigError, WithinALimitIsTheFullMeasureOrNothing) {
   const Rig rig = test::chain_rig(40, 5, 8);
-  MeshAnimation a;
-  a.rest = rig.rest_positions;
-  a.triangles = rig.triangles;
-  std::vector<float> frame(rig.rest_positions.size());
-  for (size_t k = 0; k < rig.frame_count(); ++k) {
-    reconstruct_frame(rig, k, frame);
-    for (size_t n = 0; n < frame.size(); ++n) frame[n] += 1e-3f * std::sin(float(n * 3 + 5 * k));
-    a.frames.insert(a.frames.end(), frame.begin(), frame.end());
-  }
+  const MeshAnimation a = wobbled(rig, 1e-3f, 3, 5);
   auto full = rig_error(rig, a);
   ASSERT_TRUE(full) << full.message();
   ASSERT_GT(full->erms, 0.0);
