@@ -1,6 +1,6 @@
 // Encoder hot loops. Run: build/release/bench/bench_encoder [--benchmark_filter=...]
-// Dataset benchmarks read OSSIFY_EXTRACTED (a folder holding the extracted horse-gallop, cat-poses
-// and lion-poses, e.g. build/release/data after the test fixture ran) and are skipped without it.
+// Dataset benchmarks read OSSIFY_EXTRACTED (a folder holding the extracted horse-gallop, cat-poses,
+// lion-poses and pdance, e.g. build/data from scripts/extract_data.sh) and are skipped without it.
 #include <benchmark/benchmark.h>
 
 #include <cstdlib>
