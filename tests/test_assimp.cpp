@@ -112,6 +112,18 @@ TEST(AssimpBake, AStaticFileAndEveryTruncationAreRefusedWithTheirName) {
   EXPECT_TRUE(whole) << whole.message();
 }
 
+// A 14 KB Collada file from a fuzzing run (tests/data/fuzzed_slow_collada.dae) that keeps assimp
+// busy for 22 s: the child that reads it first gets 4 s plus 1 s per MiB, and the file is
+// refused, named, instead of holding the caller.
+TEST(AssimpBake, AFileAssimpCannotFinishIsRefusedWithItsName) {
+  const std::string path = std::string(OSSIFY_SOURCE_DIR) + "/tests/data/fuzzed_slow_collada.dae";
+  auto r = load_mesh_animation(path);
+  ASSERT_FALSE(r);
+  EXPECT_NE(r.message().find("fuzzed_slow_collada.dae: invalid dae file: assimp did not finish reading it within 4 s"),
+            std::string::npos)
+      << r.message();
+}
+
 // The bundled CesiumMan written as Collada by assimp's own exporter: every triangle corner at
 // every frame where the glTF bake puts it. (assimp 5.2's Collada writer stores its millisecond
 // ticks as seconds; the clip's length says by how much, and the bake rate follows.)

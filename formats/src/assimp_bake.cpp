@@ -13,12 +13,14 @@
 #include <cerrno>
 #include <csignal>
 #include <charconv>
+#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <limits>
 #include <map>
 #include <memory>
+#include <thread>
 
 #include "gltf_math.h"
 #include "ossify/formats/atomic_file.h"
@@ -417,9 +419,28 @@ Status survives_assimp(const std::string& path, std::span<const uint8_t> bytes, 
                                          : importer.ReadFileFromMemory(bytes.data(), bytes.size(), kImportFlags, extension.c_str());
     ::_exit(scene ? 0 : 3);
   }
+  // A malformed file can also keep assimp busy far longer than any real one of its size (a fuzzed
+  // 14 KB Collada file: 22 s): the child gets 4 s plus 1 s per MiB of the file, then the file is
+  // refused.
+  std::error_code ec;
+  const uintmax_t file_bytes = bytes.empty() ? std::filesystem::file_size(path, ec) : bytes.size();
+  const double allowed_s = 4.0 + double(ec ? 0 : file_bytes) / double(1u << 20);
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::duration<double>(allowed_s);
   int status = 0;
-  while (::waitpid(pid, &status, 0) < 0)
-    if (errno != EINTR) return {};
+  for (;;) {
+    const pid_t done = ::waitpid(pid, &status, WNOHANG);
+    if (done == pid) break;
+    if (done < 0 && errno != EINTR) return {};
+    if (std::chrono::steady_clock::now() > deadline) {
+      ::kill(pid, SIGKILL);
+      while (::waitpid(pid, &status, 0) < 0 && errno == EINTR) {
+      }
+      char limit[32];
+      std::snprintf(limit, sizeof limit, "%.0f", allowed_s);
+      return Error{path + ": invalid " + extension + " file: assimp did not finish reading it within " + limit + " s"};
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(2));
+  }
   if (WIFEXITED(status) && (WEXITSTATUS(status) == 0 || WEXITSTATUS(status) == 3)) return {};
   return Error{path + ": invalid " + extension + " file: assimp failed on it (" +
                (WIFSIGNALED(status) ? "signal " + std::to_string(WTERMSIG(status)) : "exit " + std::to_string(WEXITSTATUS(status))) +
