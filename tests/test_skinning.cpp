@@ -391,6 +391,62 @@ TEST(Skinning, ReseedingMovesARedundantBoneToTheWorstFittedPart) {
   }
 }
 
+// The same start, one round: the retired redundant bone (one of the two on segment 0) restarts on
+// a half of the worst-fitted bone's region, and the clustering's split of bone 2's triangles cuts
+// them where segments 1 and 2 meet. So after the one round the restarted bone holds one whole
+// segment, and the rig fits closer than when the bone starts on the patch around the worst vertex
+// (split_worst_bone = false), a few rings of one segment.
+TEST(Skinning, ReseedingSplitsTheWorstFittedBoneWhereItsPartsMeet) {
+  std::vector<int> part;
+  MeshAnimation a = test::jointed_tube(4, 12, &part);
+  const size_t T = a.triangle_count(), J = 4;
+  std::vector<uint32_t> start = misplaced_tube_labels(a, part);
+  RefineOptions ro;
+  std::vector<RigidTransform> start_tr = fit_cluster_transforms(a, start, J);
+  SkinWeights start_skin = solve_skin_weights(a, start, J, start_tr, ro.skinning);
+  ASSERT_TRUE(refine_rig(a, start, J, start_tr, start_skin, ro));
+  std::vector<uint32_t> true_labels(T);
+  for (size_t f = 0; f < T; ++f) true_labels[f] = uint32_t(part[f] < 0 ? 1 : part[f]);
+  std::vector<RigidTransform> true_tr = fit_cluster_transforms(a, true_labels, J);
+  SkinWeights true_skin = solve_skin_weights(a, true_labels, J, true_tr, ro.skinning);
+  ASSERT_TRUE(refine_rig(a, true_labels, J, true_tr, true_skin, ro));
+  const double from_truth = skinning_squared_error(a, true_skin, true_tr, J);
+  const double before = skinning_squared_error(a, start_skin, start_tr, J);
+  double after[2] = {0, 0};
+  for (bool split : {true, false}) {
+    std::vector<uint32_t> labels = start;
+    std::vector<RigidTransform> tr = start_tr;
+    SkinWeights skin = start_skin;
+    ReseedOptions rs;
+    rs.refine = ro;
+    rs.max_rounds = 1;
+    rs.split_worst_bone = split;
+    auto rep = reseed_bones(a, labels, J, tr, skin, rs);
+    ASSERT_TRUE(rep) << rep.message();
+    after[split ? 0 : 1] = skinning_squared_error(a, skin, tr, J);
+    if (!split) continue;
+    ASSERT_EQ(rep->rounds_kept, 1);
+    ASSERT_EQ(rep->restarted.size(), 1u);
+    const uint32_t j = rep->restarted[0];
+    EXPECT_TRUE(j == 0 || j == 1) << "a bone of segment 0 is the redundant one";
+    // The restarted bone's triangles: most of segment 1 or of segment 2, and nothing of the others.
+    size_t on[4] = {0, 0, 0, 0}, of[4] = {0, 0, 0, 0};
+    for (size_t f = 0; f < T; ++f) {
+      if (part[f] < 0) continue;
+      ++of[part[f]];
+      if (labels[f] == j) ++on[part[f]];
+    }
+    const int segment = on[1] > on[2] ? 1 : 2;
+    EXPECT_GE(double(on[segment]), 0.9 * double(of[segment]));
+    for (int p = 0; p < 4; ++p)
+      if (p != segment) EXPECT_LE(double(on[p]), 0.1 * double(of[p])) << "segment " << p;
+  }
+  std::printf("one round on the tube: squared error %.4g -> %.4g with the split, %.4g with the patch (%.4g from the true segments)\n",
+              before, after[0], after[1], from_truth);
+  EXPECT_LT(after[0], 0.05 * before);
+  EXPECT_LT(after[0], after[1]);
+}
+
 // ReseedOptions::finish = false leaves the full refinement to the caller (the encoder runs one
 // after its last stage that restarts bones): the rounds then end where the kept trial did, and
 // that one refinement gives the rig the rounds would have finished themselves, bit for bit.

@@ -3,8 +3,10 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <optional>
 #include <string_view>
 
+#include "ossify/encoder/face_clustering.h"
 #include "transform_math.h"
 
 namespace ossify::encoder {
@@ -172,6 +174,52 @@ std::vector<RigidTransform> patch_motion(const MeshAnimation& a, const std::vect
   return out;
 }
 
+// The triangles labelled `bone` (at least two) split in two by the clustering's own merges
+// (cluster_faces on them alone, down to two clusters): each half's triangles and its rigid motion
+// (F). Nothing when the bone has fewer than two triangles.
+struct BoneSplit {
+  std::vector<uint32_t> half[2];
+  std::vector<RigidTransform> motion[2];
+};
+std::optional<BoneSplit> split_bone(const MeshAnimation& a, const std::vector<uint32_t>& labels, uint32_t bone, int threads) {
+  const size_t V = a.vertex_count(), F = a.frame_count(), T = a.triangle_count();
+  std::vector<uint32_t> tris;
+  for (size_t f = 0; f < T; ++f)
+    if (labels[f] == bone) tris.push_back(uint32_t(f));
+  if (tris.size() < 2) return std::nullopt;
+  // The bone's triangles over their own vertices.
+  std::vector<uint32_t> local(V, ~0u), used;
+  MeshAnimation sub;
+  sub.name = a.name;
+  sub.triangles.reserve(3 * tris.size());
+  for (uint32_t f : tris)
+    for (int m = 0; m < 3; ++m) {
+      const uint32_t i = a.triangles[3 * f + size_t(m)];
+      if (local[i] == ~0u) local[i] = uint32_t(used.size()), used.push_back(i);
+      sub.triangles.push_back(local[i]);
+    }
+  const size_t n = used.size();
+  sub.rest.resize(3 * n);
+  sub.frames.resize(3 * n * F);
+  for (size_t x = 0; x < n; ++x)
+    for (int c = 0; c < 3; ++c) {
+      sub.rest[3 * x + size_t(c)] = a.rest[3 * used[x] + size_t(c)];
+      for (size_t k = 0; k < F; ++k) sub.frames[(k * n + x) * 3 + size_t(c)] = a.frame(k)[3 * used[x] + size_t(c)];
+    }
+  ClusteringOptions co;
+  co.target_clusters = 2;
+  co.threads = threads;
+  auto split = cluster_faces(sub, co);
+  if (!split || split->errors.size() != 2) return std::nullopt;
+  BoneSplit out;
+  for (size_t x = 0; x < tris.size(); ++x) out.half[split->labels[x]].push_back(tris[x]);
+  for (int h = 0; h < 2; ++h) {
+    out.motion[h].resize(F);
+    for (size_t k = 0; k < F; ++k) out.motion[h][k] = split->transforms[2 * k + size_t(h)];
+  }
+  return out;
+}
+
 }  // namespace
 
 std::vector<uint32_t> idle_bones(const SkinWeights& skin, size_t J) {
@@ -191,7 +239,8 @@ Result<ReseedReport> reseed_bones(const MeshAnimation& a, std::vector<uint32_t>&
                                   const ProgressFn& progress) {
   ReseedReport report;
   const size_t V = a.vertex_count(), F = a.frame_count(), T = a.triangle_count();
-  std::vector<char> tried(V, 0);  // vertices of the patches of rounds that did not help
+  std::vector<char> tried(V, 0);       // vertices of the patches of rounds that did not help
+  std::vector<char> tried_split(J, 0);  // bones whose split did not help since the last kept round
   double current = skinning_squared_error(a, skin, tr, J, o.refine.skinning.threads);
   report.squared_error.push_back(current);
   if (J < 2 || V == 0) return report;
@@ -205,29 +254,59 @@ Result<ReseedReport> reseed_bones(const MeshAnimation& a, std::vector<uint32_t>&
     else if (o.idle_only || !redundant_pair(a, skin, tr, J, retired, kept))
       break;
     ++report.rounds_tried;
-    std::vector<double> residual = vertex_residuals(a, skin, tr, J);
-    for (size_t i = 0; i < V; ++i)
-      if (tried[i]) residual[i] = -1;
-    const uint32_t worst = uint32_t(std::max_element(residual.begin(), residual.end()) - residual.begin());
-    if (residual[worst] < 0) break;
-    const std::vector<uint32_t> patch = patch_around(a, worst, std::max<size_t>(4, V / (2 * J)));
-    std::vector<char> in_patch(V, 0);
-    for (uint32_t i : patch) in_patch[i] = 1;
-
+    const std::vector<double> residual = vertex_residuals(a, skin, tr, J);
     std::vector<uint32_t> next_labels = labels;
     for (size_t f = 0; f < T; ++f)
       if (next_labels[f] == retired) next_labels[f] = idle < J ? heaviest_bone_of_triangle(a, skin, f, retired) : kept;
-    size_t taken = 0;
-    for (size_t f = 0; f < T; ++f)
-      if (in_patch[a.triangles[3 * f]] && in_patch[a.triangles[3 * f + 1]] && in_patch[a.triangles[3 * f + 2]])
-        next_labels[f] = retired, ++taken;
-    if (taken == 0)
-      for (size_t f = 0; f < T; ++f)
-        for (int m = 0; m < 3; ++m)
-          if (a.triangles[3 * f + size_t(m)] == worst) next_labels[f] = retired;
     std::vector<RigidTransform> next_tr = tr;
-    const std::vector<RigidTransform> motion = patch_motion(a, patch);
-    for (size_t k = 0; k < F; ++k) next_tr[k * J + retired] = motion[k];
+
+    // A redundant bone goes to the worse-fitted half of the worst-fitted bone that splits.
+    uint32_t split_of = uint32_t(J);
+    if (idle == J && o.split_worst_bone) {
+      std::vector<double> bone_residual(J, 0.0);  // Σ_i w_ij r_i
+      for (size_t x = 0; x < skin.weights.size(); ++x)
+        if (skin.weights[x] > 0) bone_residual[skin.bones[x]] += skin.weights[x] * residual[x / 4];
+      std::vector<uint32_t> order;
+      for (uint32_t j = 0; j < J; ++j)
+        if (j != retired && !tried_split[j]) order.push_back(j);
+      std::stable_sort(order.begin(), order.end(), [&](uint32_t x, uint32_t y) { return bone_residual[x] > bone_residual[y]; });
+      for (uint32_t j : order) {
+        std::optional<BoneSplit> split = split_bone(a, next_labels, j, o.refine.skinning.threads);
+        if (!split) {
+          tried_split[j] = 1;
+          continue;
+        }
+        double fit[2] = {0, 0};  // each half under the bone's own motion
+        for (int h = 0; h < 2; ++h)
+          for (uint32_t f : split->half[h]) fit[h] += triangle_error(a, f, tr, J, j);
+        const int moved = fit[1] > fit[0] ? 1 : 0;
+        for (uint32_t f : split->half[moved]) next_labels[f] = retired;
+        for (size_t k = 0; k < F; ++k) next_tr[k * J + retired] = split->motion[moved][k];
+        split_of = j;
+        break;
+      }
+    }
+    std::vector<uint32_t> patch;
+    if (split_of == J) {
+      std::vector<double> open = residual;
+      for (size_t i = 0; i < V; ++i)
+        if (tried[i]) open[i] = -1;
+      const uint32_t worst = uint32_t(std::max_element(open.begin(), open.end()) - open.begin());
+      if (open[worst] < 0) break;
+      patch = patch_around(a, worst, std::max<size_t>(4, V / (2 * J)));
+      std::vector<char> in_patch(V, 0);
+      for (uint32_t i : patch) in_patch[i] = 1;
+      size_t taken = 0;
+      for (size_t f = 0; f < T; ++f)
+        if (in_patch[a.triangles[3 * f]] && in_patch[a.triangles[3 * f + 1]] && in_patch[a.triangles[3 * f + 2]])
+          next_labels[f] = retired, ++taken;
+      if (taken == 0)
+        for (size_t f = 0; f < T; ++f)
+          for (int m = 0; m < 3; ++m)
+            if (a.triangles[3 * f + size_t(m)] == worst) next_labels[f] = retired;
+      const std::vector<RigidTransform> motion = patch_motion(a, patch);
+      for (size_t k = 0; k < F; ++k) next_tr[k * J + retired] = motion[k];
+    }
     SkinWeights next_skin = solve_skin_weights(a, next_labels, J, next_tr, o.refine.skinning);
     // The round's refinement reports as part of this stage, so that a cancel stops it too.
     const ProgressFn within = [&](std::string_view, double f) {
@@ -240,9 +319,11 @@ Result<ReseedReport> reseed_bones(const MeshAnimation& a, std::vector<uint32_t>&
     if (!rep) return rep.error();
     const double next = rep->squared_error.back();
     if (!(next < current * (1.0 - o.min_relative_gain))) {
+      if (split_of < J) tried_split[split_of] = 1;
       for (uint32_t i : patch) tried[i] = 1;
       continue;
     }
+    std::fill(tried_split.begin(), tried_split.end(), 0);
     labels = std::move(next_labels), tr = std::move(next_tr), skin = std::move(next_skin);
     current = next;
     report.squared_error.push_back(current);

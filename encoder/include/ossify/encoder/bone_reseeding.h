@@ -32,6 +32,9 @@ struct ReseedOptions {
   bool free_phase_trials = true;
   // Restart only idle bones (idle_bones): the rounds end when none is left (or after max_rounds).
   bool idle_only = false;
+  // A retired redundant bone restarts on half of the worst-fitted bone's region (step 2 below),
+  // not on a patch around the worst vertex. false: always the patch.
+  bool split_worst_bone = true;
   // > 0: no round starts once Σ_k Σ_i ‖v − v′‖² is at or below this (the rig fits within its
   // tolerance; a round could only lower the error).
   double stop_at_error = 0;
@@ -63,9 +66,17 @@ struct ReseedReport {
 //      whose motions differ least on the vertices either carries
 //      (Σ_k Σ_i (w_ix + w_iy) ‖(T_xk − T_yk) ṽ_i‖²), and retires the lighter of the two (by
 //      Σ_i w_ij), its triangles going to the other;
-//   2. restarts it on the patch around the vertex with the largest residual (outside the patches
-//      of earlier rounds that did not help): the V / 2J vertices nearest it breadth-first, fitted
-//      rigidly in every frame (Horn), their triangles labelled with the restarted bone;
+//   2. restarts it:
+//      - a redundant bone (with split_worst_bone): the bones are taken by their weighted residual
+//        (Σ_i w_ij Σ_k ‖v − v′‖²), largest first, skipping those whose split did not help since
+//        the last kept round; the first whose triangles the clustering's merges split in two
+//        gives the restarted bone the half its own motion fits worse, with that half's rigid
+//        motion. The bone's region then holds two rigid parts, and the restarted bone starts on a
+//        whole one of them;
+//      - an idle bone, or when no bone splits: on the patch around the vertex with the largest
+//        residual (outside the patches of earlier rounds that did not help), the V / 2J vertices
+//        nearest it breadth-first, fitted rigidly in every frame (Horn), their triangles labelled
+//        with the restarted bone;
 //   3. solves the weights and refines (refine_rig with `options.refine`, at most
 //      `trial_iterations` per phase, with a free phase when free_phase_trials).
 // A round that does not help is dropped and the next one tries the next patch; no round starts
