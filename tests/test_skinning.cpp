@@ -438,8 +438,10 @@ TEST(Skinning, ReseedingSplitsTheWorstFittedBoneWhereItsPartsMeet) {
     }
     const int segment = on[1] > on[2] ? 1 : 2;
     EXPECT_GE(double(on[segment]), 0.9 * double(of[segment]));
-    for (int p = 0; p < 4; ++p)
-      if (p != segment) EXPECT_LE(double(on[p]), 0.1 * double(of[p])) << "segment " << p;
+    for (int p = 0; p < 4; ++p) {
+      if (p == segment) continue;
+      EXPECT_LE(double(on[p]), 0.1 * double(of[p])) << "segment " << p;
+    }
   }
   std::printf("one round on the tube: squared error %.4g -> %.4g with the split, %.4g with the patch (%.4g from the true segments)\n",
               before, after[0], after[1], from_truth);
@@ -1355,22 +1357,23 @@ TEST(SkinningData, TheAcceleratedThoroughScheduleBeatsDemBonesWhereTheDefaultsDo
 }
 
 // The refinement ahead of the re-seeding stops early (reseed_after_gain). When no round is kept,
-// it must still end where the refinement alone ends: horse-collapse at 10 bones rejects its round
-// (measured on 2026-12-18: the restart refines to 125.9 against 112.0 for the rig it would
-// replace). Before this was handled, horse-gallop at 10 bones, which rejected its round then,
-// stayed at the early stop, erms 4.595 against 4.444.
+// it must still end where the refinement alone ends: horse-gallop at 9 bones rejects both rounds
+// it tries (measured on 2026-12-25; horse-collapse at 10, this test's case until the second try,
+// keeps its second). Before this was handled, horse-gallop at 10 bones, which rejected its round
+// then, stayed at the early stop, erms 4.595 against 4.444.
 TEST(SkinningData, RejectedReseedingEndsWhereTheRefinementAloneDoes) {
-  OSSIFY_REQUIRE_DATA(dir, "horse-collapse", true);
+  OSSIFY_REQUIRE_DATA(dir, "horse-gallop", true);
   auto a = load_mesh_animation(dir);
   ASSERT_TRUE(a) << a.message();
   EncodeOptions o;
-  o.bones = 10;
+  o.bones = 9;  // both rounds tried are rejected (measured)
   o.reseed_rounds = 0;
   auto plain = encode(*a, o);
   o.reseed_rounds = 1;
   auto reseeded = encode(*a, o);
   ASSERT_TRUE(plain && reseeded);
   ASSERT_TRUE(reseeded->reseed);
+  EXPECT_EQ(reseeded->reseed->rounds_tried, 2);
   EXPECT_EQ(reseeded->reseed->rounds_kept, 0);
   EXPECT_EQ(reseeded->refine.iterations, plain->refine.iterations);
   EXPECT_EQ(reseeded->rig.skin_weights, plain->rig.skin_weights);

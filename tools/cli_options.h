@@ -68,7 +68,7 @@ inline const std::vector<CommandSpec>& command_specs() {
            {"--threads", "N", "worker threads (default: every core); the rig does not depend on it"},
            {"--no-locality", nullptr, "let a vertex take weight from bones its mesh region does not reach"},
            {"--thorough", nullptr, "refine first without the locality rule, then with it: closer fits, about twice the time"},
-           {"--reseed", "N", "rounds of bone re-seeding after the refinement (default 1; 0 turns it off)"},
+           {"--reseed", "N", "rounds of bone re-seeding kept after the refinement, one rejected round more tried (default 1; 0 turns it off)"},
            {"--support-steps", "N", "cheap steps on each vertex's own bones between two full weight steps (default 0)"},
            {"--polish", "N", "polish steps after the skeleton (default 20; 0 turns the polish off)"},
            {"--polish-keep-bones", nullptr, "the polish never gives a vertex another bone"},

@@ -244,7 +244,7 @@ Result<ReseedReport> reseed_bones(const MeshAnimation& a, std::vector<uint32_t>&
   double current = skinning_squared_error(a, skin, tr, J, o.refine.skinning.threads);
   report.squared_error.push_back(current);
   if (J < 2 || V == 0) return report;
-  for (int round = 0; round < o.max_rounds; ++round) {
+  for (int round = 0; round < o.max_rounds && (o.max_kept_rounds <= 0 || report.rounds_kept < o.max_kept_rounds); ++round) {
     if (o.stop_at_error > 0 && current <= o.stop_at_error) break;
     if (progress && !progress("reseed", double(round) / double(o.max_rounds))) return Error{a.name + ": bone re-seeding cancelled"};
     uint32_t retired = 0, kept = 0;

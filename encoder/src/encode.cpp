@@ -82,6 +82,9 @@ Result<ReseedReport> reseed_fit(const MeshAnimation& a, size_t J, const EncodeOp
   const auto t = std::chrono::steady_clock::now();
   ReseedOptions rs;
   rs.max_rounds = rounds;
+  // The re-seeding keeps `rounds` rounds and may reject one on the way: a round that does not help
+  // says only that its bone's restart did not, and the next bone's may.
+  if (!idle_only) rs.max_rounds = rounds + 1, rs.max_kept_rounds = rounds;
   rs.idle_only = idle_only;
   rs.refine = refine_options(o);
   rs.stop_at_error = enough_sq;

@@ -19,6 +19,7 @@ namespace ossify::encoder {
 
 struct ReseedOptions {
   int max_rounds = 4;            // rounds tried, kept or not
+  int max_kept_rounds = 0;       // > 0: the rounds also end once this many are kept
   double min_relative_gain = 1e-3;  // a round must lower the squared error by at least this fraction
   RefineOptions refine;          // the refinement after the rounds, when one was kept
   // Each round's own refinement runs at most this many iterations per phase (0: refine's own

@@ -43,9 +43,10 @@ struct EncodeOptions {
   bool thorough_refine = false;  // RefineOptions::thorough
   bool extrapolate = false;         // RefineOptions::extrapolate
   bool merge_failed_steps = false;  // RefineOptions::merge_failed_steps
-  // After refining, this many rounds of reseed_bones (each a restart of the most redundant bone on
-  // the worst-fitted patch, then a short refinement that first settles without locality, kept only
-  // when it fits better; then a full refinement). A rig with idle bones gets its idle restarts
+  // After refining, this many kept rounds of reseed_bones (each a restart of the most redundant
+  // bone on half of the worst-fitted bone's region, then a short refinement that first settles
+  // without locality, kept only when it fits better; one round more is tried where one is
+  // rejected; then a full refinement). A rig with idle bones gets its idle restarts
   // (restart_idle_bones) first, from the finished refinement, and the rounds start from that. With
   // the bone-count search, every candidate count is re-seeded and judged by its re-seeded error.
   // None runs with refine_iterations = 0, or once the rig is within its tolerance (the search's,
