@@ -1335,8 +1335,9 @@ void expect_at_or_below_dem_bones(std::initializer_list<DemBonesRow> rows, const
 
 // Two re-seeding rounds on all eleven Dem Bones rows (issue 4's anchors: Dem Bones 1 thread,
 // regularisers off): every one at or below Dem Bones' error. Measured on 2026-12-18: 0.56-0.99 of
-// it, geometric mean 0.830, in 0.34-2.1 s per row against Dem Bones' 9.3-18.9 s; the default
-// (one round) leaves horse-gallop 10 bones at 1.021 and horse-collapse 10 at 1.040.
+// it, geometric mean 0.830, in 0.34-2.1 s per row against Dem Bones' 9.3-18.9 s. The default (one
+// round kept) left horse-gallop 10 bones at 1.021 and horse-collapse 10 at 1.040 until rounds
+// split the worst-fitted bone (2026-12-25: 0.975 and 0.973).
 TEST(SkinningData, TwoReseedingRoundsBeatDemBonesOnEveryRow) {
   expect_at_or_below_dem_bones({{"horse-gallop", 10, 4.15}, {"horse-gallop", 20, 1.89}, {"horse-gallop", 30, 1.35},
                                 {"horse-collapse", 10, 3.57}, {"horse-collapse", 20, 2.25}, {"cat-poses", 10, 4.63},
@@ -1345,9 +1346,9 @@ TEST(SkinningData, TwoReseedingRoundsBeatDemBonesOnEveryRow) {
                                "--reseed 2", [](EncodeOptions& o) { o.reseed_rounds = 2; });
 }
 
-// The four rows where the defaults end above Dem Bones (docs/results.md: horse-gallop and
-// horse-collapse at 10 bones, pcow at 24, pdance at 10), with the schedule that `--effort best`
-// adds: thorough, extrapolated and merged weight steps, one re-seeding round. Measured on
+// The four rows where the defaults ended above Dem Bones until 2026-12-25 (horse-gallop and
+// horse-collapse at 10 bones, pcow at 24, pdance at 10; the last two still are), with the schedule
+// that `--effort best` adds: thorough, extrapolated and merged weight steps, one re-seeding round. Measured on
 // 2026-12-25: 0.984, 0.929, 0.948 and 0.999 of Dem Bones' erms (all sixteen rows: 0.787-0.999,
 // geometric mean 0.851), in 1.8-2.4 s per row.
 TEST(SkinningData, TheAcceleratedThoroughScheduleBeatsDemBonesWhereTheDefaultsDoNot) {

@@ -1,7 +1,7 @@
 // Beyond the paper, after Le & Deng's SSDR bone re-initialisation: the greedy clustering can spend
 // two bones on one rigid part and none on another. Each round retires the bone whose motion its
-// neighbour reproduces best, restarts it as the rigid motion of the worst-fitted patch of the
-// mesh, and refines again; the round is kept only when the refined rig fits better.
+// neighbour reproduces best, restarts it on the worse-fitted half of the worst-fitted bone's
+// region, and refines again; the round is kept only when the refined rig fits better.
 // Index letters: i vertex, j bone, k frame.
 #pragma once
 
