@@ -13,6 +13,7 @@
 #include "ossify/encoder/skin_weights.h"
 #include "ossify/formats/load_animation.h"
 #include "ossify/formats/rig_pose.h"
+#include "ossify/formats/rig_reconstruction.h"
 #include "synthetic.h"
 #include "test_support.h"
 
@@ -137,9 +138,10 @@ TEST(TransformFit, NewtonStepsRecoverRigidMotionTheSkinCarries) {
 }
 
 // Issue 27's add-clip floor asks the skin encoded on the Fox's Survey and Walk to carry Run within
-// twice Run's erms in the rig fitted on all three (0.0196 then: 0.039). The bound says how far any
-// motion of that skin can go: with the defaults, erms 0.079 on Run, so no transform fit, rigid or
-// even affine, can meet the floor with that skin; add-clip's own fit is at 0.33.
+// twice Run's erms in the rig fitted on all three (encoded here too; its float rig). The bound says
+// how far any motion of that skin can go: no transform fit, rigid or even affine, can meet the
+// floor with that skin when the bound is above it. Measured 2026-12-25: bound 0.051, floor 2 x
+// 0.020; add-clip's own fit is at 0.37.
 TEST(AffineBound, TheFoxSurveyAndWalkSkinCannotCarryRunToTheFloor) {
   LoadOptions lo;
   lo.weld = true;
@@ -159,7 +161,16 @@ TEST(AffineBound, TheFoxSurveyAndWalkSkinCannotCarryRunToTheFloor) {
   ASSERT_TRUE(bound && rigid);
   const double b = erms_of(*run, total(*bound), run->frame_count());
   const double f = erms_of(*run, rigid->squared_error.back(), run->frame_count());
-  std::printf("Fox Run with the Survey + Walk skin: affine bound erms %.4f, rigid fit %.4f\n", b, f);
+  auto all = load_clips({fox}, lo, {"all"});
+  ASSERT_TRUE(all) << all.message();
+  auto joint = encode(*all, o);
+  ASSERT_TRUE(joint) << joint.message();
+  auto per_clip = clip_errors(joint->rig, *all);
+  ASSERT_TRUE(per_clip) << per_clip.message();
+  ASSERT_EQ(per_clip->size(), 3u);
+  const double floor = 2 * (*per_clip)[2].erms;
+  std::printf("Fox Run with the Survey + Walk skin: affine bound erms %.4f, rigid fit %.4f; floor %.4f (twice Run's %.4f in the three-clip rig)\n",
+              b, f, floor, (*per_clip)[2].erms);
   EXPECT_LE(b, f);
-  EXPECT_GT(b, 2 * 0.0196);
+  EXPECT_GT(b, floor);
 }
