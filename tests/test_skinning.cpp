@@ -352,10 +352,20 @@ static std::vector<uint32_t> misplaced_tube_labels(const MeshAnimation& a, const
   return labels;
 }
 
+// The squared error of the same refinement started from the tube's true segments.
+static double error_from_true_segments(const MeshAnimation& a, const std::vector<int>& part, size_t J, const RefineOptions& ro) {
+  std::vector<uint32_t> labels(a.triangle_count());
+  for (size_t f = 0; f < labels.size(); ++f) labels[f] = uint32_t(part[f] < 0 ? 1 : part[f]);
+  std::vector<RigidTransform> tr = fit_cluster_transforms(a, labels, J);
+  SkinWeights skin = solve_skin_weights(a, labels, J, tr, ro.skinning);
+  EXPECT_TRUE(refine_rig(a, labels, J, tr, skin, ro));
+  return skinning_squared_error(a, skin, tr, J);
+}
+
 TEST(Skinning, ReseedingMovesARedundantBoneToTheWorstFittedPart) {
   std::vector<int> part;
   MeshAnimation a = test::jointed_tube(4, 12, &part);
-  const size_t T = a.triangle_count(), J = 4;
+  const size_t J = 4;
   std::vector<uint32_t> labels = misplaced_tube_labels(a, part);
   std::vector<RigidTransform> tr = fit_cluster_transforms(a, labels, J);
   RefineOptions ro;
@@ -367,13 +377,7 @@ TEST(Skinning, ReseedingMovesARedundantBoneToTheWorstFittedPart) {
   auto rep = reseed_bones(a, labels, J, tr, skin, rs);
   ASSERT_TRUE(rep) << rep.message();
   const double after = skinning_squared_error(a, skin, tr, J);
-  // The same refinement from the true segments, for scale.
-  std::vector<uint32_t> true_labels(T);
-  for (size_t f = 0; f < T; ++f) true_labels[f] = uint32_t(part[f] < 0 ? 1 : part[f]);
-  std::vector<RigidTransform> true_tr = fit_cluster_transforms(a, true_labels, J);
-  SkinWeights true_skin = solve_skin_weights(a, true_labels, J, true_tr, ro.skinning);
-  ASSERT_TRUE(refine_rig(a, true_labels, J, true_tr, true_skin, ro));
-  const double from_truth = skinning_squared_error(a, true_skin, true_tr, J);
+  const double from_truth = error_from_true_segments(a, part, J, ro);  // for scale
   std::printf("reseeding the tube: squared error %.4g -> %.4g (%.4g from the true segments), %d of %d rounds kept\n", before,
               after, from_truth, rep->rounds_kept, rep->rounds_tried);
   EXPECT_GE(rep->rounds_kept, 1);
@@ -405,12 +409,7 @@ TEST(Skinning, ReseedingSplitsTheWorstFittedBoneWhereItsPartsMeet) {
   std::vector<RigidTransform> start_tr = fit_cluster_transforms(a, start, J);
   SkinWeights start_skin = solve_skin_weights(a, start, J, start_tr, ro.skinning);
   ASSERT_TRUE(refine_rig(a, start, J, start_tr, start_skin, ro));
-  std::vector<uint32_t> true_labels(T);
-  for (size_t f = 0; f < T; ++f) true_labels[f] = uint32_t(part[f] < 0 ? 1 : part[f]);
-  std::vector<RigidTransform> true_tr = fit_cluster_transforms(a, true_labels, J);
-  SkinWeights true_skin = solve_skin_weights(a, true_labels, J, true_tr, ro.skinning);
-  ASSERT_TRUE(refine_rig(a, true_labels, J, true_tr, true_skin, ro));
-  const double from_truth = skinning_squared_error(a, true_skin, true_tr, J);
+  const double from_truth = error_from_true_segments(a, part, J, ro);
   const double before = skinning_squared_error(a, start_skin, start_tr, J);
   double after[2] = {0, 0};
   for (bool split : {true, false}) {
