@@ -81,10 +81,11 @@ Result<ReseedReport> reseed_fit(const MeshAnimation& a, size_t J, const EncodeOp
                                 double enough_sq, double& seconds, const ProgressFn& progress) {
   const auto t = std::chrono::steady_clock::now();
   ReseedOptions rs;
-  rs.max_rounds = rounds;
   // The re-seeding keeps `rounds` rounds and may reject one on the way: a round that does not help
-  // says only that its bone's restart did not, and the next bone's may.
-  if (!idle_only) rs.max_rounds = rounds + 1, rs.max_kept_rounds = rounds;
+  // says only that its bone's restart did not, and the next bone's may. The idle restarts try
+  // `rounds` in all.
+  rs.max_rounds = idle_only ? rounds : rounds + 1;
+  rs.max_kept_rounds = idle_only ? 0 : rounds;
   rs.idle_only = idle_only;
   rs.refine = refine_options(o);
   rs.stop_at_error = enough_sq;
