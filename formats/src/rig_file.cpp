@@ -2010,16 +2010,23 @@ Result<LadderRigFile> encode_rig_file_smallest_within_budget(const Rig& rig, con
   if (!search_both_layouts) {
     if (Status st = smallest_within_budget(rig, animation, *cache, budget, std::nullopt, threads, out); !st) return Error{st.message()};
   } else {
-    // The whole search once per layout; the smaller file within the budget (where neither meets
-    // it, within the budget of the lower erms of the two).
-    LadderRigFile uniform = out;
-    if (Status st = smallest_within_budget(rig, animation, *cache, budget, true, threads, out); !st) return Error{st.message()};
+    // The whole search once per layout, and the one search, whose layout is chosen where its walk
+    // stops and can end smaller than either: the smallest file within the budget (where none
+    // meets it, within the budget of the lowest erms of the three).
+    LadderRigFile per_bone = out, uniform = out;
+    if (Status st = smallest_within_budget(rig, animation, *cache, budget, std::nullopt, threads, out); !st) return Error{st.message()};
+    if (Status st = smallest_within_budget(rig, animation, *cache, budget, true, threads, per_bone); !st) return Error{st.message()};
     if (Status st = smallest_within_budget(rig, animation, *cache, budget, false, threads, uniform); !st) return Error{st.message()};
     const double limit = (1 + budget) * out.float_erms;
-    const bool one_meets = out.stored.erms <= limit || uniform.stored.erms <= limit;
-    const double bound = one_meets ? limit : std::max(limit, (1 + budget) * std::min(out.stored.erms, uniform.stored.erms));
-    if (uniform.stored.erms <= bound && (!(out.stored.erms <= bound) || uniform.bytes.size() < out.bytes.size()))
-      out = std::move(uniform);
+    const double lowest = std::min({out.stored.erms, per_bone.stored.erms, uniform.stored.erms});
+    const double bound = lowest <= limit ? limit : (1 + budget) * lowest;
+    // Compared as the files written (the search compares at a faster zstd level, whose order the
+    // written files need not keep).
+    for (LadderRigFile* f : {&out, &per_bone, &uniform})
+      if (Status st = finish(rig, *cache, *f); !st) return Error{st.message()};
+    for (LadderRigFile* other : {&per_bone, &uniform})
+      if (other->stored.erms <= bound && (!(out.stored.erms <= bound) || other->bytes.size() < out.bytes.size())) out = std::move(*other);
+    return out;
   }
   if (Status st = finish(rig, *cache, out); !st) return Error{st.message()};
   return out;

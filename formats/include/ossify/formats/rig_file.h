@@ -132,9 +132,9 @@ RigQuantization quantization_level(int level);
 // lower erms). From there it tries the level below with each quantity in turn taken from the
 // passing level, then loosens one quantity at a time (weight bits, rotation bits, position and
 // translation tolerances, one step each) while the file shrinks and stays within the budget.
-// `search_both_layouts` runs the whole search once per layout instead and keeps the smaller: the
-// layout that is smaller where the walk stops is not always the smaller after the loosening (up
-// to 4% on the rows of docs/results.md), for about twice the search's time. `level` says where
+// `search_both_layouts` also runs the whole search once per layout and keeps the smallest of the
+// three: the layout that is smaller where the walk stops is not always the smaller after the
+// loosening (up to 4% on the rows of docs/results.md), for about three times the search's time. `level` says where
 // the ladder stopped, `loosenings` how many single-quantity changes were kept after it. The
 // stored rigs are measured on `threads` threads (0: every core); the file is the same at any count.
 struct LadderRigFile : BudgetedRigFile {
