@@ -118,7 +118,7 @@ TEST(Cli, HelpAndHelpAllListEveryOptionTheParserAccepts) {
   }
   // The encoder's research switches are the ones issue 30 names, among others.
   const std::string encode = run_cli("encode --help").out;
-  for (const char* name : {"--support-steps", "--polish-keep-bones", "--keep-idle-bones", "--joint-regularization", "--reseed", "--thorough"})
+  for (const char* name : {"--support-steps", "--polish-keep-bones", "--polish-plain", "--keep-idle-bones", "--joint-regularization", "--reseed", "--thorough"})
     EXPECT_EQ(encode.find(std::string("  ") + name + " "), std::string::npos) << name;
   EXPECT_NE(encode.find("  --effort fast|default|best "), std::string::npos);
 }
@@ -200,6 +200,9 @@ TEST(Cli, EncodeTakesSupportSteps) {
   auto kept = run_cli("encode " + q(dir / "seq") + " --bones 2 --polish-keep-bones -o " + q(dir / "k.oss") + " --json");
   ASSERT_EQ(kept.exit_code, 0) << kept.err;
   EXPECT_NE(run_cli("info " + q(dir / "k.oss")).out.find("polish-keep-bones"), std::string::npos);
+  auto plain = run_cli("encode " + q(dir / "seq") + " --bones 2 --polish-plain -o " + q(dir / "pp.oss") + " --json");
+  ASSERT_EQ(plain.exit_code, 0) << plain.err;
+  EXPECT_NE(run_cli("info " + q(dir / "pp.oss")).out.find("polish-plain"), std::string::npos);
   auto idle = run_cli("encode " + q(dir / "seq") + " --bones 2 --keep-idle-bones -o " + q(dir / "i.oss") + " --json");
   ASSERT_EQ(idle.exit_code, 0) << idle.err;
   EXPECT_NE(run_cli("info " + q(dir / "i.oss")).out.find("keep-idle-bones"), std::string::npos);

@@ -1621,6 +1621,35 @@ TEST(SkinningData, GrowingFromNeighboursKeepsLocality) {
   }
 }
 
+// The polish converges linearly, as the alternation does; carried on by extrapolation it fits
+// closer in the same steps, and its invariants hold (no vertex loses a bone, the locality rule).
+TEST(SkinningData, ExtrapolatedPolishFitsCloserInTheSameSteps) {
+  OSSIFY_LOAD_HORSE_GALLOP(a);
+  const size_t J = 30;
+  auto start = refine_briefly(*a, J);
+  ASSERT_TRUE(start);
+  const int steps = EncodeOptions{}.polish_iterations;
+  std::vector<RigidTransform> tr_plain = start->tr, tr_on = start->tr;
+  SkinWeights plain = start->skin, on = start->skin;
+  auto p = polish_rig(*a, J, tr_plain, plain, steps, 0.0, 2, {}, 4, false);
+  auto e = polish_rig(*a, J, tr_on, on, steps, 0.0, 2, {}, 4, true);
+  ASSERT_TRUE(p && e);
+  std::printf("horse-gallop 30 bones, %d polish steps from %.2f: plain %.3f, extrapolated %.3f (%d steps carried on)\n", steps,
+              p->squared_error.front(), p->squared_error.back(), e->squared_error.back(), e->extrapolated);
+  EXPECT_EQ(p->extrapolated, 0);
+  EXPECT_GT(e->extrapolated, 0);
+  expect_non_increasing(e->squared_error);
+  EXPECT_LT(e->squared_error.back(), p->squared_error.back());
+  EXPECT_EQ(weights_breaking_locality(*a, start->labels, J, on), 0u);
+  for (size_t i = 0; i < a->vertex_count(); ++i)
+    for (int x = 0; x < 4; ++x) {
+      if (!(start->skin.weights[4 * i + size_t(x)] > 0)) continue;
+      bool kept = false;
+      for (int y = 0; y < 4; ++y) kept |= on.weights[4 * i + size_t(y)] > 0 && on.bones[4 * i + size_t(y)] == start->skin.bones[4 * i + size_t(x)];
+      EXPECT_TRUE(kept) << "vertex " << i << " lost bone " << start->skin.bones[4 * i + size_t(x)];
+    }
+}
+
 // A polish step grows twice: a bone may reach a vertex two rings away from every vertex that carried
 // it, which one pass of grow_weights_from_neighbours (a neighbour's bone only) cannot do. The
 // invariants of growth hold for the step as a whole.

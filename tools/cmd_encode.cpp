@@ -43,6 +43,7 @@ int run_encode(int argc, char** argv) {
   eo.support_steps = int(args->integer("--support-steps", eo.support_steps, 0, 100));
   eo.polish_iterations = int(args->integer("--polish", eo.polish_iterations, 0, 10000));
   eo.polish_growth = !args->has("--polish-keep-bones");
+  eo.polish_extrapolate = !args->has("--polish-plain");
   eo.restart_idle_bones = !args->has("--keep-idle-bones");
   eo.finish_once = eo.finish_once || args->has("--finish-once");
   eo.extrapolate = eo.extrapolate || args->has("--extrapolate");

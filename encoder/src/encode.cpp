@@ -432,7 +432,7 @@ Result<EncodeResult> encode(const MeshAnimation& input, const EncodeOptions& o, 
     // After the skeleton, which the polish leaves valid: it keeps every vertex's bones.
     t = std::chrono::steady_clock::now();
     auto polished = polish_rig(a, J, fit.transforms, fit.skin, o.polish_iterations, kPolishMinGain, o.threads, progress,
-                               o.polish_growth ? o.max_influences : 0);
+                               o.polish_growth ? o.max_influences : 0, o.polish_extrapolate);
     if (!polished) return polished.error();
     out.polish = std::move(*polished);
     out.time.polish = seconds_since(t);
@@ -460,6 +460,7 @@ Result<EncodeResult> encode(const MeshAnimation& input, const EncodeOptions& o, 
     if (o.polish_iterations != EncodeOptions{}.polish_iterations)
       std::snprintf(extra + std::strlen(extra), sizeof extra - std::strlen(extra), " polish=%d", o.polish_iterations);
     if (!o.polish_growth) std::snprintf(extra + std::strlen(extra), sizeof extra - std::strlen(extra), " polish-keep-bones");
+    if (!o.polish_extrapolate) std::snprintf(extra + std::strlen(extra), sizeof extra - std::strlen(extra), " polish-plain");
     if (!o.restart_idle_bones)
       std::snprintf(extra + std::strlen(extra), sizeof extra - std::strlen(extra), " keep-idle-bones");
     if (o.finish_once) std::snprintf(extra + std::strlen(extra), sizeof extra - std::strlen(extra), " finish-once");

@@ -506,8 +506,9 @@ const char* refine_stop_name(RefineStop stop) {
 
 Result<PolishReport> polish_rig(const MeshAnimation& a, size_t J, std::vector<RigidTransform>& tr, SkinWeights& skin,
                                 int max_iterations, double min_gain, int threads, const ProgressFn& progress,
-                                int grow_to_influences) {
+                                int grow_to_influences, bool extrapolate) {
   PolishReport report;
+  double factor = 1.0;  // the extrapolation's, as in the refinement's loop
   double current = skinning_squared_error(a, skin, tr, J, threads);
   report.squared_error.push_back(current);
   const bool grow = grow_to_influences > 1;
@@ -524,7 +525,22 @@ Result<PolishReport> polish_rig(const MeshAnimation& a, size_t J, std::vector<Ri
       grown += n;
       if (n == 0) break;
     }
-    const double next = skinning_squared_error(a, skin, tr, J, threads);
+    double next = skinning_squared_error(a, skin, tr, J, threads);
+    if (extrapolate && next <= current) {
+      // The step carried on, the transforms refitted to it: kept only where that fits better. It
+      // keeps every vertex's bones, so the step's invariants hold.
+      SkinWeights on = detail::extrapolate_weights(skin, before, factor, kExtrapolationFloor);
+      std::vector<RigidTransform> on_tr = tr;
+      update_transforms(a, on, J, on_tr, threads);
+      const double e = skinning_squared_error(a, on, on_tr, J, threads);
+      if (e < next) {
+        next = e, skin = std::move(on), tr = std::move(on_tr);
+        factor = std::min(factor * 1.5, kMaxExtrapolation);
+        ++report.extrapolated;
+      } else {
+        factor = std::max(factor * 0.5, 1.0);
+      }
+    }
     if (!(next <= current)) {  // each half is a minimiser: only rounding gets here
       tr = saved, skin = before;
       break;

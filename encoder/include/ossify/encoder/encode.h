@@ -86,6 +86,10 @@ struct EncodeOptions {
   // bone from a mesh neighbour that already shares a vertex with each of its bones. No bone is
   // lost and no new pair of bones comes to share a vertex, so locality and the skeleton hold.
   bool polish_growth = true;
+  // Each polish step carried on by extrapolation, kept where it fits better (polish_rig's
+  // `extrapolate`). The joints and the tree are built before the polish, so it cannot move them,
+  // which is what keeps RefineOptions::extrapolate off by default.
+  bool polish_extrapolate = true;
   // Encode four times and keep the fit with the lowest erms: the default schedule (one
   // re-seeding round), these options with and without thorough_refine, and the default schedule
   // with thorough_refine, extrapolate and merge_failed_steps. Ties go to the earlier.

@@ -114,7 +114,10 @@ Result<RefineReport> refine_rig(const MeshAnimation& animation, std::vector<uint
 // The polish after the skeleton (EncodeOptions::polish_iterations): steps of the transforms, then
 // every vertex's weights refitted on the bones it already has, then, when grow_to_influences > 1,
 // two passes of grow_weights_from_neighbours up to that many influences, until the relative gain
-// falls below `min_relative_improvement` or after `max_iterations`. No vertex loses a bone and no
+// falls below `min_relative_improvement` or after `max_iterations`. With `extrapolate`, each step
+// is then carried on as RefineOptions::extrapolate carries a full weight step (the factor starting
+// at 1), and kept where that fits better: the alternation converges linearly, and the polish,
+// which never changes a vertex's bones, is where that costs the most steps. No vertex loses a bone and no
 // two bones come to share a vertex that shared none, so the skeleton built before it (the tree
 // from the bone graph, the root from the weights) still describes the rig, and the locality rule
 // still holds.
@@ -122,11 +125,12 @@ struct PolishReport {
   std::vector<double> squared_error;  // the input state, then every kept iteration; never increasing
   int iterations = 0;
   size_t grown = 0;  // bones gained by vertices, summed over the growth passes and iterations
+  int extrapolated = 0;  // steps whose extrapolation was kept
 };
 // Errors: cancelled via `progress` (stage "polish").
 Result<PolishReport> polish_rig(const MeshAnimation& animation, size_t bone_count, std::vector<RigidTransform>& transforms,
                                 SkinWeights& skin, int max_iterations, double min_relative_improvement, int threads = 0,
-                                const ProgressFn& progress = {}, int grow_to_influences = 0);
+                                const ProgressFn& progress = {}, int grow_to_influences = 0, bool extrapolate = false);
 
 // The bone transforms (F x J) that fit `animation` with `skin` held as it is: each bone's rigid
 // fit to the vertices it carries, weighted by their weights, then sweeps of the refinement's
