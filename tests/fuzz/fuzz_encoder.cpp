@@ -47,6 +47,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   o.refine_iterations = (more & 2) ? 0 : 8;
   o.reseed_rounds = (more >> 2) & 1;
   o.polish_iterations = (more & 8) ? 0 : 4;
+  o.polish_extrapolate = !(more & 128);
   o.attach_joints = (more & 16) != 0;
   o.restart_idle_bones = !(more & 32);
   o.stop_after_clustering = (more & 64) != 0;
