@@ -20,7 +20,8 @@ function(ossify_add_test name)
     OSSIFY_DEFAULT_DATA_DIR="${OSSIFY_DEFAULT_DATA_DIR}"
     OSSIFY_EXTRACTED_DIR="${OSSIFY_EXTRACTED_DIR}"
     OSSIFY_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
-    OSSIFY_CLI="$<TARGET_FILE:ossify>")
+    OSSIFY_CLI="$<TARGET_FILE:ossify>"
+    $<$<BOOL:${OSSIFY_SANITIZE}>:OSSIFY_SANITIZED=1>)
   ossify_set_warnings(${name})
   gtest_discover_tests(${name} PROPERTIES FIXTURES_REQUIRED data DISCOVERY_TIMEOUT 60)
 endfunction()

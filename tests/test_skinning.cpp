@@ -1316,8 +1316,16 @@ struct DemBonesRow {
 // Encodes each row with the defaults changed by `change`: a valid skin, and an erms at or below
 // Dem Bones'.
 template <class Change>
+// Under the sanitizers only the first row runs: the sweep is an accuracy check, which the release
+// suite makes on every row, and one row takes every code path the others do (the whole sweep
+// would be about four of the sanitized suite's 12 minutes).
 void expect_at_or_below_dem_bones(std::initializer_list<DemBonesRow> rows, const char* label, Change change) {
-  for (const DemBonesRow& row : rows) {
+  std::vector<DemBonesRow> run(rows);
+#ifdef OSSIFY_SANITIZED
+  run.resize(std::min<size_t>(run.size(), 1));
+  std::printf("sanitized build: the first of the rows only (the release suite runs every row)\n");
+#endif
+  for (const DemBonesRow& row : run) {
     OSSIFY_REQUIRE_DATA(dir, row.dataset, true);
     auto a = load_mesh_animation(dir);
     ASSERT_TRUE(a) << a.message();
