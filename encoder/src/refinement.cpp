@@ -427,6 +427,25 @@ Result<int> alternate(const MeshAnimation& a, std::vector<uint32_t>& labels, siz
   return iterations;
 }
 
+// Each transform of `now` moved on by `factor` times its change from `old` (same size): the
+// translation linearly, the quaternion along its difference from `old`'s on the same hemisphere,
+// then normalised. Costs nothing beside a transform sweep, which the polish's next step runs anyway.
+std::vector<RigidTransform> extrapolate_transforms(const std::vector<RigidTransform>& now, const std::vector<RigidTransform>& old,
+                                                   double factor) {
+  std::vector<RigidTransform> out = now;
+  for (size_t n = 0; n < now.size(); ++n) {
+    double dot = 0, q[4], norm = 0;
+    for (size_t c = 0; c < 4; ++c) dot += now[n].quat[c] * old[n].quat[c];
+    const double side = dot < 0 ? -1.0 : 1.0;
+    for (size_t c = 0; c < 4; ++c) q[c] = now[n].quat[c] + factor * (now[n].quat[c] - side * old[n].quat[c]), norm += q[c] * q[c];
+    norm = std::sqrt(norm);
+    if (norm > 0)
+      for (size_t c = 0; c < 4; ++c) out[n].quat[c] = q[c] / norm;
+    for (size_t c = 0; c < 3; ++c) out[n].translation[c] = now[n].translation[c] + factor * (now[n].translation[c] - old[n].translation[c]);
+  }
+  return out;
+}
+
 // A bone spreads one ring of vertices per growth pass (a vertex takes only what a neighbour
 // carried before the pass), and a pass costs about a sixth of a polish step; past two the gain
 // is under 0.1% (docs/encoder.md).
@@ -527,11 +546,10 @@ Result<PolishReport> polish_rig(const MeshAnimation& a, size_t J, std::vector<Ri
     }
     double next = skinning_squared_error(a, skin, tr, J, threads);
     if (extrapolate && next <= current) {
-      // The step carried on, the transforms refitted to it: kept only where that fits better. It
-      // keeps every vertex's bones, so the step's invariants hold.
+      // The whole step carried on, weights and transforms alike: kept only where that fits better.
+      // It keeps every vertex's bones, so the step's invariants hold.
       SkinWeights on = detail::extrapolate_weights(skin, before, factor, kExtrapolationFloor);
-      std::vector<RigidTransform> on_tr = tr;
-      update_transforms(a, on, J, on_tr, threads);
+      std::vector<RigidTransform> on_tr = extrapolate_transforms(tr, saved, factor);
       const double e = skinning_squared_error(a, on, on_tr, J, threads);
       if (e < next) {
         next = e, skin = std::move(on), tr = std::move(on_tr);

@@ -115,9 +115,11 @@ Result<RefineReport> refine_rig(const MeshAnimation& animation, std::vector<uint
 // every vertex's weights refitted on the bones it already has, then, when grow_to_influences > 1,
 // two passes of grow_weights_from_neighbours up to that many influences, until the relative gain
 // falls below `min_relative_improvement` or after `max_iterations`. With `extrapolate`, each step
-// is then carried on as RefineOptions::extrapolate carries a full weight step (the factor starting
-// at 1), and kept where that fits better: the alternation converges linearly, and the polish,
-// which never changes a vertex's bones, is where that costs the most steps. No vertex loses a bone and no
+// is then carried on by a factor times its change, and kept where that fits better: the weights
+// as RefineOptions::extrapolate moves them, the transforms along their own change (quaternions
+// renormalised); the factor starts at 1, grows by half after a kept try (to at most 16) and halves
+// after a failed one. The alternation converges linearly, and this cuts the steps the polish
+// needs for one error evaluation per step. No vertex loses a bone and no
 // two bones come to share a vertex that shared none, so the skeleton built before it (the tree
 // from the bone graph, the root from the weights) still describes the rig, and the locality rule
 // still holds.
