@@ -429,7 +429,8 @@ Result<int> alternate(const MeshAnimation& a, std::vector<uint32_t>& labels, siz
 
 // Each transform of `now` moved on by `factor` times its change from `old` (same size): the
 // translation linearly, the quaternion along its difference from `old`'s on the same hemisphere,
-// then normalised. Costs nothing beside a transform sweep, which the polish's next step runs anyway.
+// then normalised. Cheap beside a transform sweep; the next polish step's sweep refits whatever
+// it moved.
 std::vector<RigidTransform> extrapolate_transforms(const std::vector<RigidTransform>& now, const std::vector<RigidTransform>& old,
                                                    double factor) {
   std::vector<RigidTransform> out = now;

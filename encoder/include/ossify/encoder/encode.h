@@ -87,8 +87,8 @@ struct EncodeOptions {
   // lost and no new pair of bones comes to share a vertex, so locality and the skeleton hold.
   bool polish_growth = true;
   // Each polish step carried on by extrapolation, kept where it fits better (polish_rig's
-  // `extrapolate`). The joints and the tree are built before the polish, so it cannot move them,
-  // which is what keeps RefineOptions::extrapolate off by default.
+  // `extrapolate`). The tree and the joints are built before the polish, so it cannot move them
+  // (moving them is why RefineOptions::extrapolate is off by default).
   bool polish_extrapolate = true;
   // Encode four times and keep the fit with the lowest erms: the default schedule (one
   // re-seeding round), these options with and without thorough_refine, and the default schedule
