@@ -1314,11 +1314,10 @@ struct DemBonesRow {
 };
 
 // Encodes each row with the defaults changed by `change`: a valid skin, and an erms at or below
-// Dem Bones'.
+// Dem Bones'. Under the sanitizers only the first row runs: the sweep is an accuracy check, which
+// the release suite makes on every row, and one row takes every code path the others do (the two
+// sweeps' every row took 228 s of the sanitized suite's test time, 2026-12-25).
 template <class Change>
-// Under the sanitizers only the first row runs: the sweep is an accuracy check, which the release
-// suite makes on every row, and one row takes every code path the others do (the whole sweep
-// would be about four of the sanitized suite's 12 minutes).
 void expect_at_or_below_dem_bones(std::initializer_list<DemBonesRow> rows, const char* label, Change change) {
   std::vector<DemBonesRow> run(rows);
 #ifdef OSSIFY_SANITIZED
@@ -1629,6 +1628,13 @@ TEST(SkinningData, GrowingFromNeighboursKeepsLocality) {
   }
 }
 
+// Whether vertex i of `s` has a non-zero weight on bone j.
+static bool carries(const SkinWeights& s, size_t i, uint32_t j) {
+  for (int x = 0; x < 4; ++x)
+    if (s.weights[4 * i + size_t(x)] > 0 && s.bones[4 * i + size_t(x)] == j) return true;
+  return false;
+}
+
 // The polish converges linearly, as the alternation does; carried on by extrapolation it fits
 // closer in the same steps, and its invariants hold (no vertex loses a bone, the locality rule).
 TEST(SkinningData, ExtrapolatedPolishFitsCloserInTheSameSteps) {
@@ -1650,12 +1656,10 @@ TEST(SkinningData, ExtrapolatedPolishFitsCloserInTheSameSteps) {
   EXPECT_LT(e->squared_error.back(), p->squared_error.back());
   EXPECT_EQ(weights_breaking_locality(*a, start->labels, J, on), 0u);
   for (size_t i = 0; i < a->vertex_count(); ++i)
-    for (int x = 0; x < 4; ++x) {
-      if (!(start->skin.weights[4 * i + size_t(x)] > 0)) continue;
-      bool kept = false;
-      for (int y = 0; y < 4; ++y) kept |= on.weights[4 * i + size_t(y)] > 0 && on.bones[4 * i + size_t(y)] == start->skin.bones[4 * i + size_t(x)];
-      EXPECT_TRUE(kept) << "vertex " << i << " lost bone " << start->skin.bones[4 * i + size_t(x)];
-    }
+    for (int x = 0; x < 4; ++x)
+      if (start->skin.weights[4 * i + size_t(x)] > 0) {
+        EXPECT_TRUE(carries(on, i, start->skin.bones[4 * i + size_t(x)])) << "vertex " << i << " lost bone " << start->skin.bones[4 * i + size_t(x)];
+      }
 }
 
 // A polish step grows twice: a bone may reach a vertex two rings away from every vertex that carried
@@ -1675,11 +1679,6 @@ TEST(SkinningData, PolishStepSpreadsABoneTwoRings) {
   EXPECT_LE(polished->squared_error.back(), polished->squared_error.front());
   EXPECT_EQ(weights_breaking_locality(*a, start->labels, J, skin), 0u);
   const MeshEdges edges = mesh_edges(*a);
-  auto carries = [](const SkinWeights& s, size_t i, uint32_t j) {
-    for (int x = 0; x < 4; ++x)
-      if (s.weights[4 * i + size_t(x)] > 0 && s.bones[4 * i + size_t(x)] == j) return true;
-    return false;
-  };
   size_t gained = 0, two_rings = 0;
   for (size_t i = 0; i < a->vertex_count(); ++i)
     for (int x = 0; x < 4; ++x) {
